@@ -1,0 +1,236 @@
+"""The ``ddpg-tui`` command line.
+
+Exit codes scripts rely on: 0 finished, 1 training failed, 2 invalid input,
+3 below ``--fail-below``, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import NoReturn, Optional
+
+import typer
+from pydantic import ValidationError
+from rich.console import Console
+from rich.table import Table
+
+from ddpg import __version__
+from ddpg.config import RunConfig
+from ddpg.presets import PresetError, build_config, describe_errors, list_presets, parse_set
+
+EXIT_FAILED, EXIT_INVALID, EXIT_BELOW, EXIT_INTERRUPTED = 1, 2, 3, 130
+
+app = typer.Typer(
+    name="ddpg-tui",
+    help="DDPG with replay-buffer sampling strategies: train, watch and compare runs.",
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+err = Console(stderr=True, highlight=False)
+
+
+class StrategyKind(str, enum.Enum):
+    uniform = "uniform"
+    softmax = "softmax"
+    stratified = "stratified"
+
+
+def fail(title: str, lines: list[str] = (), code: int = EXIT_INVALID) -> NoReturn:
+    err.print(f"[bold red]ddpg-tui: {title}[/]", markup=True)
+    for line in list(lines)[:20]:
+        err.print(f"  {line}", markup=False)
+    raise typer.Exit(code)
+
+
+def runs_dir_option(value: Optional[Path]) -> Path:
+    return value or Path(os.environ.get("DDPG_TUI_RUNS_DIR") or "runs")
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"ddpg-tui {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main(
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version."),
+) -> None:
+    """DDPG with replay-buffer sampling strategies: train, watch and compare runs."""
+
+
+RUNS_DIR = typer.Option(None, "--runs-dir", help="Run store folder [default: $DDPG_TUI_RUNS_DIR or ./runs]")
+JSON = typer.Option(False, "--json", help="Machine-readable output on stdout.")
+
+
+def _flag_overrides(env, beta, x, ratio, buffer_size, episodes, steps, seed) -> dict:
+    if episodes is not None and steps is not None:
+        fail("invalid options", ["--episodes and --steps: give one budget, not both"])
+    strategy = {k: v for k, v in (("beta", beta), ("x", x), ("ratio", ratio)) if v is not None}
+    out: dict = {}
+    if env is not None:
+        out["env"] = {"id": env}
+    if strategy or buffer_size is not None:
+        out["buffer"] = {**({"size": buffer_size} if buffer_size is not None else {}),
+                         **({"strategy": strategy} if strategy else {})}
+    train = {}
+    if episodes is not None:
+        train = {"episodes": episodes, "steps": None}
+    if steps is not None:
+        train = {"steps": steps, "episodes": None}
+    if seed is not None:
+        train["seed"] = seed
+    if train:
+        out["train"] = train
+    return out
+
+
+def resolve_config(preset, strategy, flags: dict, sets: list[str]) -> RunConfig:
+    """Preset, then flags, then ``--set``; exits 2 with the field and the rule on bad input."""
+    try:
+        overrides = [flags, *(parse_set(s) for s in sets)]
+        return build_config(preset, *overrides, strategy_kind=strategy.value if strategy else None)
+    except PresetError as exc:
+        fail("invalid preset", [str(exc)])
+    except ValidationError as exc:
+        fail("invalid configuration", describe_errors(exc))
+
+
+@app.command()
+def run(
+    preset: Optional[str] = typer.Option(None, "--preset", "-p", help="Preset name or path to a TOML file."),
+    env: Optional[str] = typer.Option(None, "--env", help="Gymnasium env id (continuous actions)."),
+    strategy: Optional[StrategyKind] = typer.Option(None, "--strategy", help="Buffer sampling strategy."),
+    beta: Optional[float] = typer.Option(None, "--beta", help="Softmax temperature (> 0)."),
+    x: Optional[float] = typer.Option(None, "--x", help="Stratified threshold offset in std units."),
+    ratio: Optional[float] = typer.Option(None, "--ratio", help="Stratified share of good samples [0, 1]."),
+    buffer_size: Optional[int] = typer.Option(None, "--buffer-size", help="Replay capacity (transitions)."),
+    episodes: Optional[int] = typer.Option(None, "--episodes", help="Budget in episodes."),
+    steps: Optional[int] = typer.Option(None, "--steps", help="Budget in env steps."),
+    seed: Optional[int] = typer.Option(None, "--seed"),
+    set_: list[str] = typer.Option([], "--set", help="Override any field: dotted.field=value (repeatable)."),
+    runs_dir: Optional[Path] = RUNS_DIR,
+    no_ui: bool = typer.Option(False, "--no-ui", help="Headless: progress bar on stderr, summary at the end."),
+    json_out: bool = JSON,
+    fail_below: Optional[float] = typer.Option(None, "--fail-below", help="Exit 3 if the final eval mean is below."),
+) -> None:
+    """Train one run from a preset and/or flags."""
+    flags = _flag_overrides(env, beta, x, ratio, buffer_size, episodes, steps, seed)
+    config = resolve_config(preset, strategy, flags, set_)
+    from app.headless import run_headless  # imports torch: only once the input is valid
+
+    status, final_eval = run_headless(config, runs_dir_option(runs_dir), json_out=json_out)
+    if status == "failed":
+        raise typer.Exit(EXIT_FAILED)
+    if status == "interrupted":
+        raise typer.Exit(EXIT_INTERRUPTED)
+    if fail_below is not None and (final_eval is None or final_eval < fail_below):
+        err.print(f"final evaluation {final_eval} is below --fail-below {fail_below}")
+        raise typer.Exit(EXIT_BELOW)
+
+
+def _key_parameters(config: RunConfig) -> str:
+    budget = f"{config.train.steps:,} steps" if config.train.steps else f"{config.train.episodes:,} episodes"
+    return f"buffer {config.buffer.size:,}, {budget}, seed {config.train.seed}"
+
+
+@app.command()
+def presets(json_out: bool = JSON) -> None:
+    """List the shipped presets."""
+    infos = list_presets()
+    if json_out:
+        for info in infos:
+            c = info.config
+            record = {"name": info.name, "error": info.error}
+            if c is not None:
+                strategy = c.buffer.strategy.model_dump()
+                record = {"name": info.name, "description": c.description, "env": c.env.id,
+                          "strategy": strategy, "buffer_size": c.buffer.size,
+                          "steps": c.train.steps, "episodes": c.train.episodes}
+            typer.echo(json.dumps(record))
+        return
+    table = Table("name", "env", "strategy", "parameters", title="presets", title_justify="left")
+    for info in infos:
+        c = info.config
+        if c is None:
+            table.add_row(info.name, "[red]invalid[/]", info.error or "", "")
+        else:
+            table.add_row(info.name, c.env.id, c.strategy_summary(), _key_parameters(c))
+    Console().print(table)
+
+
+def _open_store(runs_dir: Optional[Path]):
+    from app.store import RunStore, StoreError
+
+    try:
+        return RunStore(runs_dir_option(runs_dir), create=False)
+    except StoreError as exc:
+        fail("no runs", [str(exc)])
+
+
+@app.command()
+def runs(runs_dir: Optional[Path] = RUNS_DIR, json_out: bool = JSON) -> None:
+    """List the runs in the store."""
+    with _open_store(runs_dir) as store:
+        rows = store.runs()
+    if json_out:
+        for row in rows:
+            typer.echo(json.dumps(row.to_dict()))
+        return
+    table = Table("run id", "status", "env", "strategy", "episodes", "steps", "last return", "best eval",
+                  title=f"runs in {runs_dir_option(runs_dir)}", title_justify="left")
+    for r in rows:
+        fmt = lambda v: "" if v is None else f"{v:,.1f}"  # noqa: E731
+        table.add_row(r.run_id, r.status, r.env_id, r.strategy, f"{r.episodes:,}", f"{r.steps:,}",
+                      fmt(r.last_return), fmt(r.best_eval))
+    Console().print(table)
+
+
+@app.command()
+def export(
+    run_ids: list[str] = typer.Argument(..., help="One or more run ids."),
+    csv_path: Path = typer.Option(..., "--csv", help="CSV file to write ('-' for stdout)."),
+    evals: bool = typer.Option(False, "--evals", help="Export the evaluation rows instead of episodes."),
+    runs_dir: Optional[Path] = RUNS_DIR,
+) -> None:
+    """Export runs' per-episode (or evaluation) rows as CSV."""
+    from app.store import StoreError, check_run_id, export_csv
+
+    try:
+        for run_id in run_ids:
+            check_run_id(run_id)
+    except StoreError as exc:
+        fail("invalid run id", [str(exc)])
+    with _open_store(runs_dir) as store:
+        try:
+            for run_id in run_ids:
+                store.get_run(run_id)
+        except StoreError as exc:
+            fail("unknown run", [str(exc)])
+        if str(csv_path) == "-":
+            export_csv(store, run_ids, sys.stdout, evals=evals)
+            return
+        csv_path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=csv_path.parent, prefix=f".{csv_path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w", newline="", encoding="utf-8") as out:
+                count = export_csv(store, run_ids, out, evals=evals)
+            os.replace(tmp, csv_path)
+        except BaseException:
+            os.unlink(tmp)
+            raise
+    err.print(f"wrote {count:,} rows to {csv_path}")
+
+
+def entry() -> None:
+    app()
+
+
+if __name__ == "__main__":
+    entry()

@@ -1,0 +1,190 @@
+"""Consumers of the event stream for ``--no-ui``: JSON lines, a Rich progress bar, a summary."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections import deque
+from pathlib import Path
+from typing import IO
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, ProgressColumn, Task, TextColumn, TimeRemainingColumn
+from rich.table import Table
+from rich.text import Text
+
+from ddpg.config import RunConfig
+from ddpg.events import Episode, Eval, Event, Finished, RunStarted
+
+ROLLING_WINDOW = 10  # the report's Figure 1 smoothing
+
+
+class JsonLines:
+    """One JSON object per event on ``out``, each tagged with the run id."""
+
+    def __init__(self, run_id: str, out: IO[str]):
+        self.run_id, self.out = run_id, out
+
+    def __call__(self, event: Event) -> None:
+        record = event.to_dict()
+        record = {"event": record.pop("event"), "run_id": self.run_id, **record}
+        self.out.write(json.dumps(record) + "\n")
+        self.out.flush()
+
+
+class _StepsPerSecond(ProgressColumn):
+    def render(self, task: Task) -> Text:
+        sps = task.fields.get("sps")
+        return Text(f"{sps:,.0f} steps/s" if sps else "- steps/s", style="cyan")
+
+
+class RunSummary:
+    """Running totals every headless view shows: progress, returns, evaluations."""
+
+    def __init__(self) -> None:
+        self.started = time.perf_counter()
+        self.episode = self.step = 0
+        self.returns: deque[float] = deque(maxlen=ROLLING_WINDOW)
+        self.last_eval: Eval | None = None
+        self.best_eval: float | None = None
+        self.finished: Finished | None = None
+        self.run_started: RunStarted | None = None
+
+    def __call__(self, event: Event) -> None:
+        if isinstance(event, RunStarted):
+            self.run_started = event
+        elif isinstance(event, Episode):
+            self.episode, self.step = event.episode, event.step
+            self.returns.append(event.return_)
+        elif isinstance(event, Eval):
+            self.last_eval = event
+            self.best_eval = max(self.best_eval or event.mean_return, event.mean_return)
+        elif isinstance(event, Finished):
+            self.finished = event
+            self.step, self.episode = event.step, event.episode
+
+    @property
+    def rolling_return(self) -> float | None:
+        return sum(self.returns) / len(self.returns) if self.returns else None
+
+    @property
+    def steps_per_second(self) -> float:
+        return self.step / max(time.perf_counter() - self.started, 1e-9)
+
+
+class ProgressBar:
+    """A Rich progress bar over the run's budget (episodes or steps), on ``console``."""
+
+    def __init__(self, console: Console, summary: RunSummary):
+        self.summary = summary
+        self.progress = Progress(
+            TextColumn("[bold]{task.description}"),
+            BarColumn(),
+            TextColumn("{task.fields[position]}"),
+            _StepsPerSecond(),
+            TextColumn("return {task.fields[last]} (avg10 {task.fields[rolling]})"),
+            TimeRemainingColumn(),
+            console=console,
+            transient=False,
+        )
+        self.task = None
+        self.by_episodes = False
+
+    def __call__(self, event: Event) -> None:
+        s = self.summary
+        if isinstance(event, RunStarted):
+            self.by_episodes = event.total_steps is None
+            total = event.total_episodes if self.by_episodes else event.total_steps
+            self.task = self.progress.add_task(event.env_id, total=total, position="", last="-",
+                                               rolling="-", sps=None)
+            self.progress.start()
+            return
+        if self.task is None:
+            return
+        if isinstance(event, Episode):
+            self.progress.update(
+                self.task,
+                completed=s.episode if self.by_episodes else s.step,
+                position=f"ep {s.episode:,} · step {s.step:,}",
+                last=f"{event.return_:,.1f}",
+                rolling=f"{s.rolling_return:,.1f}",
+                sps=s.steps_per_second,
+            )
+        elif isinstance(event, Finished):
+            if event.status == "finished":
+                self.progress.update(self.task, completed=self.progress.tasks[0].total)
+            self.progress.stop()
+
+
+def summary_table(run_id: str, summary: RunSummary) -> Table:
+    table = Table(title=f"run {run_id}", show_header=False, title_justify="left")
+    table.add_column(style="bold")
+    table.add_column()
+    fin = summary.finished
+    status = fin.status if fin else "unknown"
+    colour = {"finished": "green", "interrupted": "yellow", "failed": "red"}.get(status, "white")
+    table.add_row("status", f"[{colour}]{status}[/]" + (f": {fin.message}" if fin and fin.message else ""))
+    if summary.run_started:
+        table.add_row("env", summary.run_started.env_id)
+        table.add_row("strategy", summary.run_started.strategy)
+    table.add_row("episodes / steps", f"{summary.episode:,} / {summary.step:,}")
+    table.add_row("wall time", f"{time.perf_counter() - summary.started:,.1f} s")
+    table.add_row("steps/s", f"{summary.steps_per_second:,.0f}")
+    if summary.rolling_return is not None:
+        table.add_row(f"return (last {len(summary.returns)})", f"{summary.rolling_return:,.1f}")
+    if summary.last_eval:
+        e = summary.last_eval
+        table.add_row("final eval", f"{e.mean_return:,.1f} ± {e.std_return:,.1f} ({len(e.returns)} episodes)")
+        table.add_row("best eval", f"{summary.best_eval:,.1f}")
+        table.add_row("Q estimate / observed", f"{e.q_estimate:,.1f} / {e.discounted_return:,.1f}")
+    return table
+
+
+def consume(events, sinks) -> Finished | None:
+    """Feed every event to every sink in order; return the final event."""
+    last = None
+    for event in events:
+        for sink in sinks:
+            sink(event)
+        if isinstance(event, Finished):
+            last = event
+    return last
+
+
+def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool) -> tuple[str, float | None]:
+    """Train in this process, feeding the store and the terminal views; returns the final
+    status and the final evaluation's mean return."""
+    from app.signals import graceful_stop
+    from app.store import RunStore, StoreError
+    from ddpg.trainer import train
+
+    err = Console(stderr=True)
+    try:
+        store = RunStore(runs_dir)
+    except StoreError as exc:
+        err.print(f"[bold red]ddpg-tui: {exc}[/]")
+        return "failed", None
+    with store:
+        run_id = store.create_run(config)
+        summary = RunSummary()
+        sinks = [lambda e: store.record(run_id, e), summary]
+        if json_out:
+            sinks.append(JsonLines(run_id, sys.stdout))
+        sinks.append(ProgressBar(err, summary))
+        with graceful_stop() as stop:
+            try:
+                consume(train(config, should_stop=stop), sinks)
+            except KeyboardInterrupt:
+                summary.finished = Finished("interrupted", summary.step, summary.episode, "aborted")
+                store.record(run_id, summary.finished)
+                if json_out:
+                    JsonLines(run_id, sys.stdout)(summary.finished)
+            except Exception as exc:  # the trainer could not even start (env, memory)
+                summary.finished = Finished("failed", 0, 0, f"{type(exc).__name__}: {exc}")
+                store.record(run_id, summary.finished)
+                if json_out:
+                    JsonLines(run_id, sys.stdout)(summary.finished)
+        (err if json_out else Console()).print(summary_table(run_id, summary))
+    status = summary.finished.status if summary.finished else "failed"
+    return status, summary.last_eval.mean_return if summary.last_eval else None

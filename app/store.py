@@ -1,0 +1,256 @@
+"""The run store: one SQLite database (WAL) under the runs dir.
+
+It holds each run's config and status and the rows of its event stream. The process that
+drives training is the only writer; readers (``runs``, ``export``, the dashboard) may open
+it at any time.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+import secrets
+import sqlite3
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from ddpg.config import RunConfig
+from ddpg.events import Episode, Eval, Event, Finished, Update
+
+DB_NAME = "runs.sqlite"
+RUN_ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS runs (
+    run_id TEXT PRIMARY KEY,
+    created_at REAL NOT NULL,
+    updated_at REAL NOT NULL,
+    status TEXT NOT NULL,
+    env_id TEXT NOT NULL,
+    strategy TEXT NOT NULL,
+    config_json TEXT NOT NULL,
+    episodes INTEGER NOT NULL DEFAULT 0,
+    steps INTEGER NOT NULL DEFAULT 0,
+    last_return REAL,
+    best_eval REAL,
+    final_eval REAL,
+    message TEXT
+);
+CREATE TABLE IF NOT EXISTS episodes (
+    run_id TEXT NOT NULL REFERENCES runs(run_id),
+    episode INTEGER NOT NULL,
+    step INTEGER NOT NULL,
+    return REAL NOT NULL,
+    length INTEGER NOT NULL,
+    fill_json TEXT NOT NULL,
+    threshold REAL,
+    steps_per_second REAL,
+    PRIMARY KEY (run_id, episode)
+);
+CREATE TABLE IF NOT EXISTS evals (
+    run_id TEXT NOT NULL REFERENCES runs(run_id),
+    step INTEGER NOT NULL,
+    episode INTEGER NOT NULL,
+    mean_return REAL,
+    std_return REAL,
+    q_estimate REAL,
+    discounted_return REAL,
+    returns_json TEXT NOT NULL,
+    PRIMARY KEY (run_id, step)
+);
+CREATE TABLE IF NOT EXISTS updates (
+    run_id TEXT NOT NULL REFERENCES runs(run_id),
+    step INTEGER NOT NULL,
+    updates INTEGER NOT NULL,
+    critic_loss REAL,
+    actor_loss REAL,
+    mean_q REAL,
+    PRIMARY KEY (run_id, step)
+);
+"""
+
+
+class StoreError(Exception):
+    """A run dir that cannot be used, or a run that does not exist; the message is for the user."""
+
+
+@dataclass(frozen=True)
+class RunRow:
+    run_id: str
+    created_at: float
+    status: str
+    env_id: str
+    strategy: str
+    episodes: int
+    steps: int
+    last_return: float | None
+    best_eval: float | None
+    final_eval: float | None
+    message: str | None
+    config_json: str
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {k: v for k, v in self.__dict__.items() if k != "config_json"}
+        out["config"] = json.loads(self.config_json)
+        return out
+
+
+def check_run_id(run_id: str) -> str:
+    if not RUN_ID_PATTERN.match(run_id):
+        raise StoreError(f"{run_id!r} is not a run id (letters, digits, '-' and '_', at most 64)")
+    return run_id
+
+
+def new_run_id() -> str:
+    return time.strftime("%Y%m%d-%H%M%S") + "-" + secrets.token_hex(3)
+
+
+class RunStore:
+    def __init__(self, runs_dir: Path | str, *, create: bool = True):
+        self.runs_dir = Path(runs_dir)
+        self.path = self.runs_dir / DB_NAME
+        if not create and not self.path.exists():
+            raise StoreError(f"no run store at {self.path}")
+        try:
+            self.runs_dir.mkdir(parents=True, exist_ok=True)
+            self.db = sqlite3.connect(self.path, timeout=60.0, isolation_level=None)
+            self.db.execute("PRAGMA busy_timeout = 60000")
+            self.db.execute("PRAGMA journal_mode = WAL")
+            self.db.execute("PRAGMA synchronous = NORMAL")
+            self.db.executescript(_SCHEMA)
+        except (OSError, sqlite3.Error) as exc:
+            raise StoreError(f"cannot use runs dir {self.runs_dir}: {exc}") from None
+        self.db.row_factory = sqlite3.Row
+
+    def close(self) -> None:
+        self.db.close()
+
+    def __enter__(self) -> "RunStore":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- writing ---------------------------------------------------------------------------
+    def create_run(self, config: RunConfig, run_id: str | None = None) -> str:
+        run_id = check_run_id(run_id or new_run_id())
+        now = time.time()
+        with self.db:
+            self.db.execute(
+                "INSERT INTO runs (run_id, created_at, updated_at, status, env_id, strategy, config_json)"
+                " VALUES (?, ?, ?, 'running', ?, ?, ?)",
+                (run_id, now, now, config.env.id, config.strategy_summary(), config.model_dump_json()),
+            )
+        return run_id
+
+    def set_status(self, run_id: str, status: str, message: str | None = None) -> None:
+        with self.db:
+            self.db.execute(
+                "UPDATE runs SET status = ?, message = ?, updated_at = ? WHERE run_id = ?",
+                (status, message, time.time(), run_id),
+            )
+
+    def record(self, run_id: str, event: Event) -> None:
+        """Store one event of the training stream; rows are keyed so a replay overwrites."""
+        if isinstance(event, Episode):
+            with self.db:
+                self.db.execute(
+                    "INSERT OR REPLACE INTO episodes VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                    (run_id, event.episode, event.step, event.return_, event.length,
+                     json.dumps(event.fill), _finite(event.threshold), event.steps_per_second),
+                )
+                self.db.execute(
+                    "UPDATE runs SET episodes = ?, steps = ?, last_return = ?, updated_at = ? WHERE run_id = ?",
+                    (event.episode, event.step, event.return_, time.time(), run_id),
+                )
+        elif isinstance(event, Eval):
+            with self.db:
+                self.db.execute(
+                    "INSERT OR REPLACE INTO evals VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                    (run_id, event.step, event.episode, event.mean_return, event.std_return,
+                     event.q_estimate, event.discounted_return, json.dumps(list(event.returns))),
+                )
+                self.db.execute(
+                    "UPDATE runs SET final_eval = ?, best_eval = max(coalesce(best_eval, ?), ?),"
+                    " updated_at = ? WHERE run_id = ?",
+                    (event.mean_return, event.mean_return, event.mean_return, time.time(), run_id),
+                )
+        elif isinstance(event, Update):
+            with self.db:
+                self.db.execute(
+                    "INSERT OR REPLACE INTO updates VALUES (?, ?, ?, ?, ?, ?)",
+                    (run_id, event.step, event.updates, event.critic_loss, event.actor_loss, event.mean_q),
+                )
+        elif isinstance(event, Finished):
+            with self.db:
+                self.db.execute(
+                    "UPDATE runs SET status = ?, message = ?, steps = max(steps, ?), updated_at = ?"
+                    " WHERE run_id = ?",
+                    (event.status, event.message, event.step, time.time(), run_id),
+                )
+
+    # -- reading ---------------------------------------------------------------------------
+    def runs(self) -> list[RunRow]:
+        rows = self.db.execute("SELECT * FROM runs ORDER BY created_at, run_id").fetchall()
+        return [_run_row(r) for r in rows]
+
+    def get_run(self, run_id: str) -> RunRow:
+        row = self.db.execute("SELECT * FROM runs WHERE run_id = ?", (check_run_id(run_id),)).fetchone()
+        if row is None:
+            raise StoreError(f"no run {run_id!r} in {self.path}")
+        return _run_row(row)
+
+    def episodes(self, run_id: str) -> list[sqlite3.Row]:
+        return self.db.execute(
+            "SELECT * FROM episodes WHERE run_id = ? ORDER BY episode", (run_id,)
+        ).fetchall()
+
+    def evals(self, run_id: str) -> list[sqlite3.Row]:
+        return self.db.execute("SELECT * FROM evals WHERE run_id = ? ORDER BY step", (run_id,)).fetchall()
+
+    def updates(self, run_id: str) -> list[sqlite3.Row]:
+        return self.db.execute("SELECT * FROM updates WHERE run_id = ? ORDER BY step", (run_id,)).fetchall()
+
+    def integrity_ok(self) -> bool:
+        return self.db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+
+
+def _finite(value: float | None) -> float | None:
+    return None if value is None or value != value or abs(value) == float("inf") else value
+
+
+def _run_row(row: sqlite3.Row) -> RunRow:
+    return RunRow(**{k: row[k] for k in RunRow.__dataclass_fields__})
+
+
+EPISODE_COLUMNS = ["run_id", "env_id", "strategy", "episode", "step", "return", "length",
+                   "fill_all", "fill_good", "fill_bad", "threshold"]
+EVAL_COLUMNS = ["run_id", "env_id", "strategy", "step", "episode", "mean_return", "std_return",
+                "q_estimate", "discounted_return"]
+
+
+def export_csv(store: RunStore, run_ids: list[str], out: IO[str], *, evals: bool = False) -> int:
+    """Write the episode (or evaluation) rows of the runs as CSV; returns the row count."""
+    runs = [store.get_run(r) for r in run_ids]  # every id checked before anything is written
+    writer = csv.writer(out)
+    writer.writerow(EVAL_COLUMNS if evals else EPISODE_COLUMNS)
+    count = 0
+    for run in runs:
+        head = [run.run_id, run.env_id, run.strategy]
+        if evals:
+            for r in store.evals(run.run_id):
+                writer.writerow(head + [r["step"], r["episode"], r["mean_return"], r["std_return"],
+                                        r["q_estimate"], r["discounted_return"]])
+                count += 1
+            continue
+        for r in store.episodes(run.run_id):
+            fill = json.loads(r["fill_json"])
+            writer.writerow(head + [r["episode"], r["step"], r["return"], r["length"],
+                                    fill.get("all", ""), fill.get("good", ""), fill.get("bad", ""),
+                                    "" if r["threshold"] is None else r["threshold"]])
+            count += 1
+    return count
+

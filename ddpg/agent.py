@@ -1,0 +1,98 @@
+"""The DDPG update of Algorithm 1: critic regression to a bootstrapped target, actor ascent
+on Q(s, mu(s)), and soft target updates."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ddpg.buffers import Batch
+from ddpg.config import AgentConfig
+from ddpg.networks import Actor, Critic
+
+
+@dataclass
+class UpdateStats:
+    """Losses of one update, kept as 0-d tensors so the hot loop never waits on ``.item()``."""
+
+    critic_loss: torch.Tensor
+    actor_loss: torch.Tensor
+    mean_q: torch.Tensor
+
+
+def _adam(params, lr: float) -> torch.optim.Adam:
+    try:
+        return torch.optim.Adam(params, lr=lr, fused=True)
+    except (RuntimeError, TypeError):  # fused kernels missing for this device or build
+        return torch.optim.Adam(params, lr=lr, foreach=True)
+
+
+class DDPGAgent:
+    def __init__(self, obs_dim: int, act_dim: int, config: AgentConfig):
+        self.config = config
+        self.actor = Actor(obs_dim, act_dim, config.hidden, config.batch_norm)
+        self.critic = Critic(obs_dim, act_dim, config.hidden, config.batch_norm)
+        if config.target_networks:
+            self.actor_target = copy.deepcopy(self.actor).requires_grad_(False).eval()
+            self.critic_target = copy.deepcopy(self.critic).requires_grad_(False).eval()
+        else:  # the ablation of Figure 2: bootstrap from the networks being trained
+            self.actor_target, self.critic_target = self.actor, self.critic
+        self.actor_opt = _adam(self.actor.parameters(), config.actor_lr)
+        self.critic_opt = _adam(self.critic.parameters(), config.critic_lr)
+        self._critic_params = list(self.critic.parameters())
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The deterministic policy mu(s), in [-1, 1]."""
+        self.actor.eval()
+        action = self.actor(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))
+        self.actor.train()
+        return action.squeeze(0).numpy()
+
+    @torch.no_grad()
+    def q_values(self, obs: np.ndarray) -> np.ndarray:
+        """Q(s, mu(s)) for a stack of states: the critic's own value estimate."""
+        self.actor.eval(), self.critic.eval()
+        states = torch.as_tensor(obs, dtype=torch.float32)
+        q = self.critic(states, self.actor(states))
+        self.actor.train(), self.critic.train()
+        return q.numpy()
+
+    def update(self, batch: Batch) -> UpdateStats:
+        gamma = self.config.gamma
+        with torch.no_grad():
+            next_q = self.critic_target(batch.next_obs, self.actor_target(batch.next_obs))
+            # Only true terminals stop the bootstrap; time-limit truncation does not.
+            target = batch.reward + gamma * (1.0 - batch.terminated) * next_q
+
+        q = self.critic(batch.obs, batch.action)
+        critic_loss = F.mse_loss(q, target)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+
+        # The actor step needs dQ/da only: freezing the critic skips its weight gradients.
+        for p in self._critic_params:
+            p.requires_grad_(False)
+        actor_loss = -self.critic(batch.obs, self.actor(batch.obs)).mean()
+        self.actor_opt.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_opt.step()
+        for p in self._critic_params:
+            p.requires_grad_(True)
+
+        if self.config.target_networks:
+            self._soft_update(self.actor_target, self.actor)
+            self._soft_update(self.critic_target, self.critic)
+        return UpdateStats(critic_loss.detach(), actor_loss.detach(), q.detach().mean())
+
+    @torch.no_grad()
+    def _soft_update(self, target: torch.nn.Module, online: torch.nn.Module) -> None:
+        """theta' <- tau * theta + (1 - tau) * theta'; batch-norm statistics are copied."""
+        torch._foreach_lerp_(list(target.parameters()), list(online.parameters()), self.config.tau)
+        for t, o in zip(target.buffers(), online.buffers()):
+            t.copy_(o)

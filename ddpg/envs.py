@@ -1,0 +1,59 @@
+"""Gymnasium environments: the continuous-action check, creation and seeding."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import gymnasium as gym
+import numpy as np
+
+# Shown first in pickers; any other registered continuous-action id works too.
+FEATURED_ENVS = ("Pendulum-v1", "BipedalWalker-v3")
+
+
+@lru_cache(maxsize=64)
+def _action_space_name(env_id: str) -> str:
+    """'' for a Box action space, else the space's repr. Raises ValueError if unusable."""
+    if env_id not in gym.registry:
+        close = [k for k in gym.registry if k.lower().split("-")[0] == env_id.lower().split("-")[0]]
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ValueError(f"{env_id!r} is not a registered gymnasium environment{hint}")
+    try:
+        env = gym.make(env_id)
+    except Exception as exc:  # missing extras such as box2d or mujoco
+        raise ValueError(f"{env_id!r} cannot be created here: {exc}") from None
+    try:
+        space = env.action_space
+        if isinstance(space, gym.spaces.Box) and len(space.shape) == 1:
+            if not (np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high))):
+                return f"{space!r} (unbounded)"
+            return ""
+        return repr(space)
+    finally:
+        env.close()
+
+
+def check_continuous_env(env_id: str) -> None:
+    bad = _action_space_name(env_id)
+    if bad:
+        raise ValueError(
+            f"{env_id!r} has action space {bad}; DDPG needs a bounded continuous (Box) action space"
+        )
+
+
+def continuous_env_ids() -> list[str]:
+    """Featured ids first, then every other registered id whose spec points at a Box action env.
+
+    Only the featured ones are instantiated; the rest are listed by name and checked
+    when chosen, since creating every registered env would be slow.
+    """
+    rest = sorted(k for k in gym.registry if k not in FEATURED_ENVS)
+    return [*FEATURED_ENVS, *rest]
+
+
+def make_env(env_id: str, seed: int, render_mode: str | None = None) -> gym.Env:
+    """Create an env whose first reset and whose action space are seeded from ``seed``."""
+    env = gym.make(env_id, render_mode=render_mode)
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    return env

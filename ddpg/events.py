@@ -1,0 +1,104 @@
+"""Typed events yielded by ``ddpg.trainer.train``: the one stream every view and sink reads.
+
+Each event turns into a flat JSON-able dict with ``to_dict()``; ``event`` names its kind.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+
+def _json_float(value: float | None) -> float | None:
+    """JSON has no inf/nan: they become null."""
+    if value is None or not math.isfinite(value):
+        return None
+    return float(value)
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    name: ClassVar[str] = "event"
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"event": self.name}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, float):
+                value = _json_float(value)
+            elif isinstance(value, tuple):
+                value = [_json_float(v) for v in value]
+            out[f.metadata.get("json", f.name)] = value
+        return out
+
+
+@dataclass(frozen=True, slots=True)
+class RunStarted(Event):
+    name: ClassVar[str] = "run_started"
+    env_id: str
+    strategy: str
+    obs_dim: int
+    act_dim: int
+    total_steps: int | None
+    total_episodes: int | None
+    seed: int
+
+
+@dataclass(frozen=True, slots=True)
+class Episode(Event):
+    name: ClassVar[str] = "episode"
+    episode: int
+    step: int
+    return_: float = field(metadata={"json": "return"})
+    length: int
+    fill: dict[str, int]
+    threshold: float | None
+    steps_per_second: float
+
+
+@dataclass(frozen=True, slots=True)
+class Update(Event):
+    """Means over the updates since the previous Update event."""
+
+    name: ClassVar[str] = "update"
+    step: int
+    updates: int
+    critic_loss: float
+    actor_loss: float
+    mean_q: float
+
+
+@dataclass(frozen=True, slots=True)
+class Eval(Event):
+    """Noise-free evaluation, with the critic's value estimate beside the observed value.
+
+    ``q_estimate`` is the mean of Q(s, mu(s)) over every state visited in the evaluation
+    episodes; ``discounted_return`` the mean discounted return actually collected from those
+    same states (the paper's value-estimate check).
+    """
+
+    name: ClassVar[str] = "eval"
+    step: int
+    episode: int
+    mean_return: float
+    std_return: float
+    q_estimate: float
+    discounted_return: float
+    returns: tuple[float, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Finished(Event):
+    """The last event of every run. ``status``: finished, interrupted or failed."""
+
+    name: ClassVar[str] = "finished"
+    status: str
+    step: int
+    episode: int
+    message: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.status not in ("finished", "interrupted", "failed"):
+            raise ValueError(f"unknown run status {self.status!r}")

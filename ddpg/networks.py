@@ -1,0 +1,50 @@
+"""Actor and critic MLPs (ReLU hidden layers, optional batch normalization)."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+# The paper initialises the last layers in [-3e-3, 3e-3] so early outputs are near zero.
+_FINAL_INIT = 3e-3
+
+
+def _mlp(sizes: list[int], batch_norm: bool) -> list[nn.Module]:
+    layers: list[nn.Module] = []
+    if batch_norm:
+        layers.append(nn.BatchNorm1d(sizes[0]))
+    for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+        layers.append(nn.Linear(fan_in, fan_out))
+        if batch_norm:
+            layers.append(nn.BatchNorm1d(fan_out))
+        layers.append(nn.ReLU())
+    return layers
+
+
+def _final(fan_in: int, fan_out: int) -> nn.Linear:
+    layer = nn.Linear(fan_in, fan_out)
+    nn.init.uniform_(layer.weight, -_FINAL_INIT, _FINAL_INIT)
+    nn.init.uniform_(layer.bias, -_FINAL_INIT, _FINAL_INIT)
+    return layer
+
+
+class Actor(nn.Module):
+    """mu(s) in [-1, 1]^act_dim; the trainer rescales to the env's bounds."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], batch_norm: bool = False):
+        super().__init__()
+        self.net = nn.Sequential(*_mlp([obs_dim, *hidden], batch_norm), _final(hidden[-1], act_dim), nn.Tanh())
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(obs)
+
+
+class Critic(nn.Module):
+    """Q(s, a), with the action joined to the state at the input."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: list[int], batch_norm: bool = False):
+        super().__init__()
+        self.net = nn.Sequential(*_mlp([obs_dim + act_dim, *hidden], batch_norm), _final(hidden[-1], 1))
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([obs, action], dim=-1)).squeeze(-1)

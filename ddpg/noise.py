@@ -1,0 +1,41 @@
+"""Exploration noise: Gaussian, and the paper's Ornstein-Uhlenbeck process."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ddpg.config import NoiseConfig
+
+
+class GaussianNoise:
+    def __init__(self, act_dim: int, sigma: float, rng: np.random.Generator):
+        self.act_dim, self.sigma, self.rng = act_dim, sigma, rng
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self) -> np.ndarray:
+        return self.rng.normal(0.0, self.sigma, self.act_dim)
+
+
+class OrnsteinUhlenbeckNoise:
+    """dx = theta (0 - x) dt + sigma sqrt(dt) dW; temporally correlated, reset per episode."""
+
+    def __init__(self, act_dim: int, sigma: float, theta: float, dt: float, rng: np.random.Generator):
+        self.sigma, self.theta, self.dt, self.rng = sigma, theta, dt, rng
+        self.state = np.zeros(act_dim)
+
+    def reset(self) -> None:
+        self.state[:] = 0.0
+
+    def __call__(self) -> np.ndarray:
+        drift = -self.theta * self.state * self.dt
+        diffusion = self.sigma * np.sqrt(self.dt) * self.rng.normal(size=self.state.shape)
+        self.state = self.state + drift + diffusion
+        return self.state.copy()
+
+
+def make_noise(config: NoiseConfig, act_dim: int, rng: np.random.Generator):
+    if config.kind == "ou":
+        return OrnsteinUhlenbeckNoise(act_dim, config.sigma, config.theta, config.dt, rng)
+    return GaussianNoise(act_dim, config.sigma, rng)

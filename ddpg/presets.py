@@ -1,0 +1,180 @@
+"""Presets: TOML files holding (part of) a RunConfig, merged with overrides and validated.
+
+A preset is named by the stem of a file in the presets folder (``pendulum-uniform``) or by a
+path to any TOML file. ``--set dotted.path=value`` overrides reach every config field; the
+value is read as a TOML literal (``0.5``, ``true``, ``[64, 64]``, ``"text"``) and taken as a
+plain string when it is not one.
+"""
+
+from __future__ import annotations
+
+import difflib
+import os
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from ddpg.config import RunConfig, SoftmaxStrategy, StratifiedStrategy, UniformStrategy
+
+MAX_PRESET_BYTES = 256 * 1024
+
+
+class PresetError(ValueError):
+    """A preset that cannot be found, read or parsed; the message is for the user."""
+
+
+def presets_dir() -> Path:
+    env = os.environ.get("DDPG_TUI_PRESETS_DIR")
+    if env:
+        return Path(env)
+    packaged = Path(__file__).parent / "_presets"  # where a wheel build puts them
+    return packaged if packaged.is_dir() else Path(__file__).resolve().parents[1] / "presets"
+
+
+def preset_names() -> list[str]:
+    folder = presets_dir()
+    return sorted(p.stem for p in folder.glob("*.toml")) if folder.is_dir() else []
+
+
+def _preset_path(name_or_path: str) -> Path:
+    looks_like_path = name_or_path.endswith(".toml") or os.sep in name_or_path or "/" in name_or_path
+    if looks_like_path:
+        path = Path(name_or_path)
+        if not path.is_file():
+            raise PresetError(f"preset file {name_or_path!r} does not exist")
+        return path
+    path = presets_dir() / f"{name_or_path}.toml"
+    if not path.is_file():
+        close = difflib.get_close_matches(name_or_path, preset_names(), n=3)
+        hint = f"; did you mean {', '.join(close)}?" if close else "; `ddpg-tui presets` lists them"
+        raise PresetError(f"no preset named {name_or_path!r}{hint}")
+    return path
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    size = path.stat().st_size
+    if size > MAX_PRESET_BYTES:
+        raise PresetError(f"{path}: {size:,} bytes is larger than a preset may be ({MAX_PRESET_BYTES:,})")
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise PresetError(f"{path}: not a UTF-8 text file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise PresetError(f"{path}: malformed TOML: {exc}") from None
+
+
+def load_preset(name_or_path: str) -> dict[str, Any]:
+    return read_toml(_preset_path(name_or_path))
+
+
+def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in override.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def parse_set(assignment: str) -> dict[str, Any]:
+    """``agent.noise.sigma=0.2`` -> ``{"agent": {"noise": {"sigma": 0.2}}}``."""
+    path, sep, raw = assignment.partition("=")
+    keys = [k.strip() for k in path.split(".")]
+    if not sep or not all(keys):
+        raise PresetError(f"--set {assignment!r}: expected dotted.field=value, e.g. agent.tau=0.01")
+    try:
+        value: Any = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    for key in reversed(keys):
+        value = {key: value}
+    return value
+
+
+def build_config(
+    preset: str | None = None, *overrides: dict[str, Any], strategy_kind: str | None = None
+) -> RunConfig:
+    """Defaults <- preset <- each override in turn, then validation (raises ValidationError).
+
+    A ``strategy_kind`` other than the preset's starts that strategy from its own defaults,
+    so the preset's parameters of another kind (``x`` for a softmax run) do not leak in.
+    """
+    data: dict[str, Any] = load_preset(preset) if preset else {}
+    if strategy_kind is not None:
+        buffer = dict(data.get("buffer") or {})
+        current = buffer.get("strategy") if isinstance(buffer.get("strategy"), dict) else {}
+        if current.get("kind", "uniform") != strategy_kind:
+            buffer["strategy"] = {"kind": strategy_kind}
+        else:
+            buffer["strategy"] = {**current, "kind": strategy_kind}
+        data = {**data, "buffer": buffer}
+    for override in overrides:
+        data = deep_merge(data, override)
+    return RunConfig.model_validate(data)
+
+
+@dataclass(frozen=True)
+class PresetInfo:
+    name: str
+    config: RunConfig | None
+    error: str | None = None
+
+
+def list_presets() -> list[PresetInfo]:
+    infos = []
+    for name in preset_names():
+        try:
+            infos.append(PresetInfo(name, build_config(name)))
+        except (PresetError, ValidationError) as exc:
+            infos.append(PresetInfo(name, None, str(exc).splitlines()[0]))
+    return infos
+
+
+_STRATEGY_MODELS = {"uniform": UniformStrategy, "softmax": SoftmaxStrategy, "stratified": StratifiedStrategy}
+
+
+def _clean_loc(loc: tuple) -> tuple:
+    """Drop the tag pydantic inserts after a discriminated union, as in strategy.softmax.beta."""
+    return tuple(p for i, p in enumerate(loc) if not (i and loc[i - 1] == "strategy" and p in _STRATEGY_MODELS))
+
+
+def _field_names(loc: tuple) -> list[str]:
+    """The valid field names of the model that holds the field at ``loc`` (for 'did you mean')."""
+    model: type[BaseModel] | None = RunConfig
+    for i, key in enumerate(loc[:-1]):
+        if key == "strategy" and i + 1 < len(loc) - 1 and loc[i + 1] in _STRATEGY_MODELS:
+            model = _STRATEGY_MODELS[loc[i + 1]]
+            break
+        field = model.model_fields.get(str(key))
+        annotation = field.annotation if field else None
+        if not (isinstance(annotation, type) and issubclass(annotation, BaseModel)):
+            return []
+        model = annotation
+    return list(model.model_fields)
+
+
+def describe_errors(exc: ValidationError) -> list[str]:
+    """One line per error: ``field.path: rule (got value)``, with a suggestion for typos."""
+    lines = []
+    for err in exc.errors(include_url=False):
+        loc = tuple(err["loc"])
+        message = err["msg"]
+        if err["type"] == "extra_forbidden":
+            names = _field_names(loc)
+            close = difflib.get_close_matches(str(loc[-1]), names, n=1)
+            tag = next((loc[i + 1] for i, p in enumerate(loc[:-2]) if p == "strategy"), None)
+            message = "unknown field" + (f" for strategy {tag!r}" if tag in _STRATEGY_MODELS else "")
+            message += f"; did you mean {close[0]!r}?" if close else ""
+            if names:
+                message += f" (valid: {', '.join(names)})"
+        elif err["type"] == "value_error":
+            message = message.removeprefix("Value error, ")
+        elif not isinstance(err.get("input"), (dict, type(None))):
+            message += f" (got {err['input']!r})"
+        path = ".".join(str(p) for p in _clean_loc(loc))
+        lines.append(f"{path or '(config)'}: {message}")
+    return lines

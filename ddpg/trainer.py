@@ -1,0 +1,164 @@
+"""The training loop of Algorithm 1 as an iterator of typed events.
+
+``train(config)`` is lazy: a consumer that stops pulling events pauses training, and one
+that asks ``should_stop`` ends it at the next episode boundary with status ``interrupted``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import torch
+
+from ddpg.agent import DDPGAgent, UpdateStats
+from ddpg.buffers import make_buffer
+from ddpg.config import RunConfig
+from ddpg.envs import make_env
+from ddpg.events import Episode, Eval, Event, Finished, RunStarted, Update
+from ddpg.noise import make_noise
+
+# Offsets keep the env, the evaluation env and the buffer on independent random streams.
+_EVAL_SEED_OFFSET = 1_000_003
+_BUFFER_SEED_OFFSET = 7_919
+
+
+class TrainingDiverged(RuntimeError):
+    """A loss became NaN or infinite."""
+
+
+class Trainer:
+    def __init__(self, config: RunConfig):
+        self.config = config
+        seed = config.train.seed
+        torch.set_num_threads(config.train.threads)
+        torch.manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
+        self.env = make_env(config.env.id, seed)
+        self.eval_env = make_env(config.env.id, seed + _EVAL_SEED_OFFSET)
+        space = self.env.action_space
+        self.low, self.high = space.low.astype(np.float64), space.high.astype(np.float64)
+        obs_dim = int(np.prod(self.env.observation_space.shape))
+        self.act_dim = int(np.prod(space.shape))
+        self.obs_dim = obs_dim
+        self.agent = DDPGAgent(obs_dim, self.act_dim, config.agent)
+        self.buffer = make_buffer(
+            config.buffer.strategy, config.buffer.size, obs_dim, self.act_dim, seed + _BUFFER_SEED_OFFSET
+        )
+        self.noise = make_noise(config.agent.noise, self.act_dim, self.rng)
+        self.step = 0
+        self.episode = 0
+
+    # -- action scaling: the actor and the buffer work in [-1, 1] -------------------------
+    def _to_env(self, action: np.ndarray) -> np.ndarray:
+        return self.low + (action + 1.0) * 0.5 * (self.high - self.low)
+
+    def _from_env(self, action: np.ndarray) -> np.ndarray:
+        return 2.0 * (action - self.low) / (self.high - self.low) - 1.0
+
+    def _explore(self, obs: np.ndarray) -> np.ndarray:
+        if self.step < self.config.train.warmup_steps:
+            return self._from_env(self.env.action_space.sample())
+        return np.clip(self.agent.act(obs) + self.noise(), -1.0, 1.0)
+
+    def _done(self) -> bool:
+        t = self.config.train
+        return self.step >= t.steps if t.steps is not None else self.episode >= t.episodes
+
+    def run(self, should_stop: Callable[[], bool] | None = None) -> Iterator[Event]:
+        c, t = self.config, self.config.train
+        yield RunStarted(
+            c.env.id, c.strategy_summary(), self.obs_dim, self.act_dim, t.steps, t.episodes, t.seed
+        )
+        try:
+            yield from self._loop(should_stop or (lambda: False))
+        except TrainingDiverged as exc:
+            yield Finished("failed", self.step, self.episode, str(exc))
+        except Exception as exc:  # reported as an event so every consumer marks the run failed
+            yield Finished("failed", self.step, self.episode, f"{type(exc).__name__}: {exc}")
+
+    def _loop(self, should_stop: Callable[[], bool]) -> Iterator[Event]:
+        t = self.config.train
+        batch_size = self.config.agent.batch_size
+        obs, _ = self.env.reset()
+        ep_return, ep_length, ep_started = 0.0, 0, time.perf_counter()
+        stats: list[UpdateStats] = []
+        last_eval_step = -1
+        while not self._done():
+            action = self._explore(obs)
+            next_obs, reward, terminated, truncated, _ = self.env.step(self._to_env(action))
+            self.buffer.add(obs, action, float(reward), next_obs, bool(terminated))
+            self.step += 1
+            ep_return += float(reward)
+            ep_length += 1
+            obs = next_obs
+
+            if self.step > t.warmup_steps and len(self.buffer) >= batch_size:
+                stats.append(self.agent.update(self.buffer.sample(batch_size)))
+            if len(stats) >= t.log_every:
+                yield self._update_event(stats)
+                stats = []
+            if self.step % t.eval_every == 0:
+                yield self.evaluate()
+                last_eval_step = self.step
+
+            if terminated or truncated:
+                self.buffer.end_episode()
+                self.episode += 1
+                elapsed = max(time.perf_counter() - ep_started, 1e-9)
+                yield Episode(
+                    self.episode, self.step, ep_return, ep_length, self.buffer.fill(),
+                    self.buffer.threshold, ep_length / elapsed,
+                )
+                obs, _ = self.env.reset()
+                self.noise.reset()
+                ep_return, ep_length, ep_started = 0.0, 0, time.perf_counter()
+                if should_stop():
+                    yield Finished("interrupted", self.step, self.episode)
+                    return
+        if stats:
+            yield self._update_event(stats)
+        if last_eval_step != self.step:
+            yield self.evaluate()
+        yield Finished("finished", self.step, self.episode)
+
+    def _update_event(self, stats: list[UpdateStats]) -> Update:
+        means = torch.stack(
+            [torch.stack([s.critic_loss, s.actor_loss, s.mean_q]) for s in stats]
+        ).mean(dim=0).tolist()
+        if not all(math.isfinite(v) for v in means):
+            raise TrainingDiverged(f"non-finite loss at step {self.step}: critic/actor/Q = {means}")
+        return Update(self.step, len(stats), *means)
+
+    def evaluate(self) -> Eval:
+        """Run the policy without noise; compare Q(s, mu(s)) with the discounted return seen."""
+        gamma = self.config.agent.gamma
+        returns, states, discounted = [], [], []
+        for _ in range(self.config.train.eval_episodes):
+            obs, _ = self.eval_env.reset()
+            rewards, done = [], False
+            while not done:
+                states.append(obs)
+                obs, reward, terminated, truncated, _ = self.eval_env.step(
+                    self._to_env(self.agent.act(obs))
+                )
+                rewards.append(float(reward))
+                done = terminated or truncated
+            returns.append(sum(rewards))
+            to_go, running = np.empty(len(rewards)), 0.0
+            for i in range(len(rewards) - 1, -1, -1):
+                running = rewards[i] + gamma * running
+                to_go[i] = running
+            discounted.append(to_go)
+        q = self.agent.q_values(np.asarray(states, dtype=np.float32))
+        return Eval(
+            self.step, self.episode, float(np.mean(returns)), float(np.std(returns)),
+            float(q.mean()), float(np.concatenate(discounted).mean()), tuple(returns),
+        )
+
+
+def train(config: RunConfig, *, should_stop: Callable[[], bool] | None = None) -> Iterator[Event]:
+    """Train DDPG as configured, yielding RunStarted, Episode, Update, Eval and Finished."""
+    return Trainer(config).run(should_stop)

@@ -1,0 +1,34 @@
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = shutil.which("ddpg-tui", path=str(Path(sys.executable).parent)) or "ddpg-tui"
+
+# A run small enough for CI: tiny networks, short warm-up, frequent evaluation.
+TINY = [
+    "--set", "agent.hidden=[32, 32]",
+    "--set", "agent.batch_size=32",
+    "--set", "train.warmup_steps=100",
+    "--set", "train.eval_every=200",
+    "--set", "train.eval_episodes=1",
+    "--set", "train.log_every=50",
+]
+
+
+def run_cli(*args: str, runs_dir: Path | None = None, timeout: float = 300, **kwargs) -> subprocess.CompletedProcess:
+    """Run the installed console script, as a user would."""
+    env = {**os.environ, "COLUMNS": "120"}
+    env.pop("DDPG_TUI_RUNS_DIR", None)
+    if runs_dir is not None:
+        env["DDPG_TUI_RUNS_DIR"] = str(runs_dir)
+    return subprocess.run([CLI, *args], capture_output=True, text=True, timeout=timeout, env=env, **kwargs)
+
+
+@pytest.fixture
+def runs_dir(tmp_path: Path) -> Path:
+    return tmp_path / "runs"
