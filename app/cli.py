@@ -44,7 +44,7 @@ class StrategyKind(str, enum.Enum):
 def fail(title: str, lines: list[str] = (), code: int = EXIT_INVALID) -> NoReturn:
     err.print(f"[bold red]ddpg-tui: {title}[/]", markup=True)
     for line in list(lines)[:20]:
-        err.print(f"  {line}", markup=False)
+        err.print(f"  {line}", markup=False, soft_wrap=True)
     raise typer.Exit(code)
 
 

@@ -4,6 +4,7 @@ on Q(s, mu(s)), and soft target updates."""
 from __future__ import annotations
 
 import copy
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,30 +46,42 @@ class DDPGAgent:
         self.critic_opt = _adam(self.critic.parameters(), config.critic_lr)
         self._critic_params = list(self.critic.parameters())
 
-    @torch.no_grad()
+    @contextmanager
+    def _inference(self):
+        """Batch norm must use its running statistics when acting on single states."""
+        if not self.config.batch_norm:
+            with torch.no_grad():
+                yield
+            return
+        self.actor.eval(), self.critic.eval()
+        try:
+            with torch.no_grad():
+                yield
+        finally:
+            self.actor.train(), self.critic.train()
+
     def act(self, obs: np.ndarray) -> np.ndarray:
         """The deterministic policy mu(s), in [-1, 1]."""
-        self.actor.eval()
-        action = self.actor(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))
-        self.actor.train()
+        with self._inference():
+            action = self.actor(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))
         return action.squeeze(0).numpy()
 
-    @torch.no_grad()
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         """Q(s, mu(s)) for a stack of states: the critic's own value estimate."""
-        self.actor.eval(), self.critic.eval()
-        states = torch.as_tensor(obs, dtype=torch.float32)
-        q = self.critic(states, self.actor(states))
-        self.actor.train(), self.critic.train()
+        with self._inference():
+            states = torch.as_tensor(obs, dtype=torch.float32)
+            q = self.critic(states, self.actor(states))
         return q.numpy()
 
-    def update(self, batch: Batch) -> UpdateStats:
-        gamma = self.config.gamma
-        with torch.no_grad():
-            next_q = self.critic_target(batch.next_obs, self.actor_target(batch.next_obs))
-            # Only true terminals stop the bootstrap; time-limit truncation does not.
-            target = batch.reward + gamma * (1.0 - batch.terminated) * next_q
+    @torch.no_grad()
+    def td_target(self, batch: Batch) -> torch.Tensor:
+        """y = r + gamma * Q'(s', mu'(s')); only true terminals stop the bootstrap, so a
+        time-limit truncation (stored as not terminated) still bootstraps."""
+        next_q = self.critic_target(batch.next_obs, self.actor_target(batch.next_obs))
+        return batch.reward + self.config.gamma * (1.0 - batch.terminated) * next_q
 
+    def update(self, batch: Batch) -> UpdateStats:
+        target = self.td_target(batch)
         q = self.critic(batch.obs, batch.action)
         critic_loss = F.mse_loss(q, target)
         self.critic_opt.zero_grad(set_to_none=True)

@@ -94,7 +94,7 @@ class TrainConfig(_Model):
     eval_episodes: int = Field(5, ge=1, le=1_000)
     log_every: int = Field(250, ge=1, description="env steps between loss reports")
     seed: int = Field(0, ge=0, le=2**31 - 1)
-    threads: int = Field(1, ge=1, le=256, description="torch intra-op threads")
+    threads: int | None = Field(None, ge=1, le=256, description="torch intra-op threads; none: torch's default")
 
     @model_validator(mode="before")
     @classmethod

@@ -33,7 +33,8 @@ class Trainer:
     def __init__(self, config: RunConfig):
         self.config = config
         seed = config.train.seed
-        torch.set_num_threads(config.train.threads)
+        if config.train.threads is not None:
+            torch.set_num_threads(config.train.threads)
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.env = make_env(config.env.id, seed)

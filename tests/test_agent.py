@@ -1,0 +1,87 @@
+import numpy as np
+import pytest
+import torch
+
+from ddpg.agent import DDPGAgent
+from ddpg.buffers import Batch
+from ddpg.config import AgentConfig, NoiseConfig
+from ddpg.noise import make_noise
+
+
+def random_batch(n=64, obs_dim=3, act_dim=1, terminated=0.0, seed=0) -> Batch:
+    g = torch.Generator().manual_seed(seed)
+    return Batch(
+        obs=torch.randn(n, obs_dim, generator=g),
+        action=torch.rand(n, act_dim, generator=g) * 2 - 1,
+        reward=torch.randn(n, generator=g),
+        next_obs=torch.randn(n, obs_dim, generator=g),
+        terminated=torch.full((n,), terminated),
+        indices=np.arange(n),
+    )
+
+
+def test_td_target_stops_bootstrap_only_at_true_terminals():
+    torch.manual_seed(0)
+    agent = DDPGAgent(3, 1, AgentConfig(hidden=[16], gamma=0.9))
+    alive, dead = random_batch(terminated=0.0), random_batch(terminated=1.0)
+    next_q = agent.critic_target(alive.next_obs, agent.actor_target(alive.next_obs)).detach()
+    assert torch.allclose(agent.td_target(alive), alive.reward + 0.9 * next_q)
+    assert torch.equal(agent.td_target(dead), dead.reward)
+
+
+def test_critic_fits_terminal_rewards():
+    torch.manual_seed(0)
+    agent = DDPGAgent(3, 1, AgentConfig(hidden=[64, 64], critic_lr=3e-3))
+    batch = random_batch(n=32, terminated=1.0)
+    first = agent.update(batch).critic_loss.item()
+    for _ in range(400):
+        last = agent.update(batch).critic_loss.item()
+    assert last < 0.05 * first
+
+
+def test_actor_climbs_the_critic():
+    torch.manual_seed(1)
+    agent = DDPGAgent(3, 1, AgentConfig(hidden=[32, 32]))
+    batch = random_batch(n=128)
+    before = agent.update(batch).actor_loss.item()
+    critic_state = {k: v.clone() for k, v in agent.critic.state_dict().items()}
+    # With the critic frozen at its current weights, actor steps must raise Q(s, mu(s)).
+    agent.critic_opt.param_groups[0]["lr"] = 0.0
+    for _ in range(50):
+        after = agent.update(batch).actor_loss.item()
+    assert after < before
+    for k, v in agent.critic.state_dict().items():
+        assert torch.equal(v, critic_state[k]), "actor step changed the critic"
+
+
+def test_soft_update_moves_targets_by_tau():
+    torch.manual_seed(0)
+    agent = DDPGAgent(3, 1, AgentConfig(hidden=[8], tau=0.1))
+    old = [p.clone() for p in agent.critic_target.parameters()]
+    agent.update(random_batch())
+    for t, o, online in zip(agent.critic_target.parameters(), old, agent.critic.parameters()):
+        assert torch.allclose(t, 0.9 * o + 0.1 * online, atol=1e-6)
+
+
+def test_ablations_target_networks_off_and_batch_norm_on():
+    agent = DDPGAgent(3, 1, AgentConfig(hidden=[16], target_networks=False))
+    assert agent.actor_target is agent.actor and agent.critic_target is agent.critic
+    agent.update(random_batch())
+    bn = DDPGAgent(3, 1, AgentConfig(hidden=[16], batch_norm=True))
+    assert any(isinstance(m, torch.nn.BatchNorm1d) for m in bn.actor.modules())
+    stats = bn.update(random_batch())
+    assert torch.isfinite(stats.critic_loss)
+    action = bn.act(np.zeros(3, dtype=np.float32))  # one state: eval-mode statistics
+    assert action.shape == (1,) and np.all(np.abs(action) <= 1)
+
+
+def test_ou_noise_is_correlated_and_gaussian_is_not():
+    def lag1(kind):
+        noise = make_noise(NoiseConfig(kind=kind, sigma=0.3), 1, np.random.default_rng(0))
+        xs = np.array([noise()[0] for _ in range(20_000)])
+        return np.corrcoef(xs[:-1], xs[1:])[0, 1], xs.std()
+
+    rho, _ = lag1("ou")
+    assert rho > 0.95
+    rho, std = lag1("gaussian")
+    assert abs(rho) < 0.03 and std == pytest.approx(0.3, rel=0.03)
