@@ -174,7 +174,7 @@ def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool) -> tuple[
         sinks.append(ProgressBar(err, summary))
         with graceful_stop() as stop:
             try:
-                consume(train(config, should_stop=stop), sinks)
+                consume(train(config, should_stop=stop, checkpoint_dir=store.run_dir(run_id)), sinks)
             except KeyboardInterrupt:
                 summary.finished = Finished("interrupted", summary.step, summary.episode, "aborted")
                 store.record(run_id, summary.finished)

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from ddpg.config import RunConfig
-from ddpg.events import Episode, Eval, Event, Finished, Update
+from ddpg.events import Checkpoint, Episode, Eval, Event, Finished, Update
 
 DB_NAME = "runs.sqlite"
 RUN_ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
@@ -37,6 +37,7 @@ CREATE TABLE IF NOT EXISTS runs (
     last_return REAL,
     best_eval REAL,
     final_eval REAL,
+    checkpoint_step INTEGER,
     message TEXT
 );
 CREATE TABLE IF NOT EXISTS episodes (
@@ -89,6 +90,7 @@ class RunRow:
     last_return: float | None
     best_eval: float | None
     final_eval: float | None
+    checkpoint_step: int | None
     message: str | None
     config_json: str
 
@@ -133,6 +135,10 @@ class RunStore:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+    def run_dir(self, run_id: str) -> Path:
+        """The run's own folder (checkpoints); the id is checked, so it stays inside runs_dir."""
+        return self.runs_dir / check_run_id(run_id)
 
     # -- writing ---------------------------------------------------------------------------
     def create_run(self, config: RunConfig, run_id: str | None = None) -> str:
@@ -183,6 +189,12 @@ class RunStore:
                 self.db.execute(
                     "INSERT OR REPLACE INTO updates VALUES (?, ?, ?, ?, ?, ?)",
                     (run_id, event.step, event.updates, event.critic_loss, event.actor_loss, event.mean_q),
+                )
+        elif isinstance(event, Checkpoint):
+            with self.db:
+                self.db.execute(
+                    "UPDATE runs SET checkpoint_step = ?, updated_at = ? WHERE run_id = ?",
+                    (event.step, time.time(), run_id),
                 )
         elif isinstance(event, Finished):
             with self.db:

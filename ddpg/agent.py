@@ -103,6 +103,23 @@ class DDPGAgent:
             self._soft_update(self.critic_target, self.critic)
         return UpdateStats(critic_loss.detach(), actor_loss.detach(), q.detach().mean())
 
+    def state_dict(self) -> dict:
+        state = {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+                 "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict()}
+        if self.config.target_networks:
+            state["actor_target"] = self.actor_target.state_dict()
+            state["critic_target"] = self.critic_target.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        if self.config.target_networks:
+            self.actor_target.load_state_dict(state["actor_target"])
+            self.critic_target.load_state_dict(state["critic_target"])
+
     @torch.no_grad()
     def _soft_update(self, target: torch.nn.Module, online: torch.nn.Module) -> None:
         """theta' <- tau * theta + (1 - tau) * theta'; batch-norm statistics are copied."""

@@ -93,6 +93,7 @@ class TrainConfig(_Model):
     eval_every: int = Field(2_000, ge=1, description="env steps between noise-free evaluations")
     eval_episodes: int = Field(5, ge=1, le=1_000)
     log_every: int = Field(250, ge=1, description="env steps between loss reports")
+    checkpoint_every: int = Field(10, ge=1, description="episodes between checkpoints (and one at the end)")
     seed: int = Field(0, ge=0, le=2**31 - 1)
     threads: int | None = Field(None, ge=1, le=256, description="torch intra-op threads; none: torch's default")
 

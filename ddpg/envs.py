@@ -53,7 +53,7 @@ def continuous_env_ids() -> list[str]:
 
 def make_env(env_id: str, seed: int, render_mode: str | None = None) -> gym.Env:
     """Create an env whose first reset and whose action space are seeded from ``seed``."""
-    env = gym.make(env_id, render_mode=render_mode)
+    env = gym.make(env_id, render_mode=render_mode) if render_mode else gym.make(env_id)
     env.action_space.seed(seed)
     env.reset(seed=seed)
     return env

@@ -90,6 +90,16 @@ class Eval(Event):
 
 
 @dataclass(frozen=True, slots=True)
+class Checkpoint(Event):
+    """A checkpoint was written atomically at ``path`` (an episode boundary)."""
+
+    name: ClassVar[str] = "checkpoint"
+    step: int
+    episode: int
+    path: str
+
+
+@dataclass(frozen=True, slots=True)
 class Finished(Event):
     """The last event of every run. ``status``: finished, interrupted or failed."""
 

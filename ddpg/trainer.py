@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -17,7 +18,8 @@ from ddpg.agent import DDPGAgent, UpdateStats
 from ddpg.buffers import make_buffer
 from ddpg.config import RunConfig
 from ddpg.envs import make_env
-from ddpg.events import Episode, Eval, Event, Finished, RunStarted, Update
+from ddpg.checkpoint import LATEST, save_checkpoint
+from ddpg.events import Checkpoint, Episode, Eval, Event, Finished, RunStarted, Update
 from ddpg.noise import make_noise
 
 # Offsets keep the env, the evaluation env and the buffer on independent random streams.
@@ -30,8 +32,9 @@ class TrainingDiverged(RuntimeError):
 
 
 class Trainer:
-    def __init__(self, config: RunConfig):
+    def __init__(self, config: RunConfig, checkpoint_dir: Path | None = None):
         self.config = config
+        self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         seed = config.train.seed
         if config.train.threads is not None:
             torch.set_num_threads(config.train.threads)
@@ -117,13 +120,25 @@ class Trainer:
                 self.noise.reset()
                 ep_return, ep_length, ep_started = 0.0, 0, time.perf_counter()
                 if should_stop():
+                    yield from self._checkpoint()
                     yield Finished("interrupted", self.step, self.episode)
                     return
+                if self.episode % t.checkpoint_every == 0:
+                    yield from self._checkpoint()
         if stats:
             yield self._update_event(stats)
         if last_eval_step != self.step:
             yield self.evaluate()
+        yield from self._checkpoint()
         yield Finished("finished", self.step, self.episode)
+
+    def _checkpoint(self) -> Iterator[Checkpoint]:
+        if self.checkpoint_dir is None:
+            return
+        path = self.checkpoint_dir / LATEST
+        meta = {"step": self.step, "episode": self.episode, "obs_dim": self.obs_dim, "act_dim": self.act_dim}
+        save_checkpoint(path, self.config, meta, self.agent.state_dict())
+        yield Checkpoint(self.step, self.episode, str(path))
 
     def _update_event(self, stats: list[UpdateStats]) -> Update:
         means = torch.stack(
@@ -160,6 +175,12 @@ class Trainer:
         )
 
 
-def train(config: RunConfig, *, should_stop: Callable[[], bool] | None = None) -> Iterator[Event]:
-    """Train DDPG as configured, yielding RunStarted, Episode, Update, Eval and Finished."""
-    return Trainer(config).run(should_stop)
+def train(
+    config: RunConfig,
+    *,
+    should_stop: Callable[[], bool] | None = None,
+    checkpoint_dir: Path | None = None,
+) -> Iterator[Event]:
+    """Train DDPG as configured, yielding RunStarted, Episode, Update, Eval, Checkpoint
+    (only with a ``checkpoint_dir``) and, last, Finished."""
+    return Trainer(config, checkpoint_dir).run(should_stop)

@@ -85,3 +85,31 @@ def test_ou_noise_is_correlated_and_gaussian_is_not():
     assert rho > 0.95
     rho, std = lag1("gaussian")
     assert abs(rho) < 0.03 and std == pytest.approx(0.3, rel=0.03)
+
+
+def test_checkpoint_round_trips_the_policy_and_refuses_pickles(tmp_path):
+    import pickle
+
+    from ddpg.checkpoint import CheckpointError, load_policy, save_checkpoint
+    from ddpg.config import RunConfig
+
+    config = RunConfig.model_validate({"agent": {"hidden": [16]}})
+    agent = DDPGAgent(3, 1, config.agent)
+    path = tmp_path / "latest.pt"
+    save_checkpoint(path, config, {"obs_dim": 3, "act_dim": 1}, agent.state_dict())
+    actor, loaded = load_policy(path)
+    obs = torch.randn(5, 3)
+    assert torch.equal(actor(obs), agent.actor(obs)) and loaded == config
+
+    class Evil:
+        def __reduce__(self):
+            return (print, ("pwned",))
+
+    evil = tmp_path / "evil.pt"
+    torch.save({"format": "ddpg-tui-checkpoint/1", "x": Evil()}, evil, pickle_module=pickle)
+    with pytest.raises(CheckpointError, match="damaged or not a ddpg-tui checkpoint"):
+        load_policy(evil)
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(CheckpointError):
+        load_policy(truncated)

@@ -1,0 +1,84 @@
+"""Checkpoints: one torch file of tensors and plain values, never a pickle of objects.
+
+Saved with ``torch.save`` and loaded with ``torch.load(weights_only=True)``, which refuses
+anything but tensors, numbers, strings and containers of them, so a tampered file cannot
+run code. Writes are atomic: temp file, fsync, ``os.replace``, fsync of the folder.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from ddpg.config import RunConfig
+from ddpg.networks import Actor
+
+FORMAT = "ddpg-tui-checkpoint/1"
+LATEST = "latest.pt"
+
+
+class CheckpointError(Exception):
+    """A checkpoint that is missing, damaged or not ours; the message is for the user."""
+
+
+def atomic_torch_save(payload: dict[str, Any], path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            torch.save(payload, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    dir_fd = os.open(path.parent, os.O_RDONLY)
+    try:
+        os.fsync(dir_fd)
+    finally:
+        os.close(dir_fd)
+
+
+def save_checkpoint(path: Path, config: RunConfig, meta: dict[str, Any], state: dict[str, Any]) -> None:
+    """``meta``: JSON-able counters; ``state``: name -> state dict (tensors and plain values)."""
+    atomic_torch_save(
+        {"format": FORMAT, "config_json": config.model_dump_json(), "meta_json": json.dumps(meta), **state},
+        path,
+    )
+
+
+def load_checkpoint(path: Path) -> tuple[RunConfig, dict[str, Any], dict[str, Any]]:
+    """Returns (config, meta, state). Raises CheckpointError for anything unexpected."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"no checkpoint at {path}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # truncated zip, pickle payload refused by weights_only, ...
+        raise CheckpointError(f"{path} is damaged or not a ddpg-tui checkpoint: {exc}".splitlines()[0]) from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not a {FORMAT} file")
+    try:
+        config = RunConfig.model_validate_json(payload.pop("config_json"))
+        meta = json.loads(payload.pop("meta_json"))
+    except Exception as exc:
+        raise CheckpointError(f"{path}: unreadable metadata: {exc}".splitlines()[0]) from None
+    payload.pop("format")
+    return config, meta, payload
+
+
+def load_policy(path: Path) -> tuple[Actor, RunConfig]:
+    """The trained actor (eval mode) and the run's config, e.g. to render the policy."""
+    config, meta, state = load_checkpoint(path)
+    actor = Actor(meta["obs_dim"], meta["act_dim"], config.agent.hidden, config.agent.batch_norm)
+    try:
+        actor.load_state_dict(state["actor"])
+    except (KeyError, RuntimeError) as exc:
+        raise CheckpointError(f"{path}: actor weights do not fit the config: {exc}".splitlines()[0]) from None
+    return actor.eval(), config
