@@ -1,0 +1,78 @@
+import csv
+import io
+import math
+
+import pytest
+
+from app.store import RunStore, StoreError, export_csv
+from ddpg.config import RunConfig
+from ddpg.events import Episode, Eval, Finished, Update
+
+
+def fill_store(store: RunStore) -> str:
+    config = RunConfig.model_validate({"buffer": {"strategy": {"kind": "stratified", "x": -0.5}}})
+    run_id = store.create_run(config)
+    store.record(run_id, Episode(1, 200, -1500.0, 200, {"good": 200, "bad": 0}, -math.inf, 150.0))
+    store.record(run_id, Update(250, 50, 0.5, 3.0, -3.0))
+    store.record(run_id, Episode(2, 400, -1200.0, 200, {"good": 200, "bad": 200}, -1400.0, 151.0))
+    store.record(run_id, Eval(400, 2, -900.0, 10.0, -30.0, -35.0, (-890.0, -910.0)))
+    store.record(run_id, Eval(600, 3, -950.0, 12.0, -31.0, -36.0, (-940.0, -960.0)))
+    store.record(run_id, Finished("finished", 600, 3))
+    return run_id
+
+
+def test_rows_and_summary_columns(tmp_path):
+    with RunStore(tmp_path) as store:
+        run_id = fill_store(store)
+        run = store.get_run(run_id)
+        assert (run.status, run.episodes, run.steps, run.last_return) == ("finished", 2, 600, -1200.0)
+        assert (run.best_eval, run.final_eval) == (-900.0, -950.0)
+        assert run.strategy == "stratified x=-0.5 ratio=0.7"
+        assert RunConfig.model_validate_json(run.config_json).buffer.strategy.x == -0.5
+        episodes = store.episodes(run_id)
+        assert [r["threshold"] for r in episodes] == [None, -1400.0]  # -inf is stored as NULL
+        assert [u["critic_loss"] for u in store.updates(run_id)] == [0.5]
+        assert store.integrity_ok()
+
+
+def test_replayed_rows_overwrite_instead_of_doubling(tmp_path):
+    with RunStore(tmp_path) as store:
+        run_id = fill_store(store)
+        store.record(run_id, Episode(2, 400, -1100.0, 200, {"good": 400, "bad": 0}, -1400.0, 151.0))
+        assert [r["return"] for r in store.episodes(run_id)] == [-1500.0, -1100.0]
+
+
+def test_export_csv_flattens_fill(tmp_path):
+    with RunStore(tmp_path) as store:
+        run_id = fill_store(store)
+        out = io.StringIO()
+        assert export_csv(store, [run_id], out) == 2
+        rows = list(csv.DictReader(io.StringIO(out.getvalue())))
+        assert [(r["episode"], r["return"], r["fill_good"], r["fill_bad"]) for r in rows] == [
+            ("1", "-1500.0", "200", "0"), ("2", "-1200.0", "200", "200")]
+        out = io.StringIO()
+        assert export_csv(store, [run_id], out, evals=True) == 2
+        with pytest.raises(StoreError):
+            export_csv(store, [run_id, "missing"], io.StringIO())
+
+
+@pytest.mark.parametrize("bad", ["../../etc/passwd", "a/b", "", "x" * 65, ".hidden"])
+def test_run_ids_cannot_escape_the_runs_dir(tmp_path, bad):
+    with RunStore(tmp_path) as store:
+        with pytest.raises(StoreError):
+            store.get_run(bad)
+        with pytest.raises(StoreError):
+            store.run_dir(bad)
+
+
+def test_a_second_reader_sees_the_writer(tmp_path):
+    with RunStore(tmp_path) as writer, RunStore(tmp_path) as reader:
+        run_id = fill_store(writer)
+        assert [r.run_id for r in reader.runs()] == [run_id]
+
+
+def test_unwritable_runs_dir_is_reported(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(StoreError, match="cannot use runs dir"):
+        RunStore(blocker / "runs")
