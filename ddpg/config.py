@@ -95,7 +95,9 @@ class TrainConfig(_Model):
     log_every: int = Field(250, ge=1, description="env steps between loss reports")
     checkpoint_every: int = Field(10, ge=1, description="episodes between checkpoints (and one at the end)")
     seed: int = Field(0, ge=0, le=2**31 - 1)
-    threads: int | None = Field(None, ge=1, le=256, description="torch intra-op threads; none: torch's default")
+    # One thread by default: two processes each spinning torch's default of one thread per
+    # core on a shared 2-core machine slowed both by 50-100x; one thread costs ~25% alone.
+    threads: int = Field(1, ge=1, le=256, description="torch intra-op threads")
 
     @model_validator(mode="before")
     @classmethod

@@ -36,8 +36,7 @@ class Trainer:
         self.config = config
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         seed = config.train.seed
-        if config.train.threads is not None:
-            torch.set_num_threads(config.train.threads)
+        torch.set_num_threads(config.train.threads)
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.env = make_env(config.env.id, seed)

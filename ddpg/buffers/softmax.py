@@ -1,0 +1,167 @@
+"""Softmax sampling: p_i = exp(|r_i - mu| / beta) / sum_j exp(|r_j - mu| / beta), exactly.
+
+``mu`` is the mean reward of the transitions stored now, so every weight changes with every
+write; recomputing them per batch costs O(capacity). Instead we sample by rejection from
+
+    g(r) = exp((r - mu)/beta) + exp((mu - r)/beta),
+    exp(|r - mu|/beta) <= g(r) <= 2 exp(|r - mu|/beta),
+
+a two-component mixture whose within-component weights do not depend on mu:
+
+    A_i = exp((r_i - a)/beta),  B_i = exp((b - r_i)/beta),  anchors a >= max r >= min r >= b,
+
+so A and B sit in (0, 1] in a two-channel sum tree, updated only for written slots. The mixture
+weights are wA = exp((a - mu)/beta) * sum(A) and wB = exp((mu - b)/beta) * sum(B) (taken in log
+space). A proposal i is accepted with probability exp(|r_i - mu|/beta) / g(r_i)
+= 1 / (1 + exp(-2|r_i - mu|/beta)) >= 1/2, which makes the accepted slots i.i.d. from p.
+
+Tree leaves are brought up to date lazily, for the slots written since the last sample.
+The one approximation is float64 underflow: a leaf far below its channel's largest one
+(under ~1e-260 of it, see _DRIFT) becomes 0. Such a slot's probability is smaller still,
+far below anything float64 resolves.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ddpg.buffers.sumtree import SumTree
+
+_HIGH, _LOW = 0, 1  # tree channels: A (anchored above the rewards) and B (anchored below)
+
+# On a rebuild the anchors sit MARGIN*beta beyond the extreme rewards, so the largest leaf
+# is e^-MARGIN and a new reward must beat the old extreme by MARGIN*beta to force a rebuild.
+_MARGIN = 32.0
+# Once an extreme reward has been evicted the anchor can sit far beyond the stored rewards
+# and every leaf shrinks toward underflow. Rebuild when log(sum of a channel) < -_DRIFT: up
+# to then the largest leaf is >= e^-(DRIFT + ln capacity), so a leaf that underflows (< e^-745)
+# is below e^-(745 - 128 - 19) ~ 1e-260 of the largest one.
+_DRIFT = 128.0
+
+
+class SoftmaxSampler:
+    threshold = None
+
+    def __init__(self, capacity: int, beta: float) -> None:
+        if not beta > 0:
+            raise ValueError(f"beta must be > 0, got {beta}")
+        self._capacity = capacity
+        self._beta = float(beta)
+        self._rewards = np.zeros(capacity)  # float64 copy: the weights and mu use it
+        self._tree = SumTree(capacity, channels=2)
+        self._count = 0
+        self._reward_sum = 0.0
+        self._writes_since_resum = 0
+        self._anchor_high = -math.inf  # a
+        self._anchor_low = math.inf  # b
+        self._dirty: list[int] = []  # slots written since the tree was last brought up to date
+        self._dirty_limit = max(64, capacity // 8)  # past this a full rebuild is cheaper
+        self._stale = True  # True: rebuild anchors and tree before the next sample
+        self._accept_rate = 0.5  # running estimate, sizes each round of proposals
+
+    def on_write(self, slot: int, reward: float, overwrote: bool) -> None:
+        if overwrote:
+            self._reward_sum -= float(self._rewards[slot])
+        else:
+            self._count += 1
+        self._rewards[slot] = reward
+        self._reward_sum += reward
+        self._writes_since_resum += 1
+        if self._writes_since_resum >= self._capacity:
+            # The running sum drifts by rounding; an exact sum every `capacity` writes is O(1)
+            # amortized.
+            self._reward_sum = float(self._rewards[: self._count].sum())
+            self._writes_since_resum = 0
+        if self._stale:
+            return
+        if reward > self._anchor_high or reward < self._anchor_low:
+            self._stale = True
+            self._dirty.clear()
+        else:
+            self._dirty.append(slot)
+            if len(self._dirty) > self._dirty_limit:
+                self._stale = True
+                self._dirty.clear()
+
+    def on_episode_end(self) -> None:
+        pass
+
+    def size(self) -> int:
+        return self._count
+
+    def fill(self) -> dict[str, int]:
+        return {"all": self._count}
+
+    def mean_reward(self) -> float:
+        return self._reward_sum / self._count if self._count else 0.0
+
+    def _rebuild(self) -> None:
+        rewards = self._rewards[: self._count]
+        margin = _MARGIN * self._beta
+        self._anchor_high = float(rewards.max()) + margin
+        self._anchor_low = float(rewards.min()) - margin
+        self._tree.set_all(self._high_weights(rewards), _HIGH)
+        self._tree.set_all(self._low_weights(rewards), _LOW)
+        self._reward_sum = float(rewards.sum())
+        self._writes_since_resum = 0
+        self._dirty.clear()
+        self._stale = False
+
+    def _high_weights(self, rewards: np.ndarray) -> np.ndarray:
+        return np.exp((rewards - self._anchor_high) / self._beta)
+
+    def _low_weights(self, rewards: np.ndarray) -> np.ndarray:
+        return np.exp((self._anchor_low - rewards) / self._beta)
+
+    def _bring_tree_up_to_date(self) -> None:
+        if not self._stale and self._dirty:
+            slots = np.array(self._dirty, dtype=np.int64)
+            self._dirty.clear()
+            rewards = self._rewards[slots]
+            self._tree.set(slots, self._high_weights(rewards), _HIGH)
+            self._tree.set(slots, self._low_weights(rewards), _LOW)
+            floor = math.exp(-_DRIFT)
+            if self._tree.total(_HIGH) < floor or self._tree.total(_LOW) < floor:
+                self._stale = True
+        if self._stale:
+            self._rebuild()
+
+    def sample_indices(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        self._bring_tree_up_to_date()
+        beta, mu = self._beta, self.mean_reward()
+        totals = np.array([self._tree.total(_HIGH), self._tree.total(_LOW)])
+        log_w_high = (self._anchor_high - mu) / beta + math.log(totals[_HIGH])
+        log_w_low = (mu - self._anchor_low) / beta + math.log(totals[_LOW])
+        p_low = _logistic(log_w_low - log_w_high)
+
+        accepted: list[np.ndarray] = []
+        need = n
+        while need > 0:
+            # Enough proposals that one round nearly always suffices: a round costs ~6 numpy
+            # calls per tree level, an extra proposal only a little memory traffic.
+            m = int((need + 3.0 * math.sqrt(need) + 4.0) / self._accept_rate) + 1
+            if 0.0 < p_low < 1.0:
+                channel = (rng.random(m) < p_low).astype(np.int64)
+                prefix = rng.random(m) * totals.take(channel)
+            else:  # one component holds all the mass (e.g. tiny beta): skip the coin flips
+                channel = _LOW if p_low == 1.0 else _HIGH
+                prefix = rng.random(m) * totals[channel]
+            slots = self._tree.find(prefix, channel)
+            excess = np.abs(self._rewards[slots] - mu) / beta  # |r - mu| / beta
+            keep = rng.random(m) * (1.0 + np.exp(-2.0 * excess)) < 1.0
+            keep &= self._tree.get(slots, channel) > 0.0  # rounding may land on a zero leaf
+            got = slots[keep]
+            self._accept_rate = min(1.0, max(0.5, 0.8 * self._accept_rate + 0.2 * got.size / m))
+            accepted.append(got[:need])
+            need -= accepted[-1].size
+        return accepted[0] if len(accepted) == 1 else np.concatenate(accepted)
+
+
+def _logistic(z: float) -> float:
+    """1 / (1 + e^-z) without overflow."""
+    if z >= 0:
+        return 1.0 / (1.0 + math.exp(-z))
+    e = math.exp(z)
+    return e / (1.0 + e)
