@@ -1,4 +1,4 @@
-"""Time add() and sample() per strategy on a full buffer: ``python -m ddpg.buffers.benchmark``.
+"""Time add() and sample() per strategy on a full buffer: ``python bench/buffer_sampling.py``.
 
 Not a test. Rewards are BipedalWalker-like (mostly in [-1, 1], an occasional -100 fall) and
 episodes last 200 steps. sample() is timed the way training calls it: one add, then one
