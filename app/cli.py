@@ -27,9 +27,11 @@ EXIT_FAILED, EXIT_INVALID, EXIT_BELOW, EXIT_INTERRUPTED = 1, 2, 3, 130
 
 app = typer.Typer(
     name="ddpg-tui",
-    help="DDPG with replay-buffer sampling strategies: train, watch and compare runs.",
+    help="DDPG with replay-buffer sampling strategies: train, watch and compare runs.\n\n"
+    "With no command, opens the dashboard; where stdin or stdout is not a terminal it prints "
+    "this help instead, and `run` trains headless as with --no-ui.",
     add_completion=False,
-    no_args_is_help=True,
+    no_args_is_help=False,  # no command opens the dashboard (help where stdout is no terminal)
     pretty_exceptions_enable=False,
 )
 err = Console(stderr=True, highlight=False)
@@ -58,15 +60,41 @@ def _version(value: bool) -> None:
         raise typer.Exit()
 
 
-@app.callback()
-def main(
-    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version."),
-) -> None:
-    """DDPG with replay-buffer sampling strategies: train, watch and compare runs."""
-
-
 RUNS_DIR = typer.Option(None, "--runs-dir", help="Run store folder [default: $DDPG_TUI_RUNS_DIR or ./runs]")
 JSON = typer.Option(False, "--json", help="Machine-readable output on stdout.")
+
+
+def interactive() -> bool:
+    """The dashboard needs a terminal on both ends; scripts and CI get the headless path."""
+    return sys.stdin.isatty() and sys.stdout.isatty()
+
+
+def open_dashboard(runs_dir: Path, start: RunConfig | None = None) -> str | None:
+    """Run the Textual app until it quits; returns the id of the run ``start`` began."""
+    from app.store import StoreError
+    from app.tui.app import make_app
+
+    try:
+        dashboard = make_app(runs_dir, start=start)
+    except StoreError as exc:
+        fail("cannot open the run store", [str(exc)])
+    dashboard.run()
+    return dashboard.first_run_id if start is not None else None
+
+
+@app.callback(invoke_without_command=True)
+def main(
+    ctx: typer.Context,
+    version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version."),
+    runs_dir: Optional[Path] = RUNS_DIR,
+) -> None:
+    """With no command: the dashboard (see the app's help)."""
+    if ctx.invoked_subcommand is not None:
+        return
+    if not interactive():
+        typer.echo(ctx.get_help())
+        raise typer.Exit()
+    open_dashboard(runs_dir_option(runs_dir))
 
 
 def _flag_overrides(env, beta, x, ratio, buffer_size, episodes, steps, seed) -> dict:
@@ -102,6 +130,15 @@ def resolve_config(preset, strategy, flags: dict, sets: list[str]) -> RunConfig:
         fail("invalid configuration", describe_errors(exc))
 
 
+def check_memory(config: RunConfig) -> None:
+    from ddpg.resources import InsufficientMemory, check_buffer_fits
+
+    try:
+        check_buffer_fits(config)
+    except InsufficientMemory as exc:
+        fail("invalid configuration", [str(exc)])
+
+
 @app.command()
 def run(
     preset: Optional[str] = typer.Option(None, "--preset", "-p", help="Preset name or path to a TOML file."),
@@ -116,16 +153,44 @@ def run(
     seed: Optional[int] = typer.Option(None, "--seed"),
     set_: list[str] = typer.Option([], "--set", help="Override any field: dotted.field=value (repeatable)."),
     runs_dir: Optional[Path] = RUNS_DIR,
-    no_ui: bool = typer.Option(False, "--no-ui", help="Headless: progress bar on stderr, summary at the end."),
+    no_ui: bool = typer.Option(
+        False, "--no-ui",
+        help="Headless: progress bar on stderr, summary at the end. Also what happens without "
+             "this flag when stdin or stdout is not a terminal (scripts, CI) or with --json.",
+    ),
     json_out: bool = JSON,
     fail_below: Optional[float] = typer.Option(None, "--fail-below", help="Exit 3 if the final eval mean is below."),
 ) -> None:
-    """Train one run from a preset and/or flags."""
+    """Train one run from a preset and/or flags: in the dashboard's live view, or headless."""
     flags = _flag_overrides(env, beta, x, ratio, buffer_size, episodes, steps, seed)
     config = resolve_config(preset, strategy, flags, set_)
+    check_memory(config)
+    if not (no_ui or json_out) and interactive():
+        _exit_for(*_dashboard_outcome(runs_dir_option(runs_dir), config), fail_below)
+        return
     from app.headless import run_headless  # imports torch: only once the input is valid
+    from app.store import StoreError
 
-    status, final_eval = run_headless(config, runs_dir_option(runs_dir), json_out=json_out)
+    try:
+        outcome = run_headless(config, runs_dir_option(runs_dir), json_out=json_out)
+    except StoreError as exc:
+        fail("cannot store the run", [str(exc)])
+    _exit_for(*outcome, fail_below)
+
+
+def _dashboard_outcome(runs_dir: Path, config: RunConfig) -> tuple[str, float | None]:
+    """The dashboard's first run, as the exit code sees it (quitting mid-run: interrupted)."""
+    from app.store import RunStore
+
+    run_id = open_dashboard(runs_dir, start=config)
+    if run_id is None:
+        return "failed", None
+    with RunStore(runs_dir) as store:
+        row = store.get_run(run_id)
+    return row.status, row.final_eval
+
+
+def _exit_for(status: str, final_eval: float | None, fail_below: float | None) -> None:
     if status == "failed":
         raise typer.Exit(EXIT_FAILED)
     if status == "interrupted":
@@ -133,6 +198,28 @@ def run(
     if fail_below is not None and (final_eval is None or final_eval < fail_below):
         err.print(f"final evaluation {final_eval} is below --fail-below {fail_below}")
         raise typer.Exit(EXIT_BELOW)
+
+
+@app.command()
+def resume(
+    run_id: str = typer.Argument(..., help="The run to continue (see `ddpg-tui runs`)."),
+    runs_dir: Optional[Path] = RUNS_DIR,
+    no_ui: bool = typer.Option(False, "--no-ui", help="Headless: progress bar on stderr, summary at the end."),
+    json_out: bool = JSON,
+    fail_below: Optional[float] = typer.Option(None, "--fail-below", help="Exit 3 if the final eval mean is below."),
+) -> None:
+    """Continue an interrupted or crashed run from its last checkpoint to its planned end."""
+    from app.headless import resume_headless
+    from app.store import StoreError, check_run_id
+    from ddpg.checkpoint import CheckpointError
+
+    try:
+        outcome = resume_headless(check_run_id(run_id), runs_dir_option(runs_dir), json_out=json_out)
+    except StoreError as exc:
+        fail("cannot resume", [str(exc)])
+    except CheckpointError as exc:
+        fail("cannot resume: damaged checkpoint", [str(exc)], code=EXIT_FAILED)
+    _exit_for(*outcome, fail_below)
 
 
 def _key_parameters(config: RunConfig) -> str:

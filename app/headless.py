@@ -14,6 +14,8 @@ from rich.progress import BarColumn, Progress, ProgressColumn, Task, TextColumn,
 from rich.table import Table
 from rich.text import Text
 
+from app.signals import graceful_stop
+from app.store import RunStore, StoreError
 from ddpg.config import RunConfig
 from ddpg.events import Episode, Eval, Event, Finished, RunStarted
 
@@ -152,39 +154,61 @@ def consume(events, sinks) -> Finished | None:
     return last
 
 
-def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool) -> tuple[str, float | None]:
-    """Train in this process, feeding the store and the terminal views; returns the final
-    status and the final evaluation's mean return."""
-    from app.signals import graceful_stop
-    from app.store import RunStore, StoreError
-    from ddpg.trainer import train
-
+def drive(store: "RunStore", run_id: str, events, *, json_out: bool) -> tuple[str, float | None]:
+    """Feed a run's events to the store and the terminal views; Ctrl-C as app.signals says.
+    Returns the final status and the final evaluation's mean return."""
     err = Console(stderr=True)
-    try:
-        store = RunStore(runs_dir)
-    except StoreError as exc:
-        err.print(f"[bold red]ddpg-tui: {exc}[/]")
-        return "failed", None
-    with store:
-        run_id = store.create_run(config)
-        summary = RunSummary()
-        sinks = [lambda e: store.record(run_id, e), summary]
+    summary = RunSummary()
+    sinks = [lambda e: store.record(run_id, e), summary]
+    if json_out:
+        sinks.append(JsonLines(run_id, sys.stdout))
+    sinks.append(ProgressBar(err, summary))
+
+    def finish(status: str, message: str) -> None:
+        summary.finished = Finished(status, summary.step, summary.episode, message)
+        store.record(run_id, summary.finished)
         if json_out:
-            sinks.append(JsonLines(run_id, sys.stdout))
-        sinks.append(ProgressBar(err, summary))
-        with graceful_stop() as stop:
-            try:
-                consume(train(config, should_stop=stop, checkpoint_dir=store.run_dir(run_id)), sinks)
-            except KeyboardInterrupt:
-                summary.finished = Finished("interrupted", summary.step, summary.episode, "aborted")
-                store.record(run_id, summary.finished)
-                if json_out:
-                    JsonLines(run_id, sys.stdout)(summary.finished)
-            except Exception as exc:  # the trainer could not even start (env, memory)
-                summary.finished = Finished("failed", 0, 0, f"{type(exc).__name__}: {exc}")
-                store.record(run_id, summary.finished)
-                if json_out:
-                    JsonLines(run_id, sys.stdout)(summary.finished)
-        (err if json_out else Console()).print(summary_table(run_id, summary))
+            JsonLines(run_id, sys.stdout)(summary.finished)
+
+    with graceful_stop() as stop:
+        try:
+            consume(events(stop), sinks)
+        except KeyboardInterrupt:
+            finish("interrupted", "aborted by a second interrupt; the last checkpoint is kept")
+        except Exception as exc:  # the trainer could not even start (env, memory, disk)
+            finish("failed", f"{type(exc).__name__}: {exc}")
+    (err if json_out else Console()).print(summary_table(run_id, summary))
     status = summary.finished.status if summary.finished else "failed"
     return status, summary.last_eval.mean_return if summary.last_eval else None
+
+
+def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool) -> tuple[str, float | None]:
+    """Start a new run in this process. Raises StoreError when the runs dir is unusable."""
+    from ddpg.trainer import train
+
+    with RunStore(runs_dir) as store:
+        run_id = store.create_run(config)
+        checkpoints = store.make_run_dir(run_id)
+        return drive(store, run_id, lambda stop: train(config, should_stop=stop, checkpoint_dir=checkpoints),
+                     json_out=json_out)
+
+
+def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool) -> tuple[str, float | None]:
+    """Continue a stopped or crashed run from its last checkpoint (or from the start if it
+    crashed before its first). Raises StoreError or CheckpointError before any row changes."""
+    from ddpg.checkpoint import LATEST, load_checkpoint
+    from ddpg.trainer import Trainer
+
+    with RunStore(runs_dir, create=False) as store:
+        run = store.get_run(run_id)
+        if run.status == "finished":
+            raise StoreError(f"run {run_id} already finished; nothing to resume")
+        checkpoints = store.run_dir(run_id)
+        latest = checkpoints / LATEST
+        if latest.exists():
+            config, meta, tensors = load_checkpoint(latest)
+            trainer = Trainer.restored(config, meta, tensors, checkpoints)
+        else:
+            trainer = Trainer(RunConfig.model_validate_json(run.config_json), checkpoints)
+        store.rewind(run_id, trainer.step, trainer.episode)
+        return drive(store, run_id, trainer.run, json_out=json_out)

@@ -13,6 +13,7 @@ import re
 import secrets
 import sqlite3
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -130,6 +131,18 @@ class RunStore:
     def close(self) -> None:
         self.db.close()
 
+    @contextmanager
+    def _transaction(self):
+        """BEGIN IMMEDIATE takes the write lock up front, so concurrent writers queue on the
+        busy timeout instead of failing with 'database is locked' on a lock upgrade."""
+        self.db.execute("BEGIN IMMEDIATE")
+        try:
+            yield
+        except BaseException:
+            self.db.execute("ROLLBACK")
+            raise
+        self.db.execute("COMMIT")
+
     def __enter__(self) -> "RunStore":
         return self
 
@@ -140,11 +153,21 @@ class RunStore:
         """The run's own folder (checkpoints); the id is checked, so it stays inside runs_dir."""
         return self.runs_dir / check_run_id(run_id)
 
+    def make_run_dir(self, run_id: str) -> Path:
+        """Create the run's folder now, so an unwritable one is reported before training."""
+        path = self.run_dir(run_id)
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            self.set_status(run_id, "failed", f"cannot create {path}: {exc}")
+            raise StoreError(f"cannot create the run folder {path}: {exc}") from None
+        return path
+
     # -- writing ---------------------------------------------------------------------------
     def create_run(self, config: RunConfig, run_id: str | None = None) -> str:
         run_id = check_run_id(run_id or new_run_id())
         now = time.time()
-        with self.db:
+        with self._transaction():
             self.db.execute(
                 "INSERT INTO runs (run_id, created_at, updated_at, status, env_id, strategy, config_json)"
                 " VALUES (?, ?, ?, 'running', ?, ?, ?)",
@@ -152,8 +175,28 @@ class RunStore:
             )
         return run_id
 
+    def rewind(self, run_id: str, step: int, episode: int) -> None:
+        """Drop the rows a crashed or stopped run wrote after its checkpoint at (step, episode),
+        so the resumed run writes each of them exactly once; the run is running again."""
+        with self._transaction():
+            self.db.execute("DELETE FROM episodes WHERE run_id = ? AND episode > ?", (run_id, episode))
+            self.db.execute("DELETE FROM evals WHERE run_id = ? AND step > ?", (run_id, step))
+            self.db.execute("DELETE FROM updates WHERE run_id = ? AND step > ?", (run_id, step))
+            last = self.db.execute(
+                "SELECT return FROM episodes WHERE run_id = ? ORDER BY episode DESC LIMIT 1", (run_id,)
+            ).fetchone()
+            evals = self.db.execute(
+                "SELECT max(mean_return), (SELECT mean_return FROM evals WHERE run_id = ?1"
+                " ORDER BY step DESC LIMIT 1) FROM evals WHERE run_id = ?1", (run_id,)
+            ).fetchone()
+            self.db.execute(
+                "UPDATE runs SET status = 'running', message = NULL, episodes = ?, steps = ?,"
+                " last_return = ?, best_eval = ?, final_eval = ?, updated_at = ? WHERE run_id = ?",
+                (episode, step, last[0] if last else None, evals[0], evals[1], time.time(), run_id),
+            )
+
     def set_status(self, run_id: str, status: str, message: str | None = None) -> None:
-        with self.db:
+        with self._transaction():
             self.db.execute(
                 "UPDATE runs SET status = ?, message = ?, updated_at = ? WHERE run_id = ?",
                 (status, message, time.time(), run_id),
@@ -162,7 +205,7 @@ class RunStore:
     def record(self, run_id: str, event: Event) -> None:
         """Store one event of the training stream; rows are keyed so a replay overwrites."""
         if isinstance(event, Episode):
-            with self.db:
+            with self._transaction():
                 self.db.execute(
                     "INSERT OR REPLACE INTO episodes VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                     (run_id, event.episode, event.step, event.return_, event.length,
@@ -173,7 +216,7 @@ class RunStore:
                     (event.episode, event.step, event.return_, time.time(), run_id),
                 )
         elif isinstance(event, Eval):
-            with self.db:
+            with self._transaction():
                 self.db.execute(
                     "INSERT OR REPLACE INTO evals VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                     (run_id, event.step, event.episode, event.mean_return, event.std_return,
@@ -185,19 +228,19 @@ class RunStore:
                     (event.mean_return, event.mean_return, event.mean_return, time.time(), run_id),
                 )
         elif isinstance(event, Update):
-            with self.db:
+            with self._transaction():
                 self.db.execute(
                     "INSERT OR REPLACE INTO updates VALUES (?, ?, ?, ?, ?, ?)",
                     (run_id, event.step, event.updates, event.critic_loss, event.actor_loss, event.mean_q),
                 )
         elif isinstance(event, Checkpoint):
-            with self.db:
+            with self._transaction():
                 self.db.execute(
                     "UPDATE runs SET checkpoint_step = ?, updated_at = ? WHERE run_id = ?",
                     (event.step, time.time(), run_id),
                 )
         elif isinstance(event, Finished):
-            with self.db:
+            with self._transaction():
                 self.db.execute(
                     "UPDATE runs SET status = ?, message = ?, steps = max(steps, ?), updated_at = ?"
                     " WHERE run_id = ?",

@@ -111,6 +111,9 @@ class DDPGAgent:
             state["critic_target"] = self.critic_target.state_dict()
         return state
 
+    def is_finite(self) -> bool:
+        return all(bool(torch.isfinite(p).all()) for p in (*self.actor.parameters(), *self.critic.parameters()))
+
     def load_state_dict(self, state: dict) -> None:
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,11 @@ class CheckpointError(Exception):
     """A checkpoint that is missing, damaged or not ours; the message is for the user."""
 
 
+class CheckpointWriteError(OSError):
+    """A checkpoint could not be written (full disk, quota, file size limit); the previous
+    checkpoint is untouched."""
+
+
 def atomic_torch_save(payload: dict[str, Any], path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -35,8 +41,14 @@ def atomic_torch_save(payload: dict[str, Any], path: Path) -> None:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, (OSError, RuntimeError)):  # torch reports short writes as RuntimeError
+            free = shutil.disk_usage(path.parent).free
+            raise CheckpointWriteError(
+                f"cannot write checkpoint {path} ({free:,} bytes free on its disk; the previous "
+                f"checkpoint is kept): {str(exc).splitlines()[0]}"
+            ) from None
         raise
     dir_fd = os.open(path.parent, os.O_RDONLY)
     try:

@@ -51,9 +51,34 @@ def continuous_env_ids() -> list[str]:
     return [*FEATURED_ENVS, *rest]
 
 
+class FreshBox2DWorld(gym.Wrapper):
+    """Give every episode a new Box2D world.
+
+    Box2D keeps solver caches across the bodies it destroys, so gymnasium's Box2D envs
+    (BipedalWalker, LunarLander, CarRacing) simulate an episode slightly differently
+    depending on the episodes before it. With a new world per episode, an episode depends
+    only on the env's random stream and the actions, which is what lets a resumed run
+    repeat the uninterrupted one exactly.
+    """
+
+    def reset(self, **kwargs):
+        inner = self.env.unwrapped
+        inner._destroy()
+        old = inner.world
+        inner.world = type(old)(gravity=old.gravity, doSleep=old.allowSleeping)
+        return self.env.reset(**kwargs)
+
+
+def _uses_box2d(env: gym.Env) -> bool:
+    world = getattr(env.unwrapped, "world", None)
+    return type(world).__module__.startswith("Box2D") and hasattr(env.unwrapped, "_destroy")
+
+
 def make_env(env_id: str, seed: int, render_mode: str | None = None) -> gym.Env:
     """Create an env whose first reset and whose action space are seeded from ``seed``."""
     env = gym.make(env_id, render_mode=render_mode) if render_mode else gym.make(env_id)
+    if _uses_box2d(env):
+        env = FreshBox2DWorld(env)
     env.action_space.seed(seed)
     env.reset(seed=seed)
     return env

@@ -44,6 +44,8 @@ class RunStarted(Event):
     total_steps: int | None
     total_episodes: int | None
     seed: int
+    start_step: int = 0  # > 0 when resumed from a checkpoint
+    start_episode: int = 0
 
 
 @dataclass(frozen=True, slots=True)

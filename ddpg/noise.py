@@ -17,22 +17,36 @@ class GaussianNoise:
     def __call__(self) -> np.ndarray:
         return self.rng.normal(0.0, self.sigma, self.act_dim)
 
+    def state(self) -> list[float]:
+        return []
+
+    def load_state(self, state: list[float]) -> None:
+        pass
+
 
 class OrnsteinUhlenbeckNoise:
     """dx = theta (0 - x) dt + sigma sqrt(dt) dW; temporally correlated, reset per episode."""
 
     def __init__(self, act_dim: int, sigma: float, theta: float, dt: float, rng: np.random.Generator):
         self.sigma, self.theta, self.dt, self.rng = sigma, theta, dt, rng
-        self.state = np.zeros(act_dim)
+        self.x = np.zeros(act_dim)
 
     def reset(self) -> None:
-        self.state[:] = 0.0
+        self.x[:] = 0.0
+
+    def state(self) -> list[float]:
+        return self.x.tolist()
+
+    def load_state(self, state: list[float]) -> None:
+        if len(state) != self.x.size:
+            raise ValueError("noise state of another action size")
+        self.x = np.asarray(state, dtype=np.float64)
 
     def __call__(self) -> np.ndarray:
-        drift = -self.theta * self.state * self.dt
-        diffusion = self.sigma * np.sqrt(self.dt) * self.rng.normal(size=self.state.shape)
-        self.state = self.state + drift + diffusion
-        return self.state.copy()
+        drift = -self.theta * self.x * self.dt
+        diffusion = self.sigma * np.sqrt(self.dt) * self.rng.normal(size=self.x.shape)
+        self.x = self.x + drift + diffusion
+        return self.x.copy()
 
 
 def make_noise(config: NoiseConfig, act_dim: int, rng: np.random.Generator):

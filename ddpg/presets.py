@@ -178,3 +178,10 @@ def describe_errors(exc: ValidationError) -> list[str]:
         path = ".".join(str(p) for p in _clean_loc(loc))
         lines.append(f"{path or '(config)'}: {message}")
     return lines
+
+
+def config_to_toml(config: RunConfig) -> str:
+    """A preset file holding the whole config; ``build_config(path)`` reads it back equal."""
+    import tomli_w
+
+    return tomli_w.dumps(config.model_dump(mode="json", exclude_none=True))

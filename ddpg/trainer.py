@@ -10,6 +10,7 @@ import math
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -18,7 +19,9 @@ from ddpg.agent import DDPGAgent, UpdateStats
 from ddpg.buffers import make_buffer
 from ddpg.config import RunConfig
 from ddpg.envs import make_env
-from ddpg.checkpoint import LATEST, save_checkpoint
+from ddpg.rng import env_streams
+from ddpg import rng
+from ddpg.checkpoint import LATEST, CheckpointError, load_checkpoint, save_checkpoint
 from ddpg.events import Checkpoint, Episode, Eval, Event, Finished, RunStarted, Update
 from ddpg.noise import make_noise
 
@@ -53,6 +56,7 @@ class Trainer:
         self.noise = make_noise(config.agent.noise, self.act_dim, self.rng)
         self.step = 0
         self.episode = 0
+        self.last_eval_step = -1
 
     # -- action scaling: the actor and the buffer work in [-1, 1] -------------------------
     def _to_env(self, action: np.ndarray) -> np.ndarray:
@@ -73,7 +77,8 @@ class Trainer:
     def run(self, should_stop: Callable[[], bool] | None = None) -> Iterator[Event]:
         c, t = self.config, self.config.train
         yield RunStarted(
-            c.env.id, c.strategy_summary(), self.obs_dim, self.act_dim, t.steps, t.episodes, t.seed
+            c.env.id, c.strategy_summary(), self.obs_dim, self.act_dim, t.steps, t.episodes, t.seed,
+            self.step, self.episode,
         )
         try:
             yield from self._loop(should_stop or (lambda: False))
@@ -88,7 +93,6 @@ class Trainer:
         obs, _ = self.env.reset()
         ep_return, ep_length, ep_started = 0.0, 0, time.perf_counter()
         stats: list[UpdateStats] = []
-        last_eval_step = -1
         while not self._done():
             action = self._explore(obs)
             next_obs, reward, terminated, truncated, _ = self.env.step(self._to_env(action))
@@ -105,7 +109,6 @@ class Trainer:
                 stats = []
             if self.step % t.eval_every == 0:
                 yield self.evaluate()
-                last_eval_step = self.step
 
             if terminated or truncated:
                 self.buffer.end_episode()
@@ -115,28 +118,74 @@ class Trainer:
                     self.episode, self.step, ep_return, ep_length, self.buffer.fill(),
                     self.buffer.threshold, ep_length / elapsed,
                 )
-                obs, _ = self.env.reset()
                 self.noise.reset()
-                ep_return, ep_length, ep_started = 0.0, 0, time.perf_counter()
+                # Checkpoints are taken here, between episodes and before the env's reset:
+                # a resumed run restores the env's random stream and resets to the same state.
                 if should_stop():
                     yield from self._checkpoint()
                     yield Finished("interrupted", self.step, self.episode)
                     return
                 if self.episode % t.checkpoint_every == 0:
                     yield from self._checkpoint()
+                obs, _ = self.env.reset()
+                ep_return, ep_length, ep_started = 0.0, 0, time.perf_counter()
         if stats:
             yield self._update_event(stats)
-        if last_eval_step != self.step:
+        if self.last_eval_step != self.step:
             yield self.evaluate()
         yield from self._checkpoint()
         yield Finished("finished", self.step, self.episode)
 
+    # -- checkpoints -----------------------------------------------------------------------
+    @classmethod
+    def restored(
+        cls, config: RunConfig, meta: dict[str, Any], tensors: dict[str, Any], checkpoint_dir: Path | None
+    ) -> "Trainer":
+        """A trainer in the state a checkpoint recorded (see ``load_checkpoint``)."""
+        trainer = cls(config, checkpoint_dir)
+        try:
+            trainer.load_state(meta, tensors)
+        except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+            raise CheckpointError(f"checkpoint state does not fit the run: {exc}".splitlines()[0]) from None
+        return trainer
+
+    def _streams(self) -> dict[str, np.random.Generator]:
+        streams = {"trainer": self.rng}
+        for prefix, env in (("", self.env), ("eval_", self.eval_env)):
+            streams.update({prefix + k: v for k, v in env_streams(env).items()})
+        return streams
+
+    def state(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        """(JSON-able meta, tensors) describing everything needed to continue exactly."""
+        meta = {
+            "step": self.step, "episode": self.episode, "last_eval_step": self.last_eval_step,
+            "obs_dim": self.obs_dim, "act_dim": self.act_dim,
+            "random": rng.capture(self._streams()), "noise": self.noise.state(),
+        }
+        tensors = {**self.agent.state_dict(), "buffer": self.buffer.state_dict(), "torch_rng": rng.torch_state()}
+        return meta, tensors
+
+    def load_state(self, meta: dict[str, Any], tensors: dict[str, Any]) -> None:
+        if (meta["obs_dim"], meta["act_dim"]) != (self.obs_dim, self.act_dim):
+            raise ValueError("checkpoint was made for other observation or action sizes")
+        self.agent.load_state_dict(tensors)
+        self.buffer.load_state_dict(tensors["buffer"])
+        rng.set_torch_state(tensors["torch_rng"])
+        rng.restore(self._streams(), meta["random"])
+        self.noise.load_state(meta["noise"])
+        self.step, self.episode = int(meta["step"]), int(meta["episode"])
+        self.last_eval_step = int(meta["last_eval_step"])
+
     def _checkpoint(self) -> Iterator[Checkpoint]:
         if self.checkpoint_dir is None:
             return
+        if not self.agent.is_finite():
+            raise TrainingDiverged(
+                f"non-finite network weights at step {self.step}; the last good checkpoint is kept"
+            )
         path = self.checkpoint_dir / LATEST
-        meta = {"step": self.step, "episode": self.episode, "obs_dim": self.obs_dim, "act_dim": self.act_dim}
-        save_checkpoint(path, self.config, meta, self.agent.state_dict())
+        meta, tensors = self.state()
+        save_checkpoint(path, self.config, meta, tensors)
         yield Checkpoint(self.step, self.episode, str(path))
 
     def _update_event(self, stats: list[UpdateStats]) -> Update:
@@ -147,7 +196,7 @@ class Trainer:
             raise TrainingDiverged(f"non-finite loss at step {self.step}: critic/actor/Q = {means}")
         return Update(self.step, len(stats), *means)
 
-    def evaluate(self) -> Eval:
+    def _evaluate(self) -> Eval:
         """Run the policy without noise; compare Q(s, mu(s)) with the discounted return seen."""
         gamma = self.config.agent.gamma
         returns, states, discounted = [], [], []
@@ -173,6 +222,11 @@ class Trainer:
             float(q.mean()), float(np.concatenate(discounted).mean()), tuple(returns),
         )
 
+    def evaluate(self) -> Eval:
+        event = self._evaluate()
+        self.last_eval_step = self.step
+        return event
+
 
 def train(
     config: RunConfig,
@@ -183,3 +237,14 @@ def train(
     """Train DDPG as configured, yielding RunStarted, Episode, Update, Eval, Checkpoint
     (only with a ``checkpoint_dir``) and, last, Finished."""
     return Trainer(config, checkpoint_dir).run(should_stop)
+
+
+def resume(
+    checkpoint: Path,
+    *,
+    should_stop: Callable[[], bool] | None = None,
+    checkpoint_dir: Path | None = None,
+) -> Iterator[Event]:
+    """Continue a run from its checkpoint to the run's planned end, exactly as if it had
+    never stopped. Raises CheckpointError for a file that is damaged or does not fit."""
+    return Trainer.restored(*load_checkpoint(checkpoint), checkpoint_dir).run(should_stop)

@@ -138,3 +138,33 @@ def test_pendulum_uniform_preset_learns():
     cfg = build_config("pendulum-uniform", {"train": {"steps": 7_000, "eval_every": 7_000, "eval_episodes": 10}})
     (final,) = [e for e in train(cfg) if isinstance(e, Eval)]
     assert final.mean_return > -400, final
+
+
+class PoisonedEnv(CountdownEnv):
+    """Observations turn NaN after ``poison_at`` steps: the losses follow."""
+
+    def __init__(self, poison_at=260):
+        super().__init__(horizon=10)
+        self.poison_at = poison_at
+
+    def _obs(self):
+        obs = super()._obs()
+        return obs * np.nan if self.total >= self.poison_at else obs
+
+
+gym.register("TestPoisoned-v0", entry_point=PoisonedEnv)
+
+
+def test_nan_losses_fail_the_run_with_the_step_and_keep_the_last_good_checkpoint(tmp_path):
+    from ddpg.checkpoint import LATEST, load_checkpoint
+
+    events = list(train(config(env="TestPoisoned-v0", steps=2000, checkpoint_every=2, eval_every=10_000),
+                        checkpoint_dir=tmp_path))
+    final = events[-1]
+    assert final.status == "failed" and "non-finite" in final.message
+    assert f"step {final.step}" in final.message and 260 < final.step <= 300
+    last_checkpoint = [e for e in events if isinstance(e, Checkpoint)][-1]
+    assert last_checkpoint.step <= 260
+    _, meta, tensors = load_checkpoint(tmp_path / LATEST)
+    assert meta["step"] == last_checkpoint.step
+    assert all(np.isfinite(t.numpy()).all() for t in tensors["actor"].values())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from typing import Protocol
@@ -9,7 +10,11 @@ from typing import Protocol
 import numpy as np
 import torch
 
+from ddpg.buffers.state_checks import check, check_keys
 from ddpg.buffers.storage import RingStorage
+
+_FORMAT = 1  # version of the state_dict() layout
+_STATE_KEYS = ("format", "kind", "capacity", "obs_dim", "act_dim", "storage", "sampler", "rng")
 
 
 @dataclass(frozen=True, slots=True)
@@ -30,6 +35,8 @@ class Batch:
 class Sampler(Protocol):
     """Which stored slots can be sampled, and how. Hooks run after the storage write."""
 
+    kind: str  # the strategy's name, recorded in state dicts
+
     @property
     def threshold(self) -> float | None: ...
 
@@ -42,6 +49,10 @@ class Sampler(Protocol):
     def size(self) -> int: ...
 
     def fill(self) -> dict[str, int]: ...
+
+    def state_dict(self) -> dict: ...
+
+    def load_state_dict(self, state: dict, stored: int) -> None: ...
 
 
 class ReplayBuffer:
@@ -102,6 +113,47 @@ class ReplayBuffer:
 
     def fill(self) -> dict[str, int]:
         return self._sampler.fill()
+
+    def state_dict(self) -> dict:
+        """The complete state, for ``torch.save`` and ``torch.load(weights_only=True)``: tensors
+        (only the filled slots), plain numbers, strings and dicts. A buffer that loads it then
+        behaves exactly like this one. The tensors share this buffer's memory, so save them
+        before the next ``add()``."""
+        return {
+            "format": _FORMAT,
+            "kind": self._sampler.kind,
+            "capacity": self.capacity,
+            "obs_dim": self._storage.obs.shape[1],
+            "act_dim": self._storage.action.shape[1],
+            "storage": self._storage.state_dict(),
+            "sampler": self._sampler.state_dict(),
+            "rng": json.dumps(self._rng.bit_generator.state),  # json keeps 128-bit ints
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore a ``state_dict()`` of a buffer of the same strategy, parameters and sizes.
+        Raises ValueError, leaving this buffer unchanged, if ``state`` does not fit."""
+        where = "buffer state"
+        check_keys(state, _STATE_KEYS, where)
+        check(type(state["format"]) is int and state["format"] == _FORMAT, where,
+              f"format {state['format']!r} is not the one this code reads ({_FORMAT})")
+        saved, kind = state["kind"], self._sampler.kind
+        check(isinstance(saved, str) and saved == kind, where,
+              f"saved from a {saved!r} buffer, this one is {kind!r}")
+        obs_dim, act_dim = self._storage.obs.shape[1], self._storage.action.shape[1]
+        for name, mine in (("capacity", self.capacity), ("obs_dim", obs_dim), ("act_dim", act_dim)):
+            saved = state[name]
+            check(type(saved) is int and saved == mine, where,
+                  f"saved with {name}={saved!r}, this buffer has {mine}")
+        rng = np.random.default_rng()
+        try:
+            rng.bit_generator.state = json.loads(state["rng"])
+        except (TypeError, ValueError, KeyError, OverflowError, RecursionError) as e:
+            raise ValueError(f"{where}: rng is not a numpy PCG64 state ({e})") from None
+        storage = RingStorage(self.capacity, obs_dim, act_dim)  # lazily zeroed
+        storage.load_state_dict(state["storage"])
+        self._sampler.load_state_dict(state["sampler"], storage.size)  # checks all, then sets
+        self._storage, self._rng = storage, rng
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({type(self._sampler).__name__}, {len(self)}/{self.capacity})"

@@ -26,7 +26,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import torch
 
+from ddpg.buffers.state_checks import array, check, check_keys, flag, integer, number
 from ddpg.buffers.sumtree import SumTree
 
 _HIGH, _LOW = 0, 1  # tree channels: A (anchored above the rewards) and B (anchored below)
@@ -42,6 +44,7 @@ _DRIFT = 128.0
 
 
 class SoftmaxSampler:
+    kind = "softmax"
     threshold = None
 
     def __init__(self, capacity: int, beta: float) -> None:
@@ -102,26 +105,26 @@ class SoftmaxSampler:
         margin = _MARGIN * self._beta
         self._anchor_high = float(rewards.max()) + margin
         self._anchor_low = float(rewards.min()) - margin
-        self._tree.set_all(self._high_weights(rewards), _HIGH)
-        self._tree.set_all(self._low_weights(rewards), _LOW)
+        self._tree.set_all(self._high_weights(rewards, self._anchor_high), _HIGH)
+        self._tree.set_all(self._low_weights(rewards, self._anchor_low), _LOW)
         self._reward_sum = float(rewards.sum())
         self._writes_since_resum = 0
         self._dirty.clear()
         self._stale = False
 
-    def _high_weights(self, rewards: np.ndarray) -> np.ndarray:
-        return np.exp((rewards - self._anchor_high) / self._beta)
+    def _high_weights(self, rewards: np.ndarray, anchor_high: float) -> np.ndarray:
+        return np.exp((rewards - anchor_high) / self._beta)
 
-    def _low_weights(self, rewards: np.ndarray) -> np.ndarray:
-        return np.exp((self._anchor_low - rewards) / self._beta)
+    def _low_weights(self, rewards: np.ndarray, anchor_low: float) -> np.ndarray:
+        return np.exp((anchor_low - rewards) / self._beta)
 
     def _bring_tree_up_to_date(self) -> None:
         if not self._stale and self._dirty:
             slots = np.array(self._dirty, dtype=np.int64)
             self._dirty.clear()
             rewards = self._rewards[slots]
-            self._tree.set(slots, self._high_weights(rewards), _HIGH)
-            self._tree.set(slots, self._low_weights(rewards), _LOW)
+            self._tree.set(slots, self._high_weights(rewards, self._anchor_high), _HIGH)
+            self._tree.set(slots, self._low_weights(rewards, self._anchor_low), _LOW)
             floor = math.exp(-_DRIFT)
             if self._tree.total(_HIGH) < floor or self._tree.total(_LOW) < floor:
                 self._stale = True
@@ -157,6 +160,62 @@ class SoftmaxSampler:
             accepted.append(got[:need])
             need -= accepted[-1].size
         return accepted[0] if len(accepted) == 1 else np.concatenate(accepted)
+
+    def state_dict(self) -> dict:
+        """Everything but the tree. Its nodes are a function of its leaves (each parent is the
+        sum of its children), and the leaves are the weights of the stored rewards under the
+        current anchors, except for dirty slots, which the next sample sets anyway: so
+        loading rebuilds the tree from the rewards and the saved anchors, exactly."""
+        return {
+            "beta": self._beta,
+            "rewards": torch.from_numpy(self._rewards[: self._count]),
+            "reward_sum": float(self._reward_sum),
+            "writes_since_resum": self._writes_since_resum,
+            "anchor_high": self._anchor_high,
+            "anchor_low": self._anchor_low,
+            "dirty": torch.tensor(self._dirty, dtype=torch.int64),
+            "stale": self._stale,
+            "accept_rate": self._accept_rate,
+        }
+
+    def load_state_dict(self, state: dict, stored: int) -> None:
+        """``stored``: the size of the storage loaded with it."""
+        where = "buffer state['sampler']"
+        check_keys(state, self.state_dict().keys(), where)
+        beta = number(state, "beta", where)
+        check(beta == self._beta, where, f"saved with beta={beta}, this buffer has {self._beta}")
+        rewards = array(state, "rewards", where, torch.float64, (stored,))
+        check(bool(np.isfinite(rewards).all()), where, "rewards must be finite")
+        reward_sum = number(state, "reward_sum", where)
+        writes = integer(state, "writes_since_resum", where, 0, self._capacity - 1)
+        high = number(state, "anchor_high", where, finite=False)
+        low = number(state, "anchor_low", where, finite=False)
+        dirty = array(state, "dirty", where, torch.int64, (None,))
+        stale = flag(state, "stale", where)
+        accept_rate = number(state, "accept_rate", where)
+        check(0.5 <= accept_rate <= 1.0, where, f"accept_rate {accept_rate} outside [0.5, 1]")
+        values = np.zeros(self._capacity)
+        values[:stored] = rewards
+        if stale:  # the tree is rebuilt before the next sample
+            check(dirty.size == 0, where, "a stale sampler has no dirty slots")
+        else:  # every stored reward lies within the anchors, as the tree's leaves assume
+            check(stored > 0 and math.isfinite(high) and math.isfinite(low)
+                  and low <= rewards.min() and rewards.max() <= high,
+                  where, "anchors must be finite and enclose the stored rewards")
+            check(dirty.size <= self._dirty_limit
+                  and (dirty.size == 0 or (0 <= dirty.min() and dirty.max() < stored)),
+                  where, "dirty slots out of range")
+            leaves = (self._high_weights(values[:stored], high),
+                      self._low_weights(values[:stored], low))
+            check(leaves[_HIGH].sum() > 0 and leaves[_LOW].sum() > 0, where,
+                  "anchors too far from the rewards: the tree would hold no weight")
+        self._rewards, self._count = values, stored
+        self._reward_sum, self._writes_since_resum = reward_sum, writes
+        self._anchor_high, self._anchor_low = high, low
+        self._dirty, self._stale, self._accept_rate = dirty.tolist(), stale, accept_rate
+        if not stale:
+            self._tree.set_all(leaves[_HIGH], _HIGH)
+            self._tree.set_all(leaves[_LOW], _LOW)
 
 
 def _logistic(z: float) -> float:

@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import torch
+
+from ddpg.buffers.state_checks import array, check, check_keys, integer
+
+_COLUMNS = ("obs", "action", "reward", "next_obs", "terminated")
+_WHERE = "buffer state['storage']"
 
 
 class RingStorage:
@@ -45,3 +51,29 @@ class RingStorage:
             self.next_obs.take(slots, axis=0),
             self.terminated.take(slots),
         )
+
+    def state_dict(self) -> dict:
+        """The filled slots ``[0, size)`` as tensors sharing this storage's memory; the cursor."""
+        n = self.size
+        return {
+            **{name: torch.from_numpy(getattr(self, name)[:n]) for name in _COLUMNS},
+            "size": n,
+            "cursor": self._cursor,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Copy a ``state_dict()`` in; rows past its size are left as they are (never read)."""
+        check_keys(state, (*_COLUMNS, "size", "cursor"), _WHERE)
+        n = integer(state, "size", _WHERE, 0, self.capacity)
+        cursor = integer(state, "cursor", _WHERE, 0, self.capacity - 1)
+        check(n == self.capacity or cursor == n, _WHERE, f"cursor {cursor} != size {n} (not full)")
+        columns = {
+            name: array(state, name, _WHERE, torch.float32, (n, *getattr(self, name).shape[1:]))
+            for name in _COLUMNS
+        }
+        check(bool(np.isfinite(columns["reward"]).all()), _WHERE, "rewards must be finite")
+        terminated = columns["terminated"]
+        check(bool(((terminated == 0) | (terminated == 1)).all()), _WHERE, "terminated must be 0/1")
+        for name, values in columns.items():
+            getattr(self, name)[:n] = values
+        self.size, self._cursor = n, cursor

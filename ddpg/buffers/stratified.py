@@ -17,11 +17,16 @@ import math
 from collections import deque
 
 import numpy as np
+import torch
+
+from ddpg.buffers.state_checks import array, check, check_keys, integer, number
 
 GOOD, BAD, STAGED, EMPTY = 0, 1, 2, -1
 
 
 class StratifiedSampler:
+    kind = "stratified"
+
     def __init__(self, capacity: int, x: float, ratio: float, window: int) -> None:
         if not 0.0 <= ratio <= 1.0:
             raise ValueError(f"ratio must be in [0, 1], got {ratio}")
@@ -97,3 +102,60 @@ class StratifiedSampler:
 
     def fill(self) -> dict[str, int]:
         return {"good": self._pool_sizes[GOOD], "bad": self._pool_sizes[BAD]}
+
+    def state_dict(self) -> dict:
+        """Part labels of the written slots, both pools in order (draws index into them), the
+        staged episode and the return history. Positions are rebuilt from the pools."""
+        written = int(np.count_nonzero(self._part != EMPTY))  # slots fill from 0 up: [0, written)
+        return {
+            "x": self._x,
+            "ratio": self._ratio,
+            "window": self._returns.maxlen,
+            "part": torch.from_numpy(self._part[:written]),
+            "good": torch.from_numpy(self._pools[GOOD][: self._pool_sizes[GOOD]]),
+            "bad": torch.from_numpy(self._pools[BAD][: self._pool_sizes[BAD]]),
+            "returns": torch.tensor(list(self._returns), dtype=torch.float64),
+            "episode_return": float(self._episode_return),
+            "episode_length": self._episode_length,
+            "last_slot": self._last_slot,
+            "threshold": self.threshold,
+        }
+
+    def load_state_dict(self, state: dict, stored: int) -> None:
+        """``stored``: the size of the storage loaded with it."""
+        where = "buffer state['sampler']"
+        check_keys(state, self.state_dict().keys(), where)
+        config = (number(state, "x", where), number(state, "ratio", where),
+                  integer(state, "window", where, 2, 2**62))
+        mine = (self._x, self._ratio, self._returns.maxlen)
+        check(config == mine, where, f"saved with (x, ratio, window)={config}, this one has {mine}")
+        part = np.full(self._capacity, EMPTY, dtype=np.int8)
+        part[:stored] = array(state, "part", where, torch.int8, (stored,))
+        check(bool(np.isin(part[:stored], (GOOD, BAD, STAGED)).all()), where, "bad part labels")
+        pools = [array(state, name, where, torch.int64, (None,)) for name in ("good", "bad")]
+        for label, pool in zip((GOOD, BAD), pools):  # each pool: its part's slots, once each
+            check(np.array_equal(np.sort(pool), np.flatnonzero(part == label)), where,
+                  f"the {('good', 'bad')[label]} pool does not match the part labels")
+        returns = array(state, "returns", where, torch.float64, (None,))
+        check(returns.size <= config[2] and bool(np.isfinite(returns).all()), where,
+              "returns: at most window finite values")
+        episode_return = number(state, "episode_return", where)
+        length = integer(state, "episode_length", where, 0, 2**62)
+        last_slot = integer(state, "last_slot", where, -1, self._capacity - 1)
+        survivors = min(length, self._capacity)
+        staged = (last_slot - survivors + 1 + np.arange(survivors)) % self._capacity
+        check(np.array_equal(np.sort(staged), np.flatnonzero(part == STAGED)), where,
+              "the staged slots do not match episode_length and last_slot")
+        threshold = None if state["threshold"] is None else number(state, "threshold", where, False)
+
+        self._part = part
+        self._pools = (np.empty(self._capacity, np.int64), np.empty(self._capacity, np.int64))
+        self._position = np.zeros(self._capacity, np.int64)
+        for label, pool in zip((GOOD, BAD), pools):
+            self._pools[label][: pool.size] = pool
+            self._position[pool] = np.arange(pool.size)
+        self._pool_sizes = [pools[GOOD].size, pools[BAD].size]
+        self._returns = deque(returns.tolist(), maxlen=config[2])
+        self._episode_return, self._episode_length = episode_return, length
+        self._last_slot = last_slot
+        self.threshold = threshold

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from ddpg.buffers.state_checks import check_keys, integer
+
 
 class UniformSampler:
     """i.i.d. uniform over the stored transitions, sampleable as soon as they are added."""
 
+    kind = "uniform"
     threshold = None
 
     def __init__(self, capacity: int) -> None:
@@ -30,3 +33,12 @@ class UniformSampler:
 
     def fill(self) -> dict[str, int]:
         return {"all": self._count}
+
+    def state_dict(self) -> dict:
+        return {"count": self._count}
+
+    def load_state_dict(self, state: dict, stored: int) -> None:
+        """``stored``: the size of the storage loaded with it."""
+        where = "buffer state['sampler']"
+        check_keys(state, ("count",), where)
+        self._count = integer(state, "count", where, stored, stored)

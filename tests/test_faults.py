@@ -1,0 +1,208 @@
+"""Real processes interrupted, killed and starved of disk; hostile files refused."""
+
+import json
+import random
+import resource
+import shutil
+import signal
+import sqlite3
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from app.store import RunStore
+from conftest import CLI, TINY, run_cli
+
+# 8 Pendulum episodes, a checkpoint after each.
+RUN = ["run", "--no-ui", "--json", "--steps", "1600", "--seed", "21", *TINY,
+       "--set", "train.checkpoint_every=1", "--set", "buffer.size=700"]
+
+
+def episode_rows(runs_dir: Path, run_id: str | None = None) -> list[tuple]:
+    db = sqlite3.connect(runs_dir / "runs.sqlite")
+    try:
+        assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        if run_id is None:
+            (run_id,) = db.execute("SELECT run_id FROM runs").fetchone()
+        return db.execute(
+            "SELECT episode, step, return, length FROM episodes WHERE run_id = ? ORDER BY episode", (run_id,)
+        ).fetchall()
+    finally:
+        db.close()
+
+
+def only_run(runs_dir: Path) -> dict:
+    (run,) = [json.loads(line) for line in run_cli("runs", "--json", runs_dir=runs_dir).stdout.splitlines()]
+    return run
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> list[tuple]:
+    runs = tmp_path_factory.mktemp("reference")
+    out = run_cli(*RUN, runs_dir=runs)
+    assert out.returncode == 0, out.stderr
+    rows = episode_rows(runs)
+    assert [r[0] for r in rows] == list(range(1, 9))
+    return rows
+
+
+def start(runs_dir: Path) -> subprocess.Popen:
+    return subprocess.Popen([CLI, *RUN, "--runs-dir", str(runs_dir)], stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
+
+
+def wait_for_episode(proc: subprocess.Popen, episode: int) -> None:
+    for line in proc.stdout:
+        event = json.loads(line)
+        if event["event"] == "episode" and event["episode"] >= episode:
+            return
+    raise AssertionError("the run ended before the awaited episode")
+
+
+def resume_and_check(runs_dir: Path, reference: list[tuple]) -> None:
+    run_id = only_run(runs_dir)["run_id"]
+    out = run_cli("resume", run_id, "--no-ui", "--json", runs_dir=runs_dir)
+    assert out.returncode == 0, out.stderr
+    assert only_run(runs_dir)["status"] == "finished"
+    assert episode_rows(runs_dir) == pytest.approx(reference)  # each episode exactly once
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_sigint_at_a_random_episode_then_resume_matches(tmp_path, reference, seed):
+    proc = start(tmp_path)
+    wait_for_episode(proc, random.Random(seed).randint(1, 5))
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=60) == 130
+    assert only_run(tmp_path)["status"] == "interrupted"
+    resume_and_check(tmp_path, reference)
+
+
+def test_sigterm_is_a_graceful_stop(tmp_path, reference):
+    proc = start(tmp_path)
+    wait_for_episode(proc, 2)
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=60) == 130
+    resume_and_check(tmp_path, reference)
+
+
+def test_second_sigint_aborts_at_once_keeping_the_checkpoint(tmp_path, reference):
+    proc = start(tmp_path)
+    wait_for_episode(proc, 3)
+    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=60) == 130
+    assert only_run(tmp_path)["status"] == "interrupted"
+    resume_and_check(tmp_path, reference)
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_sigkill_at_a_random_moment_leaves_a_sound_store_and_a_run_that_resumes(tmp_path, reference, seed):
+    proc = start(tmp_path)
+    wait_for_episode(proc, 1)
+    time.sleep(random.Random(seed).uniform(0.0, 2.5))
+    proc.kill()
+    proc.wait(timeout=30)
+    episode_rows(tmp_path)  # integrity_check passes
+    resume_and_check(tmp_path, reference)
+
+
+def test_disk_full_at_a_checkpoint_write_fails_the_run_and_keeps_the_previous_one(tmp_path):
+    def small_files():  # every file this process writes may hold at most 1.2 MB
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1_200_000, 1_200_000))
+
+    out = subprocess.run([CLI, "run", "--no-ui", "--steps", "800", "--set", "train.warmup_steps=100",
+                          "--set", "train.checkpoint_every=1", "--runs-dir", str(tmp_path)],
+                         capture_output=True, text=True, preexec_fn=small_files, timeout=300)
+    assert out.returncode == 1, out.stderr
+    run = only_run(tmp_path)
+    assert run["status"] == "failed" and "cannot write checkpoint" in run["message"]
+    assert "the previous checkpoint is kept" in run["message"]
+    (kept,) = (tmp_path / run["run_id"]).iterdir()  # no partial or temp file beside it
+    failed_at = len(episode_rows(tmp_path))
+    assert kept.name == "latest.pt" and run["checkpoint_step"] == 200 * (failed_at - 1)
+    out = run_cli("resume", run["run_id"], "--no-ui", runs_dir=tmp_path)  # room again
+    assert out.returncode == 0, out.stderr
+    assert [r[0] for r in episode_rows(tmp_path)] == [1, 2, 3, 4]
+
+
+def test_unwritable_runs_dir_is_reported_before_training(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    out = run_cli("run", "--no-ui", "--steps", "200", runs_dir=blocker / "runs")
+    assert out.returncode == 2 and "cannot use runs dir" in out.stderr
+
+
+# -- hostile checkpoints and ids ----------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def interrupted_original(tmp_path_factory) -> Path:
+    runs = tmp_path_factory.mktemp("interrupted")
+    proc = start(runs)
+    wait_for_episode(proc, 2)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=60) == 130
+    return runs
+
+
+@pytest.fixture
+def interrupted_run(interrupted_original, tmp_path) -> tuple[Path, str]:
+    runs = tmp_path / "runs"
+    shutil.copytree(interrupted_original, runs)
+    return runs, only_run(runs)["run_id"]
+
+
+class Payload:
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.touch, (Path(self.marker),))
+
+
+@pytest.mark.parametrize("kind", ["pickle", "truncated", "tampered", "wrong-shape"])
+def test_damaged_checkpoints_are_refused_with_exit_1_and_nothing_run(interrupted_run, kind):
+    runs_dir, run_id = interrupted_run
+    marker = runs_dir / "pwned"
+    path = runs_dir / run_id / "latest.pt"
+    good = path.read_bytes()
+    if kind == "pickle":
+        torch.save({"format": "ddpg-tui-checkpoint/1", "x": Payload(marker)}, path)
+    elif kind == "truncated":
+        path.write_bytes(good[: len(good) // 2])
+    elif kind == "tampered":
+        state = torch.load(path, weights_only=True)
+        state["meta_json"] = "{not json"
+        torch.save(state, path)
+    else:
+        state = torch.load(path, weights_only=True)
+        state["actor"]["net.0.weight"] = torch.zeros(5, 5)
+        torch.save(state, path)
+    before_rows = episode_rows(runs_dir)
+    before_file = path.read_bytes()
+    out = run_cli("resume", run_id, "--no-ui", runs_dir=runs_dir)
+    assert out.returncode == 1, out.stderr
+    assert "damaged checkpoint" in out.stderr and "Traceback" not in out.stderr
+    assert not marker.exists()
+    assert episode_rows(runs_dir) == before_rows and path.read_bytes() == before_file
+    assert only_run(runs_dir)["status"] == "interrupted"
+
+
+@pytest.mark.parametrize("bad", ["../../etc/passwd", "..", "a/../../b"])
+def test_path_like_ids_are_refused(runs_dir, bad):
+    RunStore(runs_dir).close()
+    for command in (["resume", bad], ["export", bad, "--csv", str(runs_dir / "x.csv")]):
+        out = run_cli(*command, runs_dir=runs_dir)
+        assert out.returncode == 2, out.stderr
+        assert "not a run id" in out.stderr
+    assert not (runs_dir / "x.csv").exists()
+
+
+def test_resume_refuses_unknown_and_finished_runs(runs_dir):
+    run_cli("run", "--no-ui", "--steps", "200", *TINY, runs_dir=runs_dir)
+    out = run_cli("resume", "20990101-000000-abcdef", runs_dir=runs_dir)
+    assert out.returncode == 2 and "no run" in out.stderr
+    out = run_cli("resume", only_run(runs_dir)["run_id"], runs_dir=runs_dir)
+    assert out.returncode == 2 and "already finished" in out.stderr

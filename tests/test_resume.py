@@ -1,0 +1,89 @@
+"""A run stopped at an episode boundary and resumed from its checkpoint continues exactly."""
+
+import numpy as np
+import pytest
+
+from ddpg.checkpoint import LATEST, load_checkpoint
+from ddpg.config import RunConfig
+from ddpg.events import Episode, Eval, Finished
+from ddpg.trainer import resume, train
+
+STRATEGIES = {
+    "uniform": {"kind": "uniform"},
+    "softmax": {"kind": "softmax", "beta": 0.5},
+    "stratified": {"kind": "stratified", "x": -0.5, "ratio": 0.7, "window": 3},
+}
+
+
+def config(strategy, env="Pendulum-v1", noise="gaussian", steps=1400, **extra) -> RunConfig:
+    return RunConfig.model_validate({
+        "env": {"id": env},
+        "agent": {"hidden": [32, 32], "batch_size": 32, "noise": {"kind": noise}},
+        "buffer": {"size": 500, "strategy": STRATEGIES[strategy]},  # small: the ring wraps
+        "train": {"steps": steps, "warmup_steps": 150, "eval_every": 300, "eval_episodes": 1,
+                  "checkpoint_every": 2, "seed": 11, **extra},
+    })
+
+
+def outcome(events):
+    """What a resumed run must reproduce: every episode's return and length, every eval."""
+    rows = []
+    for e in events:
+        if isinstance(e, Episode):
+            rows.append(("episode", e.episode, e.step, e.return_, e.length, tuple(sorted(e.fill.items())), e.threshold))
+        elif isinstance(e, Eval):
+            rows.append(("eval", e.step, e.returns, e.q_estimate))
+        elif isinstance(e, Finished):
+            rows.append(("finished", e.status, e.step, e.episode))
+    return rows
+
+
+def stop_after(episodes):
+    seen = []
+
+    def should_stop():
+        seen.append(1)
+        return len(seen) >= episodes
+
+    return should_stop
+
+
+@pytest.mark.parametrize("strategy, noise", [("uniform", "gaussian"), ("softmax", "ou"), ("stratified", "gaussian")])
+def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, strategy, noise):
+    cfg = config(strategy, noise=noise)
+    reference = outcome(train(cfg))
+
+    first = outcome(train(cfg, should_stop=stop_after(3), checkpoint_dir=tmp_path))
+    assert first[-1] == ("finished", "interrupted", 600, 3)
+    second = outcome(resume(tmp_path / LATEST, checkpoint_dir=tmp_path))
+    assert first[:-1] + second == reference
+
+
+def test_resume_twice_and_episode_budget(tmp_path):
+    cfg = config("stratified", steps=None, episodes=7)
+    reference = outcome(train(cfg))
+    pieces = outcome(train(cfg, should_stop=stop_after(2), checkpoint_dir=tmp_path))[:-1]
+    pieces += outcome(resume(tmp_path / LATEST, should_stop=stop_after(3), checkpoint_dir=tmp_path))[:-1]
+    pieces += outcome(resume(tmp_path / LATEST, checkpoint_dir=tmp_path))
+    assert pieces == reference
+    assert [r[1] for r in pieces if r[0] == "episode"] == [1, 2, 3, 4, 5, 6, 7]
+
+
+def test_bipedal_walker_resumes_exactly(tmp_path):
+    """Box2D terrain and falls: the env's own random stream is restored before its reset."""
+    cfg = config("uniform", env="BipedalWalker-v3", steps=700, warmup_steps=100, eval_every=350)
+    reference = outcome(train(cfg))
+    first = outcome(train(cfg, should_stop=stop_after(2), checkpoint_dir=tmp_path))
+    second = outcome(resume(tmp_path / LATEST, checkpoint_dir=tmp_path))
+    assert first[:-1] + second == reference
+
+
+def test_checkpoint_holds_the_whole_state(tmp_path):
+    list(train(config("stratified", steps=400), checkpoint_dir=tmp_path))
+    config_back, meta, tensors = load_checkpoint(tmp_path / LATEST)
+    assert config_back == config("stratified", steps=400)
+    assert meta["step"] == 400 and meta["episode"] == 2
+    assert set(meta["random"]["numpy"]) == {"trainer", "env", "action_space", "eval_env", "eval_action_space"}
+    assert {"actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt",
+            "buffer", "torch_rng"} <= set(tensors)
+    assert np.isfinite(tensors["actor"]["net.0.weight"].numpy()).all()
