@@ -27,13 +27,20 @@ class Batch:
     next_obs: torch.Tensor
     terminated: torch.Tensor
     indices: np.ndarray  # int64 storage slots the rows came from
+    # (B,) float32 importance-sampling weights for the loss; None: unweighted (every strategy
+    # but ``per``).
+    weights: torch.Tensor | None = None
 
     def __len__(self) -> int:
         return len(self.indices)
 
 
 class Sampler(Protocol):
-    """Which stored slots can be sampled, and how. Hooks run after the storage write."""
+    """Which stored slots can be sampled, and how. Hooks run after the storage write.
+
+    Optional, for prioritized samplers (ReplayBuffer looks them up with getattr):
+    ``sample_weights(slots) -> float32 ndarray`` and ``update_priorities(slots, td_errors)``.
+    """
 
     kind: str  # the strategy's name, recorded in state dicts
 
@@ -99,6 +106,7 @@ class ReplayBuffer:
             )
         slots = self._sampler.sample_indices(batch_size, self._rng)
         obs, action, reward, next_obs, terminated = self._storage.gather(slots)
+        sample_weights = getattr(self._sampler, "sample_weights", None)
         return Batch(
             torch.from_numpy(obs),
             torch.from_numpy(action),
@@ -106,7 +114,27 @@ class ReplayBuffer:
             torch.from_numpy(next_obs),
             torch.from_numpy(terminated),
             slots,
+            None if sample_weights is None else torch.from_numpy(sample_weights(slots)),
         )
+
+    @property
+    def prioritized(self) -> bool:
+        """True when batches carry importance weights and ``update_priorities`` matters."""
+        return hasattr(self._sampler, "update_priorities")
+
+    def update_priorities(self, indices: np.ndarray, td_errors) -> None:
+        """Give the slots ``indices`` (a batch's ``indices``) the priorities |td_errors| + eps.
+        ``td_errors``: B numbers (numpy array, list or tensor, any device, detached or not).
+        A no-op for strategies without priorities. Raises ValueError, changing nothing, for
+        a length mismatch, an index outside the stored slots or a non-finite TD error."""
+        update = getattr(self._sampler, "update_priorities", None)
+        if update is None:
+            return
+        if isinstance(td_errors, torch.Tensor):
+            td_errors = td_errors.detach().to("cpu", torch.float64).numpy()
+        if isinstance(indices, torch.Tensor):
+            indices = indices.numpy(force=True)
+        update(indices, td_errors)
 
     def __len__(self) -> int:
         return self._sampler.size()

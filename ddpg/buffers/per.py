@@ -1,0 +1,213 @@
+"""Proportional prioritized replay (Schaul et al. 2015, section 3.3 and Algorithm 1).
+
+Each stored slot i has a priority p_i and is drawn with
+
+    P(i) = p_i^alpha / sum_j p_j^alpha          (sum over the stored slots)
+
+i.i.d. with replacement (not the paper's stratified segments: i.i.d. keeps the draws
+independent, which the statistical tests rely on), by a prefix-sum descent of a SumTree whose
+leaves are p_i^alpha: O(log capacity) per draw. ``update_priorities(slots, td_errors)`` sets
+p_i = |delta_i| + eps. A new transition, and one that overwrites an evicted slot, gets the
+largest priority seen so far (1 until a larger one is set), so it is replayed soon at least once.
+
+Importance weights, for the critic loss:
+
+    w_i = (N P(i))^-beta / max_j (N P(j))^-beta = (p_i^alpha / min_j p_j^alpha)^-beta
+
+with N the stored count and j over the stored slots (not only the batch): a min tree over the
+same leaves keeps min_j p_j^alpha in O(log capacity) per update. So w is in (0, 1], 1 for
+the least likely stored slot, and a batch's weights do not depend on what else it drew.
+
+beta anneals linearly with the transitions added (one per env step in the trainer):
+beta = beta0 + (1 - beta0) * min(1, adds / beta_steps), evaluated when the batch is drawn.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from ddpg.buffers.state_checks import array, check, check_keys, integer, number
+from ddpg.buffers.sumtree import SumTree
+
+_INF = float("inf")
+
+
+class MinTree:
+    """Minimum over leaves (empty leaves are +inf), with point updates in O(log capacity)."""
+
+    def __init__(self, capacity: int) -> None:
+        self._depth = (capacity - 1).bit_length()
+        self._width = 1 << self._depth
+        self._nodes = np.full(2 * self._width, _INF)
+
+    def min(self) -> float:
+        return float(self._nodes[1])
+
+    def set(self, slots: np.ndarray, values: np.ndarray) -> None:
+        """Set leaves (a repeated slot keeps its last value, as in SumTree.set)."""
+        nodes = self._nodes
+        if slots.size == 1:
+            i = self._width + int(slots[0])
+            nodes[i] = values[0]
+            for _ in range(self._depth):
+                i >>= 1
+                left, right = nodes[2 * i], nodes[2 * i + 1]
+                nodes[i] = left if left <= right else right
+            return
+        leaves, first = np.unique(self._width + slots[::-1], return_index=True)
+        nodes[leaves] = values[::-1][first]
+        parents = leaves
+        for _ in range(self._depth):
+            parents = np.unique(parents >> 1)
+            nodes[parents] = np.minimum(nodes[2 * parents], nodes[2 * parents + 1])
+
+    def set_all(self, values: np.ndarray) -> None:
+        """Replace every leaf; slots past ``values`` become empty (+inf)."""
+        nodes, width = self._nodes, self._width
+        nodes[width : width + values.size] = values
+        nodes[width + values.size :] = _INF
+        for level in range(self._depth - 1, -1, -1):
+            lo, n = 1 << level, 1 << level
+            np.minimum(nodes[2 * lo : 2 * lo + 2 * n : 2], nodes[2 * lo + 1 : 2 * lo + 2 * n : 2],
+                       out=nodes[lo : lo + n])
+
+
+class PerSampler:
+    kind = "per"
+    threshold = None
+
+    def __init__(self, capacity: int, alpha: float, beta0: float, beta_steps: int, eps: float) -> None:
+        if not 0.0 <= alpha <= 1.0:
+            raise ValueError(f"alpha must be in [0, 1], got {alpha}")
+        if not 0.0 <= beta0 <= 1.0:
+            raise ValueError(f"beta0 must be in [0, 1], got {beta0}")
+        if isinstance(beta_steps, bool) or not isinstance(beta_steps, int) or beta_steps < 1:
+            raise ValueError(f"beta_steps must be a positive int, got {beta_steps!r}")
+        if not 0.0 < eps < _INF:
+            raise ValueError(f"eps must be finite and > 0, got {eps}")
+        self._capacity = capacity
+        self._alpha, self._beta0, self._beta_steps, self._eps = float(alpha), float(beta0), beta_steps, float(eps)
+        self._tree = SumTree(capacity)  # leaves p_i^alpha; 0 for slots never written
+        self._min = MinTree(capacity)  # the same leaves; +inf for slots never written
+        self._count = 0
+        self._adds = 0  # transitions added since creation: beta's clock
+        self._set_max_priority(1.0)
+
+    def _set_max_priority(self, p: float) -> None:
+        self._max_priority = p
+        self._max_leaf = float(self._leaves(np.array([p]))[0])
+
+    def _leaves(self, priorities: np.ndarray) -> np.ndarray:
+        # One code path for every leaf, so a reloaded state reproduces them bit for bit.
+        return np.power(priorities, self._alpha)
+
+    @property
+    def alpha(self) -> float:
+        return self._alpha
+
+    @property
+    def beta(self) -> float:
+        """The importance-sampling exponent the next batch gets."""
+        return self._beta0 + (1.0 - self._beta0) * min(1.0, self._adds / self._beta_steps)
+
+    @property
+    def max_priority(self) -> float:
+        return self._max_priority
+
+    def priorities(self) -> np.ndarray:
+        """p_i^alpha of the stored slots [0, size) (a copy)."""
+        return self._tree.get(np.arange(self._count))
+
+    def on_write(self, slot: int, reward: float, overwrote: bool) -> None:
+        if not overwrote:
+            self._count += 1
+        self._adds += 1
+        leaf = np.array([self._max_leaf])
+        slots = np.array([slot], dtype=np.int64)
+        self._tree.set(slots, leaf)
+        self._min.set(slots, leaf)
+
+    def on_episode_end(self) -> None:
+        pass
+
+    def sample_indices(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        total = self._tree.total()
+        slots = self._tree.find(rng.random(n) * total)
+        # Rounding can end a descent on an empty leaf (past the stored slots); draw those again.
+        empty = np.flatnonzero(self._tree.get(slots) <= 0.0)
+        while empty.size:
+            slots[empty] = self._tree.find(rng.random(empty.size) * total)
+            empty = empty[self._tree.get(slots[empty]) <= 0.0]
+        return slots
+
+    def sample_weights(self, slots: np.ndarray) -> np.ndarray:
+        """float32 importance weights (p_i^alpha / min_j p_j^alpha)^-beta of ``slots``."""
+        ratio = self._tree.get(slots) / self._min.min()
+        return np.power(ratio, -self.beta).astype(np.float32)
+
+    def update_priorities(self, slots, td_errors) -> None:
+        """p_i = |td_error_i| + eps for each slot (the last one wins for a repeated slot)."""
+        slots = np.asarray(slots)
+        if slots.dtype.kind not in "iu":
+            raise ValueError(f"indices must be integers, got dtype {slots.dtype}")
+        slots = slots.astype(np.int64).reshape(-1)
+        td = np.asarray(td_errors, dtype=np.float64).reshape(-1)
+        if td.shape != slots.shape:
+            raise ValueError(f"{slots.size} indices but {td.size} TD errors")
+        if slots.size == 0:
+            return
+        if slots.min() < 0 or slots.max() >= self._count:
+            raise ValueError(f"indices must be stored slots in [0, {self._count})")
+        if not np.isfinite(td).all():
+            raise ValueError("TD errors must be finite")
+        priorities = np.abs(td) + self._eps
+        leaves = self._leaves(priorities)
+        self._tree.set(slots, leaves)
+        self._min.set(slots, leaves)
+        top = float(priorities.max())
+        if top > self._max_priority:
+            self._set_max_priority(top)
+
+    def size(self) -> int:
+        return self._count
+
+    def fill(self) -> dict[str, int]:
+        return {"all": self._count}
+
+    def state_dict(self) -> dict:
+        """The leaves p_i^alpha of the stored slots (both trees are rebuilt from them, node for
+        node), the largest priority and beta's clock."""
+        return {
+            "alpha": self._alpha,
+            "beta0": self._beta0,
+            "beta_steps": self._beta_steps,
+            "eps": self._eps,
+            "leaves": torch.from_numpy(self.priorities()),
+            "max_priority": self._max_priority,
+            "adds": self._adds,
+        }
+
+    def load_state_dict(self, state: dict, stored: int) -> None:
+        """``stored``: the size of the storage loaded with it."""
+        where = "buffer state['sampler']"
+        check_keys(state, self.state_dict().keys(), where)
+        config = (number(state, "alpha", where), number(state, "beta0", where),
+                  integer(state, "beta_steps", where, 1, 2**62), number(state, "eps", where))
+        mine = (self._alpha, self._beta0, self._beta_steps, self._eps)
+        check(config == mine, where,
+              f"saved with (alpha, beta0, beta_steps, eps)={config}, this one has {mine}")
+        leaves = array(state, "leaves", where, torch.float64, (stored,))
+        max_priority = number(state, "max_priority", where)
+        check(max_priority >= 1.0, where, f"max_priority {max_priority} is below its start (1)")
+        adds = integer(state, "adds", where, stored, 2**62)
+        check(adds == stored or stored == self._capacity, where,
+              f"{adds} transitions added but only {stored} stored in a buffer that is not full")
+        max_leaf = float(self._leaves(np.array([max_priority]))[0])
+        check(bool(np.isfinite(leaves).all() and (leaves > 0).all())
+              and (stored == 0 or leaves.max() <= max_leaf * (1 + 1e-12)), where,
+              "leaves must be finite, > 0 and at most max_priority^alpha")
+        self._tree.set_all(leaves)
+        self._min.set_all(leaves)
+        self._count, self._adds = stored, adds
+        self._set_max_priority(max_priority)
