@@ -212,3 +212,38 @@ def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool) -> tuple[str
             trainer = Trainer(RunConfig.model_validate_json(run.config_json), checkpoints)
         store.rewind(run_id, trainer.step, trainer.episode)
         return drive(store, run_id, trainer.run, json_out=json_out)
+
+
+def run_population_headless(configs: list[RunConfig], runs_dir: Path, *, json_out: bool) -> tuple[str, float | None]:
+    """K runs trained together (``ddpg.population``), each its own run in the store.
+    Returns the worst member status and the lowest final evaluation."""
+    from ddpg.population import train_population
+
+    err = Console(stderr=True)
+    with RunStore(runs_dir) as store:
+        run_ids = [store.create_run(c) for c in configs]
+        dirs = [store.make_run_dir(r) for r in run_ids]
+        summaries = [RunSummary() for _ in configs]
+        printers = [JsonLines(r, sys.stdout) for r in run_ids] if json_out else []
+        progress = ProgressBar(err, summaries[0])
+        with graceful_stop() as stop:
+            try:
+                for k, event in train_population(configs, should_stop=stop, checkpoint_dirs=dirs):
+                    store.record(run_ids[k], event)
+                    summaries[k](event)
+                    if printers:
+                        printers[k](event)
+                    if k == 0:
+                        progress(event)
+            except KeyboardInterrupt:
+                for run_id, s in zip(run_ids, summaries):
+                    if s.finished is None:
+                        s.finished = Finished("interrupted", s.step, s.episode, "aborted by a second interrupt")
+                        store.record(run_id, s.finished)
+        out = err if json_out else Console()
+        for run_id, s in zip(run_ids, summaries):
+            out.print(summary_table(run_id, s))
+    order = {"failed": 0, "interrupted": 1, "finished": 2}
+    status = min((s.finished.status if s.finished else "failed" for s in summaries), key=order.get)
+    finals = [s.last_eval.mean_return for s in summaries if s.last_eval]
+    return status, min(finals) if finals else None

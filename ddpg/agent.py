@@ -9,7 +9,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from ddpg.buffers import Batch
 from ddpg.config import AgentConfig
@@ -23,6 +22,7 @@ class UpdateStats:
     critic_loss: torch.Tensor
     actor_loss: torch.Tensor
     mean_q: torch.Tensor
+    td_errors: torch.Tensor  # Q(s, a) - y per sample: prioritized replay's new priorities
 
 
 def _adam(params, lr: float) -> torch.optim.Adam:
@@ -32,7 +32,18 @@ def _adam(params, lr: float) -> torch.optim.Adam:
         return torch.optim.Adam(params, lr=lr, foreach=True)
 
 
+def make_agent(obs_dim: int, act_dim: int, config: AgentConfig):
+    """The fused path (``ddpg.fused``) unless the config asks for autograd or batch norm."""
+    if config.resolved_implementation == "fused":
+        from ddpg.fused import FusedAgent
+
+        return FusedAgent(obs_dim, act_dim, config)
+    return DDPGAgent(obs_dim, act_dim, config)
+
+
 class DDPGAgent:
+    """The reference implementation: readable, autograd, every ablation."""
+
     def __init__(self, obs_dim: int, act_dim: int, config: AgentConfig):
         self.config = config
         self.actor = Actor(obs_dim, act_dim, config.hidden, config.batch_norm)
@@ -83,7 +94,9 @@ class DDPGAgent:
     def update(self, batch: Batch) -> UpdateStats:
         target = self.td_target(batch)
         q = self.critic(batch.obs, batch.action)
-        critic_loss = F.mse_loss(q, target)
+        td = q - target
+        weights = getattr(batch, "weights", None)  # importance weights of prioritized replay
+        critic_loss = (td * td).mean() if weights is None else (weights * td * td).mean()
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_opt.step()
@@ -101,7 +114,7 @@ class DDPGAgent:
         if self.config.target_networks:
             self._soft_update(self.actor_target, self.actor)
             self._soft_update(self.critic_target, self.critic)
-        return UpdateStats(critic_loss.detach(), actor_loss.detach(), q.detach().mean())
+        return UpdateStats(critic_loss.detach(), actor_loss.detach(), q.detach().mean(), td.detach())
 
     def state_dict(self) -> dict:
         state = {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),

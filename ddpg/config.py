@@ -39,11 +39,33 @@ class StratifiedStrategy(_Model):
     window: int = Field(50, ge=2, le=100_000, description="episodes in the rolling threshold")
 
 
+DEFAULT_BETA_STEPS = 100_000  # per's annealing horizon when neither it nor the budget gives one
+
+
+class PerStrategy(_Model):
+    """Proportional prioritized replay (Schaul et al. 2015): P(i) = p_i^alpha / sum_j p_j^alpha
+    with p_i = |TD error_i| + eps, new transitions at the largest priority seen so far, and
+    importance weights (N P(i))^-beta / max_j (N P(j))^-beta on the critic loss.
+
+    beta anneals linearly with the transitions added (env steps): beta0 at the start, 1 after
+    ``beta_steps``. ``beta_steps`` None means the run's budget: ``train.steps``, or with an
+    ``episodes`` budget ``episodes`` times the env's time limit, or DEFAULT_BETA_STEPS when
+    that is unknown (``RunConfig.step_budget``)."""
+
+    kind: Literal["per"] = "per"
+    alpha: float = Field(0.6, ge=0, le=1, description="priority exponent; 0 is uniform")
+    beta0: float = Field(0.4, ge=0, le=1, description="initial importance-sampling exponent")
+    beta_steps: int | None = Field(
+        None, ge=1, le=1_000_000_000, description="env steps over which beta anneals to 1 (None: the run's budget)"
+    )
+    eps: float = Field(1e-6, gt=0, le=1, description="added to |TD error|, so no priority is 0")
+
+
 Strategy = Annotated[
-    Union[UniformStrategy, SoftmaxStrategy, StratifiedStrategy],
+    Union[UniformStrategy, SoftmaxStrategy, StratifiedStrategy, PerStrategy],
     Field(discriminator="kind"),
 ]
-STRATEGY_KINDS = ("uniform", "softmax", "stratified")
+STRATEGY_KINDS = ("uniform", "softmax", "stratified", "per")
 
 
 class EnvConfig(_Model):
@@ -77,6 +99,19 @@ class AgentConfig(_Model):
     target_networks: bool = Field(True, description="off: bootstrap from the online networks")
     batch_norm: bool = Field(False, description="batch normalization in actor and critic")
     noise: NoiseConfig = Field(default_factory=NoiseConfig)
+    implementation: Literal["fused", "autograd"] | None = Field(
+        None, description="update path; none: fused, or autograd where batch_norm needs it"
+    )
+
+    @model_validator(mode="after")
+    def _fused_has_no_batch_norm(self) -> "AgentConfig":
+        if self.implementation == "fused" and self.batch_norm:
+            raise ValueError("agent.implementation 'fused' has no batch normalization; use 'autograd'")
+        return self
+
+    @property
+    def resolved_implementation(self) -> str:
+        return self.implementation or ("autograd" if self.batch_norm else "fused")
 
 
 class BufferConfig(_Model):
@@ -127,4 +162,17 @@ class RunConfig(_Model):
             return f"softmax beta={s.beta:g}"
         if isinstance(s, StratifiedStrategy):
             return f"stratified x={s.x:g} ratio={s.ratio:g}"
+        if isinstance(s, PerStrategy):
+            return f"per alpha={s.alpha:g} beta0={s.beta0:g}"
         return "uniform"
+
+    def step_budget(self, max_episode_steps: int | None = None) -> int | None:
+        """The run's length in env steps: ``train.steps``, or ``train.episodes`` times the env's
+        time limit (an upper bound) when that is given; None when unknown. ``per`` anneals
+        beta over it when its ``beta_steps`` is None."""
+        t = self.train
+        if t.steps is not None:
+            return t.steps
+        if max_episode_steps is not None and max_episode_steps >= 1:
+            return t.episodes * max_episode_steps
+        return None

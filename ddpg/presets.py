@@ -17,7 +17,7 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from ddpg.config import RunConfig, SoftmaxStrategy, StratifiedStrategy, UniformStrategy
+from ddpg.config import PerStrategy, RunConfig, SoftmaxStrategy, StratifiedStrategy, UniformStrategy
 
 MAX_PRESET_BYTES = 256 * 1024
 
@@ -134,7 +134,9 @@ def list_presets() -> list[PresetInfo]:
     return infos
 
 
-_STRATEGY_MODELS = {"uniform": UniformStrategy, "softmax": SoftmaxStrategy, "stratified": StratifiedStrategy}
+_STRATEGY_MODELS = {
+    "uniform": UniformStrategy, "softmax": SoftmaxStrategy, "stratified": StratifiedStrategy, "per": PerStrategy,
+}
 
 
 def _clean_loc(loc: tuple) -> tuple:

@@ -7,12 +7,12 @@ import os
 import gymnasium as gym
 import numpy as np
 
-from ddpg.config import RunConfig, SoftmaxStrategy, StratifiedStrategy
+from ddpg.config import PerStrategy, RunConfig, SoftmaxStrategy, StratifiedStrategy
 
 # Bookkeeping bytes per slot beside the transition itself: softmax keeps a float64 reward
 # and a two-channel float64 sum tree (up to 4 nodes per slot); stratified a label, two
-# index pools and a position map.
-_SAMPLER_BYTES = {SoftmaxStrategy: 8 + 4 * 8, StratifiedStrategy: 1 + 3 * 8}
+# index pools and a position map; prioritized replay a sum tree and a min tree (float64).
+_SAMPLER_BYTES = {SoftmaxStrategy: 8 + 4 * 8, StratifiedStrategy: 1 + 3 * 8, PerStrategy: 4 * 8 * 2}
 
 
 class InsufficientMemory(ValueError):

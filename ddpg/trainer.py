@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ddpg.agent import DDPGAgent, UpdateStats
+from ddpg.agent import UpdateStats, make_agent
 from ddpg.buffers import make_buffer
 from ddpg.config import RunConfig
 from ddpg.envs import make_env
@@ -49,14 +49,19 @@ class Trainer:
         obs_dim = int(np.prod(self.env.observation_space.shape))
         self.act_dim = int(np.prod(space.shape))
         self.obs_dim = obs_dim
-        self.agent = DDPGAgent(obs_dim, self.act_dim, config.agent)
+        self.agent = make_agent(obs_dim, self.act_dim, config.agent)
+        spec = self.env.spec
         self.buffer = make_buffer(
-            config.buffer.strategy, config.buffer.size, obs_dim, self.act_dim, seed + _BUFFER_SEED_OFFSET
+            config.buffer.strategy, config.buffer.size, obs_dim, self.act_dim, seed + _BUFFER_SEED_OFFSET,
+            run_steps=config.step_budget(spec.max_episode_steps if spec else None),
         )
         self.noise = make_noise(config.agent.noise, self.act_dim, self.rng)
         self.step = 0
         self.episode = 0
         self.last_eval_step = -1
+        self.episode_over = False
+        self.stopped = False
+        self._stats: list[UpdateStats] = []
 
     # -- action scaling: the actor and the buffer work in [-1, 1] -------------------------
     def _to_env(self, action: np.ndarray) -> np.ndarray:
@@ -66,20 +71,29 @@ class Trainer:
         return 2.0 * (action - self.low) / (self.high - self.low) - 1.0
 
     def _explore(self, obs: np.ndarray) -> np.ndarray:
-        if self.step < self.config.train.warmup_steps:
+        return self.explore_from(None if self.warming_up else self.agent.act(obs))
+
+    @property
+    def warming_up(self) -> bool:
+        return self.step < self.config.train.warmup_steps
+
+    def explore_from(self, policy_action: np.ndarray | None) -> np.ndarray:
+        """A uniform random action during warm-up, else mu(s) plus exploration noise."""
+        if policy_action is None:
             return self._from_env(self.env.action_space.sample())
-        return np.clip(self.agent.act(obs) + self.noise(), -1.0, 1.0)
+        return np.clip(policy_action + self.noise(), -1.0, 1.0)
 
     def _done(self) -> bool:
         t = self.config.train
         return self.step >= t.steps if t.steps is not None else self.episode >= t.episodes
 
-    def run(self, should_stop: Callable[[], bool] | None = None) -> Iterator[Event]:
+    def run_started(self) -> list[RunStarted]:
         c, t = self.config, self.config.train
-        yield RunStarted(
-            c.env.id, c.strategy_summary(), self.obs_dim, self.act_dim, t.steps, t.episodes, t.seed,
-            self.step, self.episode,
-        )
+        return [RunStarted(c.env.id, c.strategy_summary(), self.obs_dim, self.act_dim, t.steps,
+                           t.episodes, t.seed, self.step, self.episode)]
+
+    def run(self, should_stop: Callable[[], bool] | None = None) -> Iterator[Event]:
+        yield from self.run_started()
         try:
             yield from self._loop(should_stop or (lambda: False))
         except TrainingDiverged as exc:
@@ -88,49 +102,73 @@ class Trainer:
             yield Finished("failed", self.step, self.episode, f"{type(exc).__name__}: {exc}")
 
     def _loop(self, should_stop: Callable[[], bool]) -> Iterator[Event]:
-        t = self.config.train
         batch_size = self.config.agent.batch_size
-        obs, _ = self.env.reset()
-        ep_return, ep_length, ep_started = 0.0, 0, time.perf_counter()
-        stats: list[UpdateStats] = []
+        self.begin_episode()
         while not self._done():
-            action = self._explore(obs)
-            next_obs, reward, terminated, truncated, _ = self.env.step(self._to_env(action))
-            self.buffer.add(obs, action, float(reward), next_obs, bool(terminated))
-            self.step += 1
-            ep_return += float(reward)
-            ep_length += 1
-            obs = next_obs
+            self.collect(self._explore(self.obs))
+            if self.wants_update():
+                batch = self.buffer.sample(batch_size)
+                self.record_update(batch, self.agent.update(batch))
+            yield from self.after_step(should_stop)
+            if self.stopped:
+                return
+        yield from self.finish()
 
-            if self.step > t.warmup_steps and len(self.buffer) >= batch_size:
-                stats.append(self.agent.update(self.buffer.sample(batch_size)))
-            if len(stats) >= t.log_every:
-                yield self._update_event(stats)
-                stats = []
-            if self.step % t.eval_every == 0:
-                yield self.evaluate()
+    # The loop's pieces, also driven step by step by ddpg.population for K members at once.
+    def begin_episode(self) -> None:
+        self.obs, _ = self.env.reset()
+        self._ep_return, self._ep_length, self._ep_started = 0.0, 0, time.perf_counter()
 
-            if terminated or truncated:
-                self.buffer.end_episode()
-                self.episode += 1
-                elapsed = max(time.perf_counter() - ep_started, 1e-9)
-                yield Episode(
-                    self.episode, self.step, ep_return, ep_length, self.buffer.fill(),
-                    self.buffer.threshold, ep_length / elapsed,
-                )
-                self.noise.reset()
-                # Checkpoints are taken here, between episodes and before the env's reset:
-                # a resumed run restores the env's random stream and resets to the same state.
-                if should_stop():
-                    yield from self._checkpoint()
-                    yield Finished("interrupted", self.step, self.episode)
-                    return
-                if self.episode % t.checkpoint_every == 0:
-                    yield from self._checkpoint()
-                obs, _ = self.env.reset()
-                ep_return, ep_length, ep_started = 0.0, 0, time.perf_counter()
-        if stats:
-            yield self._update_event(stats)
+    def collect(self, action: np.ndarray) -> None:
+        """One env step with ``action`` (in [-1, 1]), stored in the buffer."""
+        next_obs, reward, terminated, truncated, _ = self.env.step(self._to_env(action))
+        self.buffer.add(self.obs, action, float(reward), next_obs, bool(terminated))
+        self.step += 1
+        self._ep_return += float(reward)
+        self._ep_length += 1
+        self.obs = next_obs
+        self.episode_over = bool(terminated or truncated)
+
+    def wants_update(self) -> bool:
+        return self.step > self.config.train.warmup_steps and len(self.buffer) >= self.config.agent.batch_size
+
+    def record_update(self, batch, stats: UpdateStats) -> None:
+        self._stats.append(stats)
+        if self.buffer.prioritized:
+            self.buffer.update_priorities(batch.indices, stats.td_errors)
+
+    def after_step(self, should_stop: Callable[[], bool]) -> Iterator[Event]:
+        """Loss reports, evaluations and the episode's end, in that order. A generator, so
+        each event reaches the consumers before a later step (a checkpoint) can fail."""
+        t = self.config.train
+        if len(self._stats) >= t.log_every:
+            yield self._update_event()
+        if self.step % t.eval_every == 0:
+            yield self.evaluate()
+        if not self.episode_over:
+            return
+        self.buffer.end_episode()
+        self.episode += 1
+        elapsed = max(time.perf_counter() - self._ep_started, 1e-9)
+        yield Episode(
+            self.episode, self.step, self._ep_return, self._ep_length, self.buffer.fill(),
+            self.buffer.threshold, self._ep_length / elapsed,
+        )
+        self.noise.reset()
+        # Checkpoints are taken here, between episodes and before the env's reset: a resumed
+        # run restores the env's random stream and resets to the same state.
+        if should_stop():
+            yield from self._checkpoint()
+            self.stopped = True
+            yield Finished("interrupted", self.step, self.episode)
+            return
+        if self.episode % t.checkpoint_every == 0:
+            yield from self._checkpoint()
+        self.begin_episode()
+
+    def finish(self) -> Iterator[Event]:
+        if self._stats:
+            yield self._update_event()
         if self.last_eval_step != self.step:
             yield self.evaluate()
         yield from self._checkpoint()
@@ -188,7 +226,8 @@ class Trainer:
         save_checkpoint(path, self.config, meta, tensors)
         yield Checkpoint(self.step, self.episode, str(path))
 
-    def _update_event(self, stats: list[UpdateStats]) -> Update:
+    def _update_event(self) -> Update:
+        stats, self._stats = self._stats, []
         means = torch.stack(
             [torch.stack([s.critic_loss, s.actor_loss, s.mean_q]) for s in stats]
         ).mean(dim=0).tolist()

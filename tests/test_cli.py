@@ -149,3 +149,16 @@ def test_ctrl_c_finishes_the_episode_and_exits_130(runs_dir):
     assert events[-1]["step"] % 200 == 0  # stopped at an episode boundary
     (run,) = json_events(run_cli("runs", "--json", runs_dir=runs_dir).stdout)
     assert run["status"] == "interrupted"
+
+
+def test_population_flag_trains_k_runs_in_one_process(runs_dir):
+    out = run_cli("run", "--no-ui", "--json", "--population", "3", "--steps", "400", "--seed", "5", *TINY,
+                  runs_dir=runs_dir)
+    assert out.returncode == 0, out.stderr
+    events = json_events(out.stdout)
+    started = [e for e in events if e["event"] == "run_started"]
+    assert sorted(e["seed"] for e in started) == [5, 6, 7]
+    listed = json_events(run_cli("runs", "--json", runs_dir=runs_dir).stdout)
+    assert len(listed) == 3 and all(r["status"] == "finished" and r["episodes"] == 2 for r in listed)
+    out = run_cli("run", "--no-ui", "--population", "2", "--episodes", "2", runs_dir=runs_dir)
+    assert out.returncode == 2 and "steps budget" in out.stderr

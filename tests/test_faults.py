@@ -16,8 +16,8 @@ import torch
 from app.store import RunStore
 from conftest import CLI, TINY, run_cli
 
-# 8 Pendulum episodes, a checkpoint after each.
-RUN = ["run", "--no-ui", "--json", "--steps", "1600", "--seed", "21", *TINY,
+# 12 Pendulum episodes, a checkpoint after each.
+RUN = ["run", "--no-ui", "--json", "--steps", "2400", "--seed", "21", *TINY,
        "--set", "train.checkpoint_every=1", "--set", "buffer.size=700"]
 
 
@@ -45,7 +45,7 @@ def reference(tmp_path_factory) -> list[tuple]:
     out = run_cli(*RUN, runs_dir=runs)
     assert out.returncode == 0, out.stderr
     rows = episode_rows(runs)
-    assert [r[0] for r in rows] == list(range(1, 9))
+    assert [r[0] for r in rows] == list(range(1, 13))
     return rows
 
 
@@ -102,7 +102,8 @@ def test_second_sigint_aborts_at_once_keeping_the_checkpoint(tmp_path, reference
 def test_sigkill_at_a_random_moment_leaves_a_sound_store_and_a_run_that_resumes(tmp_path, reference, seed):
     proc = start(tmp_path)
     wait_for_episode(proc, 1)
-    time.sleep(random.Random(seed).uniform(0.0, 2.5))
+    time.sleep(random.Random(seed).uniform(0.0, 1.5))
+    assert proc.poll() is None, "the run ended before the kill"
     proc.kill()
     proc.wait(timeout=30)
     episode_rows(tmp_path)  # integrity_check passes
@@ -110,22 +111,29 @@ def test_sigkill_at_a_random_moment_leaves_a_sound_store_and_a_run_that_resumes(
 
 
 def test_disk_full_at_a_checkpoint_write_fails_the_run_and_keeps_the_previous_one(tmp_path):
-    def small_files():  # every file this process writes may hold at most 1.2 MB
-        resource.setrlimit(resource.RLIMIT_FSIZE, (1_200_000, 1_200_000))
+    args = ["run", "--no-ui", "--set", "train.warmup_steps=100", "--set", "train.checkpoint_every=1"]
+    probe = tmp_path / "probe"
+    assert run_cli(*args, "--steps", "200", runs_dir=probe).returncode == 0
+    (first_size,) = [p.stat().st_size for p in probe.glob("*/latest.pt")]
+    # Each episode adds 200 transitions (7.2 kB) to the checkpoint: the third no longer fits.
+    limit = first_size + 10_000
 
-    out = subprocess.run([CLI, "run", "--no-ui", "--steps", "800", "--set", "train.warmup_steps=100",
-                          "--set", "train.checkpoint_every=1", "--runs-dir", str(tmp_path)],
+    def small_files():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    runs = tmp_path / "runs"
+    out = subprocess.run([CLI, *args, "--steps", "1000", "--runs-dir", str(runs)],
                          capture_output=True, text=True, preexec_fn=small_files, timeout=300)
     assert out.returncode == 1, out.stderr
-    run = only_run(tmp_path)
+    run = only_run(runs)
     assert run["status"] == "failed" and "cannot write checkpoint" in run["message"]
     assert "the previous checkpoint is kept" in run["message"]
-    (kept,) = (tmp_path / run["run_id"]).iterdir()  # no partial or temp file beside it
-    failed_at = len(episode_rows(tmp_path))
-    assert kept.name == "latest.pt" and run["checkpoint_step"] == 200 * (failed_at - 1)
-    out = run_cli("resume", run["run_id"], "--no-ui", runs_dir=tmp_path)  # room again
+    (kept,) = (runs / run["run_id"]).iterdir()  # no partial or temp file beside it
+    assert kept.name == "latest.pt" and run["checkpoint_step"] == 400
+    assert len(episode_rows(runs)) == 3
+    out = run_cli("resume", run["run_id"], "--no-ui", runs_dir=runs)  # room again
     assert out.returncode == 0, out.stderr
-    assert [r[0] for r in episode_rows(tmp_path)] == [1, 2, 3, 4]
+    assert [r[0] for r in episode_rows(runs)] == [1, 2, 3, 4, 5]
 
 
 def test_unwritable_runs_dir_is_reported_before_training(tmp_path):

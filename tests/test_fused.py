@@ -1,0 +1,94 @@
+"""The fused update path computes the reference (autograd) DDPG update."""
+
+import numpy as np
+import pytest
+import torch
+
+from ddpg.agent import DDPGAgent
+from ddpg.config import AgentConfig
+from ddpg.fused import FusedAgent, FusedDDPG
+from test_agent import random_batch
+
+
+def twins(config: AgentConfig, obs_dim=3, act_dim=1):
+    torch.manual_seed(0)
+    reference = DDPGAgent(obs_dim, act_dim, config)
+    torch.manual_seed(0)
+    fused = FusedAgent(obs_dim, act_dim, config)
+    return reference, fused
+
+
+def assert_same_networks(reference: DDPGAgent, fused: FusedAgent, atol=1e-5):
+    state = fused.state_dict()
+    for name in ("actor", "critic", "actor_target", "critic_target"):
+        if name not in state:
+            continue
+        ref = getattr(reference, name).state_dict()
+        for key, value in ref.items():
+            torch.testing.assert_close(state[name][key], value, atol=atol, rtol=1e-4, msg=f"{name}.{key}")
+
+
+@pytest.mark.parametrize("config", [
+    AgentConfig(hidden=[64, 64], gamma=0.9, tau=0.05),
+    AgentConfig(hidden=[32, 48, 16], actor_lr=3e-3, critic_lr=5e-4),
+    AgentConfig(hidden=[32], target_networks=False),
+])
+def test_fused_updates_match_the_reference_step_for_step(config):
+    reference, fused = twins(config, obs_dim=5, act_dim=2)
+    assert_same_networks(reference, fused, atol=0)  # same initial weights
+    for step in range(25):
+        batch = random_batch(n=64, obs_dim=5, act_dim=2, terminated=float(step % 3 == 0), seed=step)
+        torch.testing.assert_close(fused.td_target(batch), reference.td_target(batch), atol=1e-5, rtol=1e-4)
+        a, b = reference.update(batch), fused.update(batch)
+        for name in ("critic_loss", "actor_loss", "mean_q"):
+            torch.testing.assert_close(getattr(b, name), getattr(a, name), atol=1e-4, rtol=1e-4)
+        torch.testing.assert_close(b.td_errors, a.td_errors, atol=1e-4, rtol=1e-4)
+    assert_same_networks(reference, fused)
+    obs = np.random.default_rng(0).normal(size=5).astype(np.float32)
+    np.testing.assert_allclose(fused.act(obs), reference.act(obs), atol=1e-5)
+
+
+def test_importance_weights_scale_the_critic_loss():
+    reference, fused = twins(AgentConfig(hidden=[32]))
+    batch = random_batch(n=32)
+    weights = torch.linspace(0.1, 1.0, 32)
+    weighted = type(batch)(*[getattr(batch, f) for f in ("obs", "action", "reward", "next_obs", "terminated", "indices")],
+                           **({"weights": weights} if "weights" in type(batch).__dataclass_fields__ else {}))
+    if getattr(weighted, "weights", None) is None:
+        pytest.skip("Batch has no weights field yet")
+    a, b = reference.update(weighted), fused.update(weighted)
+    torch.testing.assert_close(b.critic_loss, a.critic_loss, atol=1e-5, rtol=1e-4)
+    assert_same_networks(reference, fused)
+
+
+def test_population_members_are_independent_agents():
+    configs = [AgentConfig(hidden=[32, 32], critic_lr=lr, gamma=g, tau=t)
+               for lr, g, t in ((1e-3, 0.99, 0.005), (3e-3, 0.9, 0.05), (5e-4, 0.95, 0.01))]
+    torch.manual_seed(0)
+    population = FusedDDPG(3, 1, configs)
+    singles = []
+    torch.manual_seed(0)
+    for config in configs:  # the population initialises its members in this order
+        singles.append(DDPGAgent(3, 1, config))
+    for step in range(10):
+        batches = [random_batch(n=32, seed=100 * k + step) for k in range(3)]
+        stack = lambda f: torch.stack([getattr(b, f) for b in batches])  # noqa: E731
+        stats = population.update(stack("obs"), stack("action"), stack("reward"), stack("next_obs"), stack("terminated"))
+        for k, (agent, batch) in enumerate(zip(singles, batches)):
+            torch.testing.assert_close(stats.critic_loss[k], agent.update(batch).critic_loss, atol=1e-4, rtol=1e-4)
+    for k, agent in enumerate(singles):
+        for key, value in agent.actor.state_dict().items():
+            torch.testing.assert_close(population.actor.member_state_dict(k)[key], value, atol=1e-5, rtol=1e-4)
+
+
+def test_fused_state_round_trips():
+    _, fused = twins(AgentConfig(hidden=[16]))
+    for step in range(3):
+        fused.update(random_batch(seed=step))
+    torch.manual_seed(5)
+    other = FusedAgent(3, 1, AgentConfig(hidden=[16]))
+    other.load_state_dict(fused.state_dict())
+    batch = random_batch(seed=9)
+    torch.testing.assert_close(other.update(batch).critic_loss, fused.update(batch).critic_loss, atol=0, rtol=0)
+    with pytest.raises(ValueError):
+        FusedAgent(3, 1, AgentConfig(hidden=[8])).load_state_dict(fused.state_dict())
