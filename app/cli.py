@@ -20,7 +20,7 @@ from rich.console import Console
 from rich.table import Table
 
 from ddpg import __version__
-from ddpg.config import RunConfig
+from ddpg.config import STRATEGY_KINDS, RunConfig
 from ddpg.presets import PresetError, build_config, describe_errors, list_presets, parse_set
 
 EXIT_FAILED, EXIT_INVALID, EXIT_BELOW, EXIT_INTERRUPTED = 1, 2, 3, 130
@@ -37,10 +37,7 @@ app = typer.Typer(
 err = Console(stderr=True, highlight=False)
 
 
-class StrategyKind(str, enum.Enum):
-    uniform = "uniform"
-    softmax = "softmax"
-    stratified = "stratified"
+StrategyKind = enum.Enum("StrategyKind", {kind: kind for kind in STRATEGY_KINDS}, type=str)
 
 
 def fail(title: str, lines: list[str] = (), code: int = EXIT_INVALID) -> NoReturn:
@@ -160,11 +157,16 @@ def run(
     ),
     json_out: bool = JSON,
     fail_below: Optional[float] = typer.Option(None, "--fail-below", help="Exit 3 if the final eval mean is below."),
+    population: int = typer.Option(1, "--population", min=1, max=256,
+                                   help="Train K agents (seeds seed..seed+K-1) together in one process, headless."),
 ) -> None:
     """Train one run from a preset and/or flags: in the dashboard's live view, or headless."""
     flags = _flag_overrides(env, beta, x, ratio, buffer_size, episodes, steps, seed)
     config = resolve_config(preset, strategy, flags, set_)
     check_memory(config)
+    if population > 1:
+        _exit_for(*_population(config, population, runs_dir_option(runs_dir), json_out), fail_below)
+        return
     if not (no_ui or json_out) and interactive():
         _exit_for(*_dashboard_outcome(runs_dir_option(runs_dir), config), fail_below)
         return
@@ -188,6 +190,22 @@ def _dashboard_outcome(runs_dir: Path, config: RunConfig) -> tuple[str, float | 
     with RunStore(runs_dir) as store:
         row = store.get_run(run_id)
     return row.status, row.final_eval
+
+
+def _population(config: RunConfig, size: int, runs_dir: Path, json_out: bool) -> tuple[str, float | None]:
+    from app.headless import run_population_headless
+    from app.store import StoreError
+    from ddpg.population import check_population
+
+    configs = [config.model_copy(update={"train": config.train.model_copy(update={"seed": config.train.seed + k})})
+               for k in range(size)]
+    try:
+        check_population(configs)
+        return run_population_headless(configs, runs_dir, json_out=json_out)
+    except ValueError as exc:
+        fail("invalid configuration", [f"--population: {exc}"])
+    except StoreError as exc:
+        fail("cannot store the run", [str(exc)])
 
 
 def _exit_for(status: str, final_eval: float | None, fail_below: float | None) -> None:
@@ -313,6 +331,19 @@ def export(
             os.unlink(tmp)
             raise
     err.print(f"wrote {count:,} rows to {csv_path}")
+
+
+@app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
+             add_help_option=False)
+def bench(ctx: typer.Context) -> None:
+    """Benchmark steps/s against SB3 and a CleanRL-style loop; writes BENCHMARKS.md (`bench --help`)."""
+    root = Path(__file__).resolve().parents[1]
+    if not (root / "bench" / "harness.py").is_file():
+        fail("the benchmark harness ships with the source checkout only", [f"no {root / 'bench'}"])
+    sys.path.insert(0, str(root))
+    from bench.harness import main as bench_main
+
+    raise typer.Exit(bench_main(ctx.args, prog="ddpg-tui bench"))
 
 
 def entry() -> None:

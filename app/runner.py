@@ -1,0 +1,270 @@
+"""Training in a child process (spawn) that streams the trainer's events over a queue.
+
+The parent only consumes: ``TrainingProcess.poll()`` drains whatever arrived without
+blocking, and turns a child that died without a ``Finished`` event (exception, ``os._exit``,
+a signal) into a ``Finished("failed")`` carrying the reason. ``RecordedRun`` adds the run
+store: the parent is the store's one writer.
+
+The child waits on ``running`` between two events, so a pause takes effect at the next
+event the trainer yields (an episode end or a loss report), and the trainer checks
+``stop`` at every episode end.
+"""
+
+from __future__ import annotations
+
+import faulthandler
+import multiprocessing as mp
+import os
+import queue
+import signal
+import sys
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+
+from ddpg.config import RunConfig
+from ddpg.events import Episode, Eval, Event, Finished, Update
+
+_SPAWN = mp.get_context("spawn")
+_ORPHAN_CHECK_S = 0.5
+LOG_NAME = "train.log"  # the child's stdout and stderr, in the run's folder
+
+
+def _redirect_output(log_path: str | None) -> None:
+    """Warnings or tracebacks from the child must not scribble over the dashboard."""
+    target = os.open(log_path or os.devnull, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    os.dup2(target, 1)
+    os.dup2(target, 2)
+    os.close(target)
+    sys.stdout = open(1, "w", buffering=1, closefd=False)
+    sys.stderr = open(2, "w", buffering=1, closefd=False)
+    faulthandler.enable(sys.stderr)  # a segfault in torch or box2d leaves a trace in the log
+
+
+def child_main(config_json: str, events, running, stop, log_path: str | None, parent_pid: int,
+               checkpoint_dir: str | None = None) -> None:
+    """Entry point of the training process; runs the trainer and puts every event on ``events``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C belongs to the dashboard, which stops us
+    _redirect_output(log_path)
+    step = episode = 0
+    try:
+        from ddpg.trainer import train  # torch is imported here, never in the dashboard
+
+        config = RunConfig.model_validate_json(config_json)
+        checkpoints = Path(checkpoint_dir) if checkpoint_dir else None
+        for event in train(config, should_stop=stop.is_set, checkpoint_dir=checkpoints):
+            if isinstance(event, (Episode, Eval)):
+                step, episode = event.step, event.episode
+            elif isinstance(event, Update):
+                step = event.step
+            events.put(event)
+            if isinstance(event, Finished):
+                return
+            while not running.wait(_ORPHAN_CHECK_S):
+                if os.getppid() != parent_pid:
+                    return
+            if os.getppid() != parent_pid:  # orphaned: nobody would record what we produce
+                return
+    except BaseException as exc:  # the trainer reports its own errors; this is start-up and transport
+        traceback.print_exc()
+        events.put(Finished("failed", step, episode, f"{type(exc).__name__}: {exc}"))
+
+
+def _ensure_resource_tracker() -> None:
+    """Start multiprocessing's helper process with a real stderr.
+
+    Inside a Textual app ``sys.stderr`` is a capture object without a usable file
+    descriptor, and the helper's first start would fail with "bad value(s) in fds_to_keep".
+    """
+    from multiprocessing import resource_tracker
+
+    saved = sys.stderr
+    try:
+        saved.fileno()
+    except (AttributeError, OSError, ValueError):
+        sys.stderr = sys.__stderr__
+    else:
+        if saved.fileno() < 0:
+            sys.stderr = sys.__stderr__
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        sys.stderr = saved
+
+
+def _exit_reason(exitcode: int | None) -> str:
+    if exitcode is not None and exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        return f"the training process was killed by {name}"
+    return f"the training process exited with code {exitcode} before the run ended"
+
+
+def _log_tail(log_path: Path | None, lines: int = 1) -> str:
+    if log_path is None or not log_path.is_file():
+        return ""
+    with log_path.open("rb") as f:
+        f.seek(max(0, log_path.stat().st_size - 4096))
+        text = f.read().decode("utf-8", "replace")
+    tail = [line for line in text.splitlines() if line.strip()][-lines:]
+    return " | ".join(tail)
+
+
+class TrainingProcess:
+    """One training run in a spawned child; control it with pause/resume/stop/kill."""
+
+    def __init__(self, config: RunConfig, *, log_path: Path | None = None, checkpoint_dir: Path | None = None,
+                 target: Callable[..., None] = child_main):
+        self.config = config
+        self.log_path = log_path
+        _ensure_resource_tracker()
+        self._events = _SPAWN.Queue()
+        self._running = _SPAWN.Event()
+        self._running.set()
+        self._stop = _SPAWN.Event()
+        self._process = _SPAWN.Process(
+            target=target,
+            args=(config.model_dump_json(), self._events, self._running, self._stop,
+                  str(log_path) if log_path else None, os.getpid(),
+                  str(checkpoint_dir) if checkpoint_dir else None),
+            daemon=True,  # never outlive the dashboard
+            name="ddpg-training",
+        )
+        self.finished: Finished | None = None
+        self._kill_message: str | None = None
+        self._step = self._episode = 0
+
+    # -- control ---------------------------------------------------------------------------
+    def start(self) -> None:
+        if self.log_path:
+            self.log_path.parent.mkdir(parents=True, exist_ok=True)
+        self._process.start()
+
+    @property
+    def pid(self) -> int | None:
+        return self._process.pid
+
+    @property
+    def paused(self) -> bool:
+        return not self._running.is_set()
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop.is_set()
+
+    @property
+    def active(self) -> bool:
+        return self.finished is None
+
+    def pause(self) -> None:
+        self._running.clear()
+
+    def resume(self) -> None:
+        self._running.set()
+
+    def stop(self) -> None:
+        """Finish the running episode, then end the run as ``interrupted``."""
+        self._stop.set()
+        self._running.set()  # a paused child must wake up to reach the episode end
+
+    def kill(self, message: str = "killed from the dashboard") -> None:
+        """End the run now (``interrupted``); what the running episode collected is lost."""
+        if self.finished is None and self._process.is_alive():
+            self._kill_message = message
+            self._process.kill()
+
+    # -- events ----------------------------------------------------------------------------
+    def poll(self, max_events: int = 10_000) -> list[Event]:
+        """Every event that arrived since the last call, without blocking.
+
+        Ends with a synthesized ``Finished`` when the child is gone without having sent one.
+        """
+        out = self._drain(max_events)
+        if self.finished is None and not self._process.is_alive() and len(out) < max_events:
+            out += self._drain(max_events - len(out))  # what it flushed just before exiting
+            if self.finished is None:
+                self._process.join(1.0)
+                if self._kill_message is not None:
+                    self.finished = Finished("interrupted", self._step, self._episode, self._kill_message)
+                else:
+                    reason = _exit_reason(self._process.exitcode)
+                    tail = _log_tail(self.log_path)
+                    self.finished = Finished("failed", self._step, self._episode,
+                                             f"{reason}: {tail}" if tail else reason)
+                out.append(self.finished)
+        if self.finished is not None and self._process.exitcode is None:
+            self._process.join(0)  # reap the child once it is done, without waiting for it
+        return out
+
+    def _drain(self, limit: int) -> list[Event]:
+        out: list[Event] = []
+        while len(out) < limit and self.finished is None:
+            try:
+                event = self._events.get_nowait()
+            except queue.Empty:
+                break
+            except (EOFError, OSError):  # the pipe broke with the child
+                break
+            if isinstance(event, (Episode, Eval)):
+                self._step, self._episode = event.step, event.episode
+            elif isinstance(event, Update):
+                self._step = event.step
+            elif isinstance(event, Finished):
+                self.finished = event
+            out.append(event)
+        return out
+
+    def reap(self, timeout: float = 1.0) -> None:
+        """Wait for the child to end, killing it if it does not within ``timeout``."""
+        if self._process.is_alive():
+            self._process.join(timeout)
+        if self._process.is_alive():
+            self._process.kill()
+            self._process.join(timeout)
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Reap the child (after ``Finished`` it only has to tear down) and release the queue."""
+        self.reap(timeout)
+        self._events.close()
+        self._events.cancel_join_thread()
+
+
+class RecordedRun:
+    """A training process whose events the parent records into the run store as they arrive."""
+
+    def __init__(self, store, config: RunConfig, *, target: Callable[..., None] = child_main):
+        self.store = store
+        self.config = config
+        self.run_id = store.create_run(config)
+        run_dir = store.run_dir(self.run_id)
+        self.process = TrainingProcess(config, log_path=run_dir / LOG_NAME, checkpoint_dir=run_dir, target=target)
+        self._pending: list[Event] = []
+
+    def start(self) -> "RecordedRun":
+        try:
+            self.process.start()
+        except Exception as exc:  # could not spawn at all: the run exists, and pump() reports it
+            self.process.finished = Finished("failed", 0, 0, f"cannot start training: {exc}")
+            self._pending.append(self.process.finished)
+        return self
+
+    @property
+    def active(self) -> bool:
+        return self.process.active
+
+    def pump(self) -> list[Event]:
+        """Record and return what arrived since the last call (see ``TrainingProcess.poll``)."""
+        events, self._pending = [*self._pending, *self.process.poll()], []
+        for event in events:
+            self.store.record(self.run_id, event)
+        return events
+
+    def abandon(self, message: str) -> list[Event]:
+        """Kill the child now (the dashboard is quitting); the run is marked interrupted."""
+        self.process.kill(message)
+        self.process.reap(timeout=2.0)
+        events = self.pump()
+        self.process.close()
+        return events

@@ -1,0 +1,198 @@
+"""The dashboard app: owns the run store, the training processes and their histories.
+
+Events from the children are drained in a timer on the UI's own loop (never one
+``call_from_thread`` per step): each tick records whatever arrived into the store, applies
+it to the run's history and posts one coalescing ``RunUpdated`` per run to its screens.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from textual.app import App
+from textual.binding import Binding
+
+from ddpg.config import RunConfig
+from ddpg.events import Finished
+from app.runner import RecordedRun, child_main
+from app.store import RunStore, StoreError
+from app.tui.history import RunHistory
+from app.tui.messages import RunEnded, RunUpdated
+from app.tui.screens.configure import ConfigureScreen
+from app.tui.screens.confirm import ConfirmScreen
+from app.tui.screens.help import HelpScreen
+from app.tui.screens.live import LiveScreen
+from app.tui.screens.overlay import OverlayScreen
+from app.tui.screens.runs import RunsScreen
+
+POLL_S = 0.2  # how often the children's queues are drained
+QUIT_MESSAGE = "stopped when the dashboard quit"
+
+
+class DashboardApp(App, inherit_bindings=False):
+    CSS_PATH = "app.tcss"
+    TITLE = "ddpg-tui"
+    BINDINGS = [
+        # Not a priority binding, so a screen may show it in its footer (the configure form does).
+        Binding("ctrl+q", "quit", "Quit", show=False, tooltip="quit (asks while training runs)"),
+        Binding("ctrl+c", "help_quit", show=False, system=True),
+        Binding("question_mark,f1", "help", "Help", tooltip="this help"),
+        Binding("ctrl+t", "toggle_theme", "Theme", tooltip="switch between the dark and the light theme"),
+    ]
+
+    def __init__(self, store: RunStore, *, start: RunConfig | None = None, preset: str | None = None,
+                 target: Callable[..., None] = child_main, theme: str | None = None):
+        super().__init__()
+        self.store = store
+        self.start_config = start
+        self.start_preset = preset
+        self.target = target
+        self.live_runs: dict[str, RecordedRun] = {}
+        self.histories: dict[str, RunHistory] = {}
+        self.first_run_id: str | None = None
+        if theme:
+            self.theme = theme
+
+    def on_mount(self) -> None:
+        self.set_interval(POLL_S, self.pump)
+        if self.start_config is not None:
+            self.start_run(self.start_config)
+        else:
+            self.push_screen(ConfigureScreen(preset=self.start_preset))
+
+    # -- runs --------------------------------------------------------------------------------
+    def start_run(self, config: RunConfig, *, replace_screen=None) -> str:
+        run = RecordedRun(self.store, config, target=self.target).start()
+        self.live_runs[run.run_id] = run
+        history = RunHistory(run.run_id, config)
+        self.histories[run.run_id] = history
+        self.first_run_id = self.first_run_id or run.run_id
+        screen = LiveScreen(history, run)
+        if replace_screen is not None and replace_screen is self.screen:
+            self.switch_screen(screen)
+        else:
+            self.push_screen(screen)
+        self.pump()  # a run that could not even start says so at once
+        return run.run_id
+
+    def pump(self) -> None:
+        for run_id, run in list(self.live_runs.items()):
+            if not run.active:
+                run.process.poll()  # reaps the finished child once it has exited
+                continue
+            events = run.pump()
+            if not events:
+                continue
+            history = self.histories[run_id]
+            for event in events:
+                history.apply(event)
+            self._post_to_screens(run_id, RunUpdated(run_id))
+            last = events[-1]
+            if isinstance(last, Finished):
+                self._post_to_screens(run_id, RunEnded(run_id, last.status, last.message))
+                self._announce(run_id, last)
+
+    def _post_to_screens(self, run_id: str, message) -> None:
+        for screen in self.screen_stack:
+            if isinstance(screen, LiveScreen) and screen.run_id == run_id:
+                screen.post_message(message)
+
+    def _announce(self, run_id: str, finished: Finished) -> None:
+        if finished.status == "failed":
+            self.notify(f"run {run_id} failed: {finished.message}", title="training failed",
+                        severity="error", timeout=15)
+        elif finished.status == "interrupted":
+            self.notify(f"run {run_id} stopped and kept as interrupted", timeout=6)
+        else:
+            self.notify(f"run {run_id} finished", timeout=6)
+
+    @property
+    def training(self) -> list[str]:
+        return [run_id for run_id, run in self.live_runs.items() if run.active]
+
+    def history_of(self, run_id: str) -> RunHistory:
+        if run_id in self.histories:
+            return self.histories[run_id]
+        return RunHistory.from_store(self.store, run_id)
+
+    def open_run(self, run_id: str) -> None:
+        for screen in self.screen_stack:
+            if isinstance(screen, LiveScreen) and screen.run_id == run_id:
+                while self.screen is not screen:
+                    self.pop_screen()
+                return
+        try:
+            history = self.history_of(run_id)
+        except StoreError as exc:
+            self.notify(str(exc), severity="error")
+            return
+        run = self.live_runs.get(run_id)
+        self.push_screen(LiveScreen(history, run, external=run is None and history.active))
+
+    def overlay_runs(self, run_ids: list[str]) -> None:
+        self.push_screen(OverlayScreen([self.history_of(r) for r in run_ids]))
+
+    # -- navigation ------------------------------------------------------------------------
+    def action_new_run(self) -> None:
+        current = self.screen
+        config = current.history.config if isinstance(current, LiveScreen) else None
+        self.push_screen(ConfigureScreen(config=config))
+
+    def action_show_runs(self) -> None:
+        for screen in self.screen_stack:
+            if isinstance(screen, RunsScreen):
+                while self.screen is not screen:
+                    self.pop_screen()
+                return
+        self.push_screen(RunsScreen())
+
+    def action_back(self) -> None:
+        if len(self.screen_stack) > 2:  # the bottom one is Textual's empty default screen
+            self.pop_screen()
+
+    def action_help(self) -> None:
+        if not isinstance(self.screen, HelpScreen):
+            if not self.is_screen_installed("help"):
+                self.install_screen(HelpScreen(), "help")  # composed once: later openings are quick
+            self.push_screen("help")
+
+    def action_toggle_theme(self) -> None:
+        self.theme = "textual-light" if self.current_theme.dark else "textual-dark"
+
+    async def action_quit(self) -> None:
+        training = self.training
+        if not training:
+            self.exit()
+            return
+        if isinstance(self.screen, ConfirmScreen):
+            return
+
+        def answered(yes: bool | None) -> None:
+            if yes:
+                self.abandon_runs()
+                self.exit()
+
+        what = "a run is" if len(training) == 1 else f"{len(training)} runs are"
+        self.push_screen(ConfirmScreen(f"Quit? {what} still training.",
+                                       "Quitting stops training now; the run is kept and marked interrupted."),
+                         answered)
+
+    def abandon_runs(self) -> None:
+        for run_id in self.training:
+            events = self.live_runs[run_id].abandon(QUIT_MESSAGE)
+            for event in events:
+                self.histories[run_id].apply(event)
+
+    def on_unmount(self) -> None:
+        self.abandon_runs()  # however the app ends, no child is left training unrecorded
+
+    def run_status(self, run_id: str) -> str:
+        return self.store.get_run(run_id).status
+
+
+def make_app(runs_dir: Path | str, *, start: RunConfig | None = None, preset: str | None = None,
+             target: Callable[..., None] = child_main, theme: str | None = None) -> DashboardApp:
+    """The dashboard on the run store in ``runs_dir``: on the configure form (``preset`` fills
+    it), or straight on the live view of a new run of ``start``. Raises StoreError."""
+    return DashboardApp(RunStore(runs_dir), start=start, preset=preset, target=target, theme=theme)

@@ -1,0 +1,73 @@
+"""The help screen (``?``): every key binding, read from the screens themselves, and what
+the charts show."""
+
+from __future__ import annotations
+
+from rich.text import Text
+from textual.app import ComposeResult
+from textual.binding import Binding
+from textual.containers import VerticalScroll
+from textual.screen import Screen
+from textual.widgets import Static
+
+CHARTS = """\
+return   every episode's return (dots), their rolling mean over 10 episodes (line) and the
+         noise-free evaluations (◆)
+buffer   stratified: good and bad fill, and the threshold t on the right axis;
+         other strategies: the transitions stored
+losses   critic loss (left axis) and actor loss (right axis), means over each loss report
+Q        mean Q of the training batches; at each evaluation the critic's estimate Q(s, μ(s))
+         (◆) against the discounted return actually observed from those states (+)
+Long runs are drawn with about one point per column (min and max of each column)."""
+
+
+def binding_rows(bindings) -> list[tuple[str, str]]:
+    rows: dict[str, list[str]] = {}
+    for item in bindings:
+        binding = item if isinstance(item, Binding) else Binding(*item)
+        if binding.system:
+            continue
+        what = binding.tooltip or binding.description or binding.action
+        keys = ", ".join(k.strip().replace("question_mark", "?") for k in binding.key.split(","))
+        rows.setdefault(what, []).append(keys)
+    return [(" / ".join(keys), what) for what, keys in rows.items()]
+
+
+def help_sections():
+    from app.tui.app import DashboardApp
+    from app.tui.screens.configure import ConfigureScreen
+    from app.tui.screens.live import LiveScreen
+    from app.tui.screens.runs import RunsScreen
+
+    return [("everywhere", [*DashboardApp.BINDINGS, Binding("ctrl+p", "command_palette", "commands: themes, screenshots, keys")]), ("configure", ConfigureScreen.BINDINGS),
+            ("live view", LiveScreen.BINDINGS), ("runs", RunsScreen.BINDINGS)]
+
+
+def help_text() -> Text:
+    """Keys and charts as one Text, laid out by hand: a Rich table is measured and drawn
+    several times per opening, which made the help the slowest key in the app."""
+    text = Text()
+    text.append("Keys\n", style="bold")
+    for section, bindings in help_sections():
+        for i, (key, what) in enumerate(binding_rows(bindings)):
+            text.append(f"{section if i == 0 else '':<12}", style="bold")
+            text.append(f"{key:<14}", style="bold")
+            text.append(f"{what}\n")
+    text.append("\nWhat the charts show\n", style="bold")
+    text.append(CHARTS + "\n")
+    text.append("\nescape closes this help", style="italic")
+    return text
+
+
+class HelpScreen(Screen[None]):
+    """A full screen, not a modal: blending a modal's backdrop over four charts costs
+    about 150 ms per opening, far too slow for a key press."""
+
+    BINDINGS = [Binding("escape,q,question_mark,f1", "close", "Close")]
+
+    def compose(self) -> ComposeResult:
+        with VerticalScroll(id="help"):
+            yield Static(help_text())
+
+    def action_close(self) -> None:
+        self.dismiss(None)

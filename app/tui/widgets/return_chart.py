@@ -1,0 +1,26 @@
+"""Episode returns, their rolling mean (window 10, as the report plots it) and the evaluations."""
+
+from __future__ import annotations
+
+from app.tui.downsample import envelope, means
+from app.tui.history import ROLLING_WINDOW
+from app.tui.widgets.chart import Chart
+
+EVAL_MARKER = "◆"
+
+
+class ReturnChart(Chart):
+    DEPENDS = ("episodes", "evals")
+
+    def __init__(self, **kw):
+        super().__init__("return", **kw)
+
+    def draw(self, plt, buckets: int) -> None:
+        h = self.source
+        self.dots(*envelope(h.returns.x, h.returns.y, buckets), "raw", "episode")
+        self.line(*means(h.rolling.x, h.rolling.y, buckets), "rolling", f"mean {ROLLING_WINDOW}")
+        evals = [e for e in h.evals if e.mean_return is not None]
+        if evals:
+            x, y = envelope([e.episode for e in evals], [e.mean_return for e in evals], buckets)
+            self.dots(x, y, "eval", "eval", marker=EVAL_MARKER)
+        plt.xlabel("episode")

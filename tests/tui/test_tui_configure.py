@@ -1,0 +1,132 @@
+"""The configure form: live validation by the config model, presets, Save as preset, Start."""
+
+from __future__ import annotations
+
+from tui_helpers import run_async
+
+from app.tui.app import make_app
+from app.tui.screens.configure import ConfigureScreen
+from app.tui.screens.live import LiveScreen
+from ddpg.presets import build_config
+from textual.widgets import Button, Input, Select
+
+
+def field_error(screen, name: str) -> str:
+    return str(screen.query_one(f"#{name}-error").render()) if screen.query_one(f"#{name}-error").display else ""
+
+
+def test_an_invalid_beta_marks_the_field_and_disables_start(runs_dir):
+    async def scenario():
+        app = make_app(runs_dir)
+        async with app.run_test(size=(80, 24)) as pilot:
+            form = app.screen
+            assert isinstance(form, ConfigureScreen)
+            start = form.query_one("#start", Button)
+            assert not start.disabled  # the defaults are a valid run
+            assert not form.query_one("#row-beta").display  # β belongs to softmax only
+
+            form.query_one("#strategy", Select).value = "softmax"
+            await pilot.pause()
+            assert form.query_one("#row-beta").display
+            beta = form.query_one("#beta", Input)
+            beta.focus()
+            beta.value = ""
+            await pilot.press("0")
+            await pilot.pause()
+            assert beta.has_class("-invalid")
+            assert "buffer.strategy.beta: Input should be greater than 0" in field_error(form, "beta")
+            assert start.disabled and form.query_one("#save", Button).disabled
+            await pilot.press("ctrl+s")  # the binding is refused too
+            assert app.screen is form
+
+            await pilot.press("backspace", *"0.5")
+            await pilot.pause()
+            assert not beta.has_class("-invalid") and field_error(form, "beta") == ""
+            assert not start.disabled
+            assert form.result.config.buffer.strategy.beta == 0.5
+
+    run_async(scenario())
+
+
+def test_every_kind_of_bad_input_lands_on_its_field(runs_dir):
+    async def scenario():
+        app = make_app(runs_dir)
+        async with app.run_test(size=(100, 40)) as pilot:
+            form = app.screen
+            cases = {
+                "env": ("CartPole-v1", "DDPG needs a bounded continuous"),
+                "buffer_size": ("lots", "buffer.size"),
+                "budget": ("0", "train.steps"),
+                "seed": ("-1", "train.seed"),
+                "extra": ("agent.taux=0.1", "did you mean 'tau'"),
+            }
+            for name, (bad, expected) in cases.items():
+                field = form.query_one(f"#{name}", Input)
+                good = field.value
+                field.value = bad
+                await pilot.pause()
+                assert field.has_class("-invalid"), name
+                assert expected in field_error(form, name), (name, field_error(form, name))
+                assert form.query_one("#start", Button).disabled
+                field.value = good
+                await pilot.pause()
+                assert not form.query_one("#start", Button).disabled, name
+
+    run_async(scenario())
+
+
+def test_the_preset_picker_fills_the_form_and_save_writes_a_preset_run_reads(runs_dir, tmp_path):
+    async def scenario():
+        app = make_app(runs_dir)
+        async with app.run_test(size=(100, 40)) as pilot:
+            form = app.screen
+            form.query_one("#preset", Select).value = "bipedal-stratified"
+            await pilot.pause()
+            expected = build_config("bipedal-stratified")
+            assert form.query_one("#env", Input).value == "BipedalWalker-v3"
+            assert form.query_one("#strategy", Select).value == "stratified"
+            assert float(form.query_one("#x", Input).value) == expected.buffer.strategy.x
+            assert int(form.query_one("#budget", Input).value) == expected.train.steps
+            assert form.result.config == expected
+
+            form.query_one("#budget", Input).value = "5000"
+            form.query_one("#extra", Input).value = "agent.tau=0.01 agent.hidden=[64, 64]"
+            await pilot.pause()
+            wanted = form.result.config
+            assert wanted.agent.hidden == [64, 64] and wanted.train.steps == 5000
+
+            await pilot.press("ctrl+e")
+            await pilot.pause()
+            path = tmp_path / "mine.toml"
+            field = app.screen.query_one("#path", Input)
+            field.value = str(path)
+            await pilot.press("enter")
+            await pilot.pause()
+            assert app.screen is form
+        assert build_config(str(path)) == wanted  # what `ddpg-tui run --preset PATH` builds
+
+    run_async(scenario())
+
+
+def test_start_opens_the_live_view_of_a_new_run(runs_dir):
+    async def scenario():
+        app = make_app(runs_dir, target=_idle_child)
+        async with app.run_test(size=(80, 24)) as pilot:
+            form = app.screen
+            form.query_one("#budget", Input).value = "1234"
+            await pilot.pause()
+            await pilot.press("ctrl+s")
+            await pilot.pause()
+            assert isinstance(app.screen, LiveScreen)
+            assert app.screen.history.config.train.steps == 1234
+            assert app.store.get_run(app.screen.run_id).status == "running"
+            app.live_runs[app.screen.run_id].process.kill()
+
+    run_async(scenario())
+
+
+def _idle_child(config_json, events, running, stop, *rest):
+    """A stand-in child that trains nothing (the form test needs no torch)."""
+    import time
+
+    time.sleep(30)
