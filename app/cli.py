@@ -346,6 +346,45 @@ def bench(ctx: typer.Context) -> None:
     raise typer.Exit(bench_main(ctx.args, prog="ddpg-tui bench"))
 
 
+@app.command()
+def view(
+    run_id: str = typer.Argument(..., help="The run whose policy to watch."),
+    gif: Optional[Path] = typer.Option(None, "--gif", help="Write an evaluation episode to this GIF instead."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the evaluation episode."),
+    max_steps: Optional[int] = typer.Option(None, "--max-steps", min=1, help="Stop the episode early."),
+    runs_dir: Optional[Path] = RUNS_DIR,
+) -> None:
+    """Watch a run's policy (latest checkpoint, no noise) in the terminal, or export a GIF."""
+    from app.store import StoreError, check_run_id
+    from ddpg.checkpoint import LATEST, CheckpointError
+
+    with _open_store(runs_dir) as store:
+        try:
+            store.get_run(check_run_id(run_id))
+        except StoreError as exc:
+            fail("cannot view", [str(exc)])
+        checkpoint = store.run_dir(run_id) / LATEST
+    if not checkpoint.exists():
+        fail("cannot view", [f"run {run_id} has no checkpoint yet"])
+    if gif is None:
+        if not interactive():
+            fail("cannot view", ["watching needs a terminal; use --gif FILE to export instead"])
+        from app.tui.app import make_app
+
+        make_app(runs_dir_option(runs_dir), watch=run_id).run()
+        return
+    from app.gif import write_gif
+    from ddpg.render import policy_frames
+
+    try:
+        count = write_gif((f.rgb for f in policy_frames(checkpoint, seed=seed, max_steps=max_steps)), gif)
+    except CheckpointError as exc:
+        fail("cannot view: damaged checkpoint", [str(exc)], code=EXIT_FAILED)
+    except OSError as exc:
+        fail("cannot write the GIF", [str(exc)], code=EXIT_FAILED)
+    err.print(f"wrote {count} frames to {gif}")
+
+
 def entry() -> None:
     app()
 

@@ -42,9 +42,11 @@ class DashboardApp(App, inherit_bindings=False):
     ]
 
     def __init__(self, store: RunStore, *, start: RunConfig | None = None, preset: str | None = None,
-                 target: Callable[..., None] = child_main, theme: str | None = None):
+                 target: Callable[..., None] = child_main, theme: str | None = None,
+                 watch: str | None = None):
         super().__init__()
         self.store = store
+        self.watch_run_id = watch
         self.start_config = start
         self.start_preset = preset
         self.target = target
@@ -58,6 +60,9 @@ class DashboardApp(App, inherit_bindings=False):
         self.set_interval(POLL_S, self.pump)
         if self.start_config is not None:
             self.start_run(self.start_config)
+        elif self.watch_run_id is not None:
+            self.push_screen(ConfigureScreen(preset=self.start_preset))
+            self.watch_agent(self.watch_run_id)
         else:
             self.push_screen(ConfigureScreen(preset=self.start_preset))
 
@@ -130,6 +135,18 @@ class DashboardApp(App, inherit_bindings=False):
         run = self.live_runs.get(run_id)
         self.push_screen(LiveScreen(history, run, external=run is None and history.active))
 
+    def watch_agent(self, run_id: str) -> None:
+        """The run's policy from its latest checkpoint, played in the terminal."""
+        from ddpg.checkpoint import LATEST
+
+        from app.tui.screens.agent import AgentScreen
+
+        checkpoint = self.store.run_dir(run_id) / LATEST
+        if not checkpoint.exists():
+            self.notify(f"run {run_id} has no checkpoint yet", severity="warning", timeout=4)
+            return
+        self.push_screen(AgentScreen(run_id, checkpoint))
+
     def overlay_runs(self, run_ids: list[str]) -> None:
         self.push_screen(OverlayScreen([self.history_of(r) for r in run_ids]))
 
@@ -192,7 +209,10 @@ class DashboardApp(App, inherit_bindings=False):
 
 
 def make_app(runs_dir: Path | str, *, start: RunConfig | None = None, preset: str | None = None,
-             target: Callable[..., None] = child_main, theme: str | None = None) -> DashboardApp:
+             target: Callable[..., None] = child_main, theme: str | None = None,
+             watch: str | None = None) -> DashboardApp:
     """The dashboard on the run store in ``runs_dir``: on the configure form (``preset`` fills
-    it), or straight on the live view of a new run of ``start``. Raises StoreError."""
-    return DashboardApp(RunStore(runs_dir), start=start, preset=preset, target=target, theme=theme)
+    it), straight on the live view of a new run of ``start``, or watching run ``watch``'s
+    policy. Raises StoreError."""
+    return DashboardApp(RunStore(runs_dir), start=start, preset=preset, target=target, theme=theme,
+                        watch=watch)

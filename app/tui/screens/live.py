@@ -39,6 +39,7 @@ class LiveScreen(Screen):
         Binding("K", "kill", "Kill", tooltip="kill the training process now; the run is kept, marked interrupted"),
         Binding("n", "app.new_run", "New run", tooltip="configure another run (starts from this one's settings)"),
         Binding("r", "app.show_runs", "Runs", tooltip="the runs in the store"),
+        Binding("v", "view_agent", "Agent", tooltip="watch the policy of the latest checkpoint"),
         Binding("escape", "app.back", "Back", show=False, tooltip="back to the previous screen"),
         Binding("q", "app.quit", "Quit", tooltip="quit (asks while training runs)"),
     ]
@@ -146,6 +147,9 @@ class LiveScreen(Screen):
         if action in ("stop", "kill"):
             return controllable and not (action == "stop" and process.stopping)
         return True
+
+    def action_view_agent(self) -> None:
+        self.app.watch_agent(self.run_id)
 
     def action_pause(self) -> None:
         self.run.process.pause()

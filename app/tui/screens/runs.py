@@ -27,6 +27,7 @@ class RunsScreen(Screen):
         Binding("enter", "open", "Open", tooltip="open the run under the cursor"),
         Binding("space", "mark", "Mark", tooltip="mark or unmark the run for the overlay"),
         Binding("o", "overlay", "Overlay", tooltip="overlay the marked runs' returns on one chart"),
+        Binding("v", "view_agent", "Agent", tooltip="watch the run's policy from its latest checkpoint"),
         Binding("n", "app.new_run", "New run", tooltip="configure and start a new run"),
         Binding("escape", "app.back", "Back", tooltip="back to the previous screen"),
         Binding("q", "app.quit", "Quit"),
@@ -110,6 +111,11 @@ class RunsScreen(Screen):
         run_id = self.current_run_id()
         if run_id:
             self.app.open_run(run_id)
+
+    def action_view_agent(self) -> None:
+        run_id = self.current_run_id()
+        if run_id:
+            self.app.watch_agent(run_id)
 
     def action_mark(self) -> None:
         run_id = self.current_run_id()
