@@ -1,0 +1,6 @@
+"""Benchmark harness: training steps/s of ddpg-tui beside SB3 DDPG and a CleanRL-style loop.
+
+Run ``python -m bench`` (or ``ddpg-tui bench``) from a source checkout; ``--help`` lists the
+options. ``bench.harness`` plans and runs the rows, ``bench.impls`` holds the implementations
+measured, ``bench.report`` writes BENCHMARKS.md.
+"""

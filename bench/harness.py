@@ -1,0 +1,193 @@
+"""Plan the rows, run each in a fresh process, interleaved and repeated, and report medians.
+
+Rows of a repeat run in a fixed order, reversed every other repeat (A B C, C B A, ...), so
+a slow drift of the machine's load weighs on every row alike. Each measurement is its own
+``python -m bench.worker`` process: impls cannot disturb each other, and its peak resident
+memory is the row's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import shlex
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+from bench.impls import IMPLS, LOG_EVERY, Case
+from bench.settings import STRATEGIES, Settings
+
+ROOT = Path(__file__).resolve().parents[1]
+MEMORY_ENV = "BipedalWalker-v3"
+
+
+@dataclass(frozen=True)
+class Mode:
+    envs: tuple[str, ...]
+    buffers: tuple[int, ...]
+    strategy_buffers: tuple[int, ...]  # where non-uniform strategies are measured
+    prefill: int  # synthetic transitions written first (at most the buffer's size)
+    skip: int  # updated steps after the warm-up that are not timed
+    window: int  # timed steps
+    repeats: int
+    memory_size: int  # capacity of the memory rows (0: none)
+
+
+FULL = Mode(("Pendulum-v1", "BipedalWalker-v3"), (10_000, 1_000_000), (10_000, 1_000_000),
+            1_000_000, 200, 1_500, 3, 1_000_000)
+QUICK = Mode(("Pendulum-v1",), (10_000, 1_000_000), (1_000_000,), 100_000, 100, 300, 2, 1_000_000)
+
+
+@dataclass
+class Row:
+    env: str
+    strategy: str
+    buffer: int
+    impl: str
+    sps: list[float] = field(default_factory=list)
+    cpu_sps: list[float] = field(default_factory=list)
+    peak_mb: list[float] = field(default_factory=list)
+    error: str | None = None
+
+    def record(self) -> dict:
+        """The JSON row: medians over the repeats (``cpu_sps``: steps per CPU second)."""
+        median = lambda xs: statistics.median(xs) if xs and not self.error else None  # noqa: E731
+        return {"env": self.env, "strategy": self.strategy, "buffer": self.buffer, "impl": self.impl,
+                "sps": median(self.sps), "peak_mb": median(self.peak_mb), "cpu_sps": median(self.cpu_sps)}
+
+
+def available(impl: str) -> bool:
+    module = IMPLS[impl].module
+    return module is None or importlib.util.find_spec(module) is not None
+
+
+def plan(mode: Mode, impls: list[str], strategies: list[str]) -> list[Row]:
+    rows = []
+    for env in mode.envs:
+        for buffer in mode.buffers:
+            for impl in impls:
+                for strategy in strategies:
+                    wanted = strategy == "uniform" or buffer in mode.strategy_buffers
+                    if wanted and strategy in IMPLS[impl].strategies:
+                        rows.append(Row(env, strategy, buffer, impl))
+    return rows
+
+
+def run_job(job: dict) -> dict:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
+    proc = subprocess.run([sys.executable, "-m", "bench.worker", json.dumps(job)], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=3_600)
+    if proc.returncode != 0:
+        tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
+        raise RuntimeError(f"worker exited {proc.returncode}: {tail}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def measure_rows(rows: list[Row], mode: Mode, settings: Settings, threads: int, log) -> None:
+    for r in range(mode.repeats):
+        for i, row in enumerate(rows if r % 2 == 0 else rows[::-1]):
+            if row.error:
+                continue
+            case = Case(row.env, row.strategy, row.buffer, row.impl, mode.prefill, mode.skip, mode.window)
+            job = {"kind": "speed", "threads": threads, "settings": settings.to_dict(),
+                   "case": {k: v for k, v in asdict(case).items() if k != "settings"}}
+            t0 = time.perf_counter()
+            try:
+                out = run_job(job)
+            except (RuntimeError, subprocess.TimeoutExpired, ValueError) as exc:
+                row.error = str(exc)
+                log(f"  {row.env} {row.strategy} {row.buffer:,} {row.impl}: FAILED {exc}")
+                continue
+            if out["threads"] != threads:
+                row.error = f"ran with {out['threads']} torch threads, not {threads}"
+            row.sps.append(out["sps"])
+            row.cpu_sps.append(out["cpu_sps"])
+            row.peak_mb.append(out["peak_mb"])
+            log(f"[{r + 1}/{mode.repeats} {i + 1}/{len(rows)}] {row.env} {row.strategy} {row.buffer:,} "
+                f"{row.impl}: {out['sps']:.1f} steps/s ({out['cpu_sps']:.1f} per CPU s), "
+                f"{out['peak_mb']:.0f} MB ({time.perf_counter() - t0:.0f} s)")
+
+
+def measure_memory(mode: Mode, strategies: list[str], threads: int, log) -> list[dict]:
+    out = []
+    for strategy in strategies:
+        job = {"kind": "memory", "threads": threads, "env": MEMORY_ENV, "buffer": mode.memory_size,
+               "strategy": strategy}
+        try:
+            result = run_job(job)
+        except (RuntimeError, subprocess.TimeoutExpired, ValueError) as exc:
+            result = {"error": str(exc)}
+        out.append({"env": MEMORY_ENV, "strategy": strategy, "buffer": mode.memory_size, **result})
+        log(f"memory {strategy} {mode.memory_size:,}: "
+            + (result.get("error") or f"{result['ratio']:.3f}x raw ({result['arrays_mb']:.0f} MB arrays, "
+               f"{result['rss_growth_mb']:.0f} MB RSS growth, raw {result['raw_mb']:.0f} MB)"))
+    return out
+
+
+def parse_args(argv: list[str], prog: str) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog=prog, description="Training steps/s of ddpg-tui, SB3 DDPG and a "
+                                "CleanRL-style loop on identical settings; writes BENCHMARKS.md.")
+    p.add_argument("--quick", action="store_true", help="a short version (Pendulum only, ~2 minutes)")
+    p.add_argument("--json", action="store_true", help="print one JSON object per measured row on stdout")
+    p.add_argument("--out", type=Path, default=ROOT / "BENCHMARKS.md", help="the report to (over)write")
+    p.add_argument("--threads", type=int, default=1, help="torch threads, the same for every impl")
+    p.add_argument("--env", action="append", help="env id (repeatable) [mode's]")
+    p.add_argument("--buffer", action="append", type=int, help="buffer capacity (repeatable) [mode's]")
+    p.add_argument("--impl", action="append", choices=list(IMPLS), help="impl (repeatable) [all]")
+    p.add_argument("--strategy", action="append", choices=list(STRATEGIES), help="strategy (repeatable) [all]")
+    for name, what in (("prefill", "synthetic transitions written before timing"),
+                       ("skip", f"updated steps not timed (multiple of {LOG_EVERY})"),
+                       ("window", f"timed steps (multiple of {LOG_EVERY})"), ("repeats", "repeats"),
+                       ("memory-size", "capacity of the memory rows, 0 for none"),
+                       ("warmup", f"random-action steps before updates [{Settings().warmup}]")):
+        p.add_argument(f"--{name}", type=int, help=what if name == "warmup" else f"{what} [mode's]")
+    args = p.parse_args(argv)
+    if any(v is not None and v % LOG_EVERY for v in (args.skip, args.window)) or args.skip == 0:
+        p.error(f"--skip and --window must be positive multiples of {LOG_EVERY}")
+    return args
+
+
+def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
+    from bench.report import Report, machine
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = parse_args(argv, prog)
+    mode = QUICK if args.quick else FULL
+    overrides = {"envs": args.env and tuple(args.env), "buffers": args.buffer and tuple(args.buffer),
+                 "prefill": args.prefill, "skip": args.skip, "window": args.window,
+                 "repeats": args.repeats, "memory_size": args.memory_size}
+    mode = replace(mode, **{k: v for k, v in overrides.items() if v is not None})
+    if args.buffer:
+        mode = replace(mode, strategy_buffers=mode.buffers)
+    settings = Settings() if args.warmup is None else Settings(warmup=args.warmup)
+    log = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
+    impls = [i for i in (args.impl or list(IMPLS)) if available(i)]
+    skipped = [i for i in (args.impl or list(IMPLS)) if i not in impls]
+    strategies = args.strategy or list(STRATEGIES)
+
+    started = time.time()
+    info = machine(args.threads)
+    rows = plan(mode, impls, strategies)
+    log(f"{len(rows)} rows x {mode.repeats} repeats" + (f"; not installed: {', '.join(skipped)}" if skipped else ""))
+    measure_rows(rows, mode, settings, args.threads, log)
+    memory = measure_memory(mode, strategies, args.threads, log) if mode.memory_size else []
+    report = Report(rows, memory, mode, settings, info, " ".join([prog, *map(shlex.quote, argv)]),
+                    started, time.time(), skipped)
+    args.out.write_text(report.markdown(), encoding="utf-8")
+    log(f"wrote {args.out}")
+    for line in report.ratio_lines():
+        log(line)
+    if args.json:
+        for row in rows:
+            print(json.dumps(row.record()), flush=True)
+        for m in memory:  # memory rows: the same keys (sps null) and the buffer's own sizes
+            extra = {k: m[k] for k in ("raw_mb", "arrays_mb", "rss_growth_mb", "ratio") if k in m}
+            print(json.dumps({"env": m["env"], "strategy": m["strategy"], "buffer": m["buffer"],
+                              "impl": "ddpg-tui", "sps": None, "peak_mb": m.get("peak_mb"), **extra}))
+    return 1 if any(r.error for r in rows) or any("error" in m for m in memory) else 0

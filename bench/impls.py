@@ -1,0 +1,163 @@
+"""The implementations measured, each timed over the same window of training steps.
+
+A ``Case`` is one measurement. Every impl times env steps ``start = warmup + skip`` to
+``end = start + window``: the wall time between "env step ``start`` taken" and "env step
+``end`` taken", which holds exactly ``window`` env steps and ``window`` gradient updates.
+Buffers are first pre-filled with ``prefill`` synthetic transitions (``bench.settings``) so
+that sampling costs what it costs in a buffer that large; the warm-up then runs as usual.
+
+Add an impl by writing ``measure(case, threads) -> rates(...)`` and registering it in ``IMPLS``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import gymnasium as gym
+
+from bench.settings import EPISODE, STRATEGIES, Settings, synthetic
+from ddpg.resources import env_dims
+
+
+@dataclass(frozen=True)
+class Case:
+    env: str
+    strategy: str
+    buffer: int
+    impl: str
+    prefill: int = 0
+    skip: int = 100
+    window: int = 1_000
+    seed: int = 0
+    settings: Settings = field(default_factory=Settings)
+
+    @property
+    def start(self) -> int:
+        return self.settings.warmup + self.skip
+
+    @property
+    def end(self) -> int:
+        return self.start + self.window
+
+
+def stamp() -> tuple[float, float]:
+    """(wall, CPU) seconds; CPU time is this process's, every thread included."""
+    return time.perf_counter(), time.process_time()
+
+
+def rates(case: Case, clock: dict[int, tuple]) -> dict[str, float]:
+    """Steps per wall second (``sps``) and per CPU second (``cpu_sps``: a busy machine, whose
+    other processes take turns on the cores, slows it far less) between the two marks."""
+    if not (clock.get(case.start) and clock.get(case.end)):
+        raise RuntimeError(f"steps {case.start} and {case.end} were not both reached (marks: {sorted(clock)})")
+    (w0, c0), (w1, c1) = clock[case.start], clock[case.end]
+    return {"sps": case.window / (w1 - w0), "cpu_sps": case.window / (c1 - c0)}
+
+
+def _prefill(case: Case):
+    return synthetic(case.env, *env_dims(case.env), min(case.prefill, case.buffer), case.seed)
+
+
+# -- ddpg-tui ------------------------------------------------------------------------------
+LOG_EVERY = 50  # Update events come every LOG_EVERY updates: skip and window are multiples
+
+
+def ddpg_tui(case: Case, threads: int) -> dict[str, float]:
+    from ddpg.events import Finished, Update
+    from ddpg.presets import build_config
+    from ddpg.trainer import Trainer
+
+    s = case.settings
+    if case.skip % LOG_EVERY or case.window % LOG_EVERY:
+        raise ValueError(f"ddpg-tui: skip and window must be multiples of {LOG_EVERY}")
+    config = build_config(None, {
+        "env": {"id": case.env},
+        "agent": {"hidden": list(s.hidden), "batch_size": s.batch_size, "actor_lr": s.lr,
+                  "critic_lr": s.lr, "gamma": s.gamma, "tau": s.tau,
+                  "noise": {"kind": "gaussian", "sigma": s.noise_sigma}},
+        "buffer": {"size": case.buffer, "strategy": STRATEGIES[case.strategy]},
+        "train": {"steps": case.end, "warmup_steps": s.warmup, "eval_every": 10**9,
+                  "log_every": LOG_EVERY, "seed": case.seed, "threads": threads},
+    })
+    trainer = Trainer(config)
+    add, written = trainer.buffer.add, 0
+    for obs, action, reward, next_obs, done in _prefill(case):
+        for i in range(len(reward)):
+            add(obs[i], action[i], float(reward[i]), next_obs[i], bool(done[i]))
+            written += 1
+            if written % EPISODE == 0:
+                trainer.buffer.end_episode()
+    trainer.buffer.end_episode()
+    clock: dict[int, tuple] = {}
+    events = trainer.run()
+    for event in events:  # an Update at step s arrives right after update s (and env step s)
+        if isinstance(event, Update):
+            clock[event.step] = stamp()
+            if event.step >= case.end:
+                break
+        elif isinstance(event, Finished):  # before `end`: failed, or too few updates to time
+            raise RuntimeError(f"ddpg-tui run {event.status} at step {event.step} with updates "
+                               f"timed at {sorted(clock)}: {event.message or 'buffer < batch?'}")
+    events.close()  # skips the final evaluation
+    return rates(case, clock)
+
+
+# -- Stable-Baselines3 ------------------------------------------------------------------------
+def sb3(case: Case, threads: int) -> dict[str, float]:
+    import numpy as np
+    from stable_baselines3 import DDPG
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    s = case.settings
+    clock: dict[int, tuple] = {}
+
+    class Clock(BaseCallback):  # on_step runs after each env step, before that step's update
+        def _on_step(self) -> bool:
+            if self.num_timesteps in (case.start, case.end):
+                clock[self.num_timesteps] = stamp()
+            return self.num_timesteps < case.end
+
+    env = gym.make(case.env)
+    act_dim = env.action_space.shape[0]
+    model = DDPG(
+        "MlpPolicy", env, learning_rate=s.lr, buffer_size=case.buffer, learning_starts=s.warmup,
+        batch_size=s.batch_size, tau=s.tau, gamma=s.gamma, train_freq=1, gradient_steps=1,
+        action_noise=NormalActionNoise(np.zeros(act_dim), s.noise_sigma * np.ones(act_dim)),
+        policy_kwargs={"net_arch": list(s.hidden)}, device="cpu", seed=case.seed,
+    )
+    rb = model.replay_buffer
+    for obs, action, reward, next_obs, done in _prefill(case):
+        idx = (rb.pos + np.arange(len(reward))) % rb.buffer_size
+        rb.observations[idx, 0], rb.next_observations[idx, 0] = obs, next_obs
+        rb.actions[idx, 0], rb.rewards[idx, 0], rb.dones[idx, 0] = action, reward, done
+        rb.full = rb.full or rb.pos + len(reward) >= rb.buffer_size
+        rb.pos = int((rb.pos + len(reward)) % rb.buffer_size)
+    model.learn(total_timesteps=case.end + 1, callback=Clock())
+    return rates(case, clock)
+
+
+# -- CleanRL-style loop ---------------------------------------------------------------------
+def cleanrl(case: Case, threads: int) -> dict[str, float]:
+    from bench import cleanrl_ddpg
+
+    clock = {case.start: (), case.end: ()}
+    cleanrl_ddpg.train(case.env, case.settings, case.buffer, case.end, seed=case.seed,
+                       prefill=_prefill(case), clock=clock)
+    return rates(case, clock)
+
+
+@dataclass(frozen=True)
+class Impl:
+    measure: Callable[[Case, int], dict[str, float]]
+    strategies: tuple[str, ...]  # the sampling strategies it can be measured with
+    module: str | None = None  # an optional dependency; rows are skipped without it
+
+
+IMPLS: dict[str, Impl] = {
+    "ddpg-tui": Impl(ddpg_tui, tuple(STRATEGIES)),
+    "sb3": Impl(sb3, ("uniform",), "stable_baselines3"),
+    "cleanrl": Impl(cleanrl, ("uniform",)),
+}

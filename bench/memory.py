@@ -1,0 +1,81 @@
+"""What a full ddpg-tui replay buffer costs, against the raw float32 bytes of its transitions.
+
+Raw bytes: capacity x 4 x (obs + action + reward + next_obs + done). Measured two ways, in a
+process of its own: the bytes of every numpy array and tensor the buffer holds (storage and
+sampler), and the growth of the process's resident memory from before the buffer is made to
+after it is filled (``add()`` for every slot, an episode every 200 steps) and sampled once
+(softmax builds its tree then). The ratio reported is the larger of the two over raw.
+"""
+
+from __future__ import annotations
+
+import gc
+from collections import deque
+
+import numpy as np
+import torch
+
+from bench.settings import EPISODE, STRATEGIES, synthetic
+
+
+def raw_bytes(capacity: int, obs_dim: int, act_dim: int) -> int:
+    return capacity * 4 * (obs_dim + act_dim + 1 + obs_dim + 1)
+
+
+def array_bytes(obj, seen: set[int] | None = None) -> int:
+    """Bytes of the numpy arrays and tensors reachable from ``obj`` through ddpg objects'
+    attributes and plain containers; views count once, with their base."""
+    seen = set() if seen is None else seen
+    if id(obj) in seen:
+        return 0
+    seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        base = obj
+        while isinstance(base.base, np.ndarray):
+            base = base.base
+        if base is not obj:
+            if id(base) in seen:
+                return 0
+            seen.add(id(base))
+        return base.nbytes
+    if isinstance(obj, torch.Tensor):
+        return obj.untyped_storage().nbytes()
+    if isinstance(obj, (list, tuple, deque, set)):
+        return sum(array_bytes(v, seen) for v in obj)
+    if isinstance(obj, dict):
+        return sum(array_bytes(v, seen) for v in obj.values())
+    if type(obj).__module__.startswith("ddpg"):
+        names = list(getattr(obj, "__dict__", {})) + list(getattr(type(obj), "__slots__", ()))
+        return sum(array_bytes(getattr(obj, n), seen) for n in names if hasattr(obj, n))
+    return 0
+
+
+def _rss() -> int:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) * 1024
+    raise OSError("no VmRSS in /proc/self/status")
+
+
+def measure(env_id: str, capacity: int, strategy: str, seed: int = 0) -> dict:
+    """One strategy's buffer; run each in a fresh process, so freed memory cannot be reused."""
+    from ddpg.buffers import make_buffer
+    from ddpg.resources import env_dims
+
+    obs_dim, act_dim = env_dims(env_id)
+    gc.collect()
+    before = _rss()
+    buf = make_buffer(STRATEGIES[strategy], capacity, obs_dim, act_dim, seed)
+    written = 0
+    for obs, action, reward, next_obs, done in synthetic(env_id, obs_dim, act_dim, capacity, seed, 4_096):
+        for i in range(len(reward)):
+            buf.add(obs[i], action[i], float(reward[i]), next_obs[i], bool(done[i]))
+            written += 1
+            if written % EPISODE == 0:
+                buf.end_episode()
+    buf.end_episode()
+    buf.sample(256)
+    grown, held, raw = _rss() - before, array_bytes(buf), raw_bytes(capacity, obs_dim, act_dim)
+    return {"raw_mb": raw / 2**20, "arrays_mb": held / 2**20, "rss_growth_mb": grown / 2**20,
+            "ratio": max(held, grown) / raw}

@@ -1,0 +1,176 @@
+"""BENCHMARKS.md: the machine, the command, the table and the target ratios with pass/fail."""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from dataclasses import dataclass
+
+from bench.settings import STRATEGIES
+
+# (numerator impl, denominator impl, at least): steps/s ratios, targets on Pendulum-v1 only.
+SPEED_TARGETS = [("ddpg-tui", "sb3", 2.5), ("ddpg-tui", "cleanrl", 1.5)]
+TARGET_ENV = "Pendulum-v1"
+# step-time ratio strategy / uniform (same impl) at a buffer of 10^6: at most.
+STEP_TIME_TARGETS = {"softmax": 1.15, "stratified": 1.05}
+STRATEGY_BUFFER = 1_000_000
+MEMORY_TARGET = 1.1  # buffer bytes / raw float32 transition bytes, at most
+
+
+def _read(path: str, key: str) -> str:
+    try:
+        with open(path) as f:
+            return next((line.split(":", 1)[1].strip() for line in f if line.startswith(key)), "?")
+    except OSError:
+        return "?"
+
+
+def _version(module: str) -> str:
+    try:
+        from importlib.metadata import version
+
+        return version(module)
+    except Exception:
+        return "not installed"
+
+
+def machine(threads: int) -> dict[str, str]:
+    return {
+        "CPU": _read("/proc/cpuinfo", "model name"), "cores": str(os.cpu_count()),
+        "OS": platform.platform(), "Python": platform.python_version(), "torch": _version("torch"),
+        "torch threads (every impl)": str(threads), "numpy": _version("numpy"),
+        "gymnasium": _version("gymnasium"), "stable-baselines3": _version("stable-baselines3"),
+        "load average at start": _loadavg(),
+    }
+
+
+def _loadavg() -> str:
+    try:
+        with open("/proc/loadavg") as f:
+            return " ".join(f.read().split()[:3])
+    except OSError:
+        return "?"
+
+
+def _strategies() -> str:
+    params = lambda p: ", ".join(f"{k} {v:g}" for k, v in p.items() if k != "kind")  # noqa: E731
+    return "; ".join(f"{name} ({params(p)})" if params(p) else name for name, p in STRATEGIES.items())
+
+
+def _mark(value: float, limit: float, at_least: bool) -> str:
+    ok = value >= limit if at_least else value <= limit
+    return "PASS" if ok else "FAIL"
+
+
+@dataclass
+class Report:
+    rows: list  # harness.Row
+    memory: list[dict]
+    mode: object  # harness.Mode
+    settings: object  # settings.Settings
+    info: dict[str, str]
+    command: str
+    started: float
+    finished: float
+    skipped: list[str]
+
+    def _sps(self, env: str, strategy: str, buffer: int, impl: str, key: str = "sps") -> float | None:
+        for row in self.rows:
+            if (row.env, row.strategy, row.buffer, row.impl) == (env, strategy, buffer, impl):
+                return row.record()[key]
+        return None
+
+    def _cpu(self, num: tuple, den: tuple) -> str:
+        a, b = self._sps(*num, key="cpu_sps"), self._sps(*den, key="cpu_sps")
+        return f", {a / b:.2f}x in CPU time" if a and b else ""
+
+    def ratio_lines(self) -> list[str]:
+        lines = []
+        pairs = sorted({(r.env, r.buffer) for r in self.rows}, key=lambda p: (p[0] != TARGET_ENV, p))
+        for num, den, limit in SPEED_TARGETS:
+            for env, buffer in pairs:
+                a, b = self._sps(env, "uniform", buffer, num), self._sps(env, "uniform", buffer, den)
+                if a and b:
+                    target = (f"target >= {limit}x: {_mark(a / b, limit, True)}" if env == TARGET_ENV
+                              else "no target")
+                    cpu = self._cpu((env, "uniform", buffer, num), (env, "uniform", buffer, den))
+                    lines.append(f"steps/s {num} / {den}, {env}, uniform, buffer {buffer:,}: "
+                                 f"{a / b:.2f}x ({target}{cpu})")
+        for strategy in [s for s in dict.fromkeys(r.strategy for r in self.rows) if s != "uniform"]:
+            for env, buffer in pairs:
+                s, u = self._sps(env, strategy, buffer, "ddpg-tui"), self._sps(env, "uniform", buffer, "ddpg-tui")
+                if s and u:
+                    limit = STEP_TIME_TARGETS.get(strategy) if buffer == STRATEGY_BUFFER else None
+                    target = f"target <= {limit}x: {_mark(u / s, limit, False)}" if limit else "no target"
+                    cpu = self._cpu((env, "uniform", buffer, "ddpg-tui"), (env, strategy, buffer, "ddpg-tui"))
+                    lines.append(f"step time {strategy} / uniform, ddpg-tui, {env}, buffer {buffer:,}: "
+                                 f"{u / s:.3f}x ({target}{cpu})")
+        for m in self.memory:
+            if "ratio" in m:
+                target = (f"target <= {MEMORY_TARGET}x: {_mark(m['ratio'], MEMORY_TARGET, False)}"
+                          if m["buffer"] >= STRATEGY_BUFFER else "no target below 10^6")
+                lines.append(f"memory {m['strategy']}, {m['buffer']:,} {m['env']} transitions: "
+                             f"{m['ratio']:.3f}x raw ({target})")
+        return lines
+
+    def markdown(self) -> str:
+        m, s = self.mode, self.settings
+        when = time.strftime("%Y-%m-%d %H:%M %Z", time.localtime(self.started))
+        out = [
+            "# Benchmarks", "",
+            f"Generated by `{self.command}` on {when} in {(self.finished - self.started) / 60:.1f} minutes; "
+            "the generator overwrites this file. Absolute numbers drift with the machine's load; "
+            "the ratios, measured side by side, are what count.", "",
+            "## Machine", "", *[f"- {k}: {v}" for k, v in self.info.items()],
+            f"- load average at end: {_loadavg()}", "",
+            "## Settings", "",
+            f"- Every impl: {'x'.join(map(str, s.hidden))} ReLU networks, batch {s.batch_size}, lr {s.lr:g} "
+            f"(actor and critic), Gaussian noise {s.noise_sigma:g}, {s.warmup:,} warm-up steps, one gradient "
+            f"update and one policy update per env step, gamma {s.gamma:g}, tau {s.tau:g}, CPU.",
+            f"- Strategies (ddpg-tui): {_strategies()}; SB3 and the CleanRL-style loop sample uniformly.",
+            f"- Each buffer is first pre-filled with min(capacity, {m.prefill:,}) synthetic transitions "
+            "(random observations and actions, rewards in the env's range, 200-step episodes); the "
+            "warm-up then runs as usual.",
+            f"- Timed: {m.window:,} steps (env step and update), starting {m.skip:,} updated steps after the "
+            f"warm-up. Median of {m.repeats} repeat(s), each row in a fresh process, rows interleaved "
+            "(order reversed every other repeat); min-max is the spread over the repeats.",
+            "- Steps per CPU s: the same window over the process's own CPU time, which other processes "
+            "on a shared machine disturb less (with one torch thread it equals steps/s on an idle "
+            "machine). The targets are judged on steps/s.",
+            "- Peak MB: the row's process's peak resident memory, interpreter and libraries included.", "",
+            "## Commands", "",
+            "```",
+            "pip install -c constraints.txt -e '.[bench]'   # SB3; its rows are skipped without it",
+            "ddpg-tui bench            # full (python -m bench from the repo root works too)",
+            "ddpg-tui bench --quick    # about two minutes; --json prints one object per row",
+            "```", "",
+            "## Steps per second", "",
+            "| env | strategy | buffer | impl | steps/s | min-max | steps per CPU s | peak MB |",
+            "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: |",
+        ]
+        for row in self.rows:
+            rec = row.record()
+            sps = (f"{rec['sps']:.1f} | {min(row.sps):.0f}-{max(row.sps):.0f} | {rec['cpu_sps']:.1f}"
+                   if rec["sps"] else f"failed: {row.error} | |")
+            peak = f"{rec['peak_mb']:.0f}" if rec["peak_mb"] else ""
+            out.append(f"| {row.env} | {row.strategy} | {row.buffer:,} | {row.impl} | {sps} | {peak} |")
+        if self.skipped:
+            out += ["", f"Not installed, so not measured: {', '.join(self.skipped)} "
+                    "(`pip install -e '.[bench]'`)."]
+        if self.memory:
+            out += ["", "## Replay memory", "",
+                    "Raw: capacity x 4 bytes x (obs + action + reward + next_obs + done). Arrays: every numpy "
+                    "array the buffer holds (storage and sampler). RSS growth: the process's resident memory "
+                    "after filling every slot with `add()` and sampling once, less before the buffer was made. "
+                    "Ratio: the larger of the two over raw.", "",
+                    "| env | strategy | transitions | raw MB | arrays MB | RSS growth MB | ratio |",
+                    "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
+            for r in self.memory:
+                if "error" in r:
+                    out.append(f"| {r['env']} | {r['strategy']} | {r['buffer']:,} | failed: {r['error']} | | | |")
+                else:
+                    out.append(f"| {r['env']} | {r['strategy']} | {r['buffer']:,} | {r['raw_mb']:.1f} | "
+                               f"{r['arrays_mb']:.1f} | {r['rss_growth_mb']:.1f} | {r['ratio']:.3f} |")
+        out += ["", "## Ratios against the targets", "", *[f"- {line}" for line in self.ratio_lines()], ""]
+        return "\n".join(out)

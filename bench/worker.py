@@ -1,0 +1,33 @@
+"""One measurement in a process of its own: ``python -m bench.worker '<json job>'``.
+
+Prints one JSON line: the job's result plus ``peak_mb`` (this process's peak resident memory)
+and ``threads`` (torch's intra-op threads at the end, to check every impl used the same).
+"""
+
+from __future__ import annotations
+
+import json
+import resource
+import sys
+
+
+def run(job: dict) -> dict:
+    import torch
+
+    torch.set_num_threads(job["threads"])
+    if job["kind"] == "memory":
+        from bench import memory
+
+        out = memory.measure(job["env"], job["buffer"], job["strategy"], job.get("seed", 0))
+    else:
+        from bench.impls import IMPLS, Case
+        from bench.settings import Settings
+
+        case = Case(**{**job["case"], "settings": Settings(**job["settings"])})
+        out = IMPLS[case.impl].measure(case, job["threads"])
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    return {**out, "peak_mb": peak_kb / 1024, "threads": torch.get_num_threads()}
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(json.loads(sys.argv[1]))))

@@ -1,0 +1,88 @@
+"""The benchmark harness on tiny settings: row schema, the report, the ratio marks."""
+
+import json
+import sys
+
+import pytest
+
+from conftest import ROOT, run_cli
+
+sys.path.insert(0, str(ROOT))  # bench/ lives beside the packages, not inside the install
+
+from bench.harness import FULL, Row, plan  # noqa: E402
+from bench.impls import Case  # noqa: E402
+from bench.memory import array_bytes, raw_bytes  # noqa: E402
+from bench.report import Report  # noqa: E402
+from bench.settings import Settings  # noqa: E402
+
+KEYS = {"env", "strategy", "buffer", "impl", "sps", "peak_mb"}  # the issue's; more may follow
+TINY = ["--env", "Pendulum-v1", "--buffer", "1000", "--strategy", "uniform", "--warmup", "300",
+        "--skip", "50", "--window", "50", "--prefill", "1000", "--repeats", "1", "--memory-size", "2000"]
+
+
+def test_bench_command_prints_rows_and_writes_the_report(tmp_path):
+    out = tmp_path / "BENCH.md"
+    proc = run_cli("bench", *TINY, "--impl", "ddpg-tui", "--impl", "cleanrl", "--json", "--out", str(out),
+                   timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    rows = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert all(KEYS <= set(r) for r in rows)
+    speed = [r for r in rows if r["sps"] is not None]
+    assert {r["impl"] for r in speed} == {"ddpg-tui", "cleanrl"}
+    assert all(r["sps"] > 0 and r["cpu_sps"] > 0 and r["peak_mb"] > 0 and r["buffer"] == 1000 for r in speed)
+    (memory,) = [r for r in rows if r["sps"] is None]
+    assert memory["env"] == "BipedalWalker-v3" and memory["raw_mb"] == pytest.approx(2000 * 4 * 54 / 2**20)
+
+    text = out.read_text()
+    assert "| env | strategy | buffer | impl | steps/s | min-max | steps per CPU s | peak MB |" in text
+    assert "| Pendulum-v1 | uniform | 1,000 | cleanrl |" in text
+    assert "ddpg-tui bench --env Pendulum-v1" in text and "## Machine" in text
+    assert "steps/s ddpg-tui / cleanrl, Pendulum-v1, uniform, buffer 1,000" in text
+
+
+def test_sb3_row_in_process():
+    pytest.importorskip("stable_baselines3")
+    import torch
+
+    from bench.impls import IMPLS
+
+    case = Case("Pendulum-v1", "uniform", 1000, "sb3", prefill=1000, skip=50, window=50,
+                settings=Settings(warmup=300))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as the worker does: more threads on a busy machine crawl
+    try:
+        assert IMPLS["sb3"].measure(case, 1)["sps"] > 0
+    finally:
+        torch.set_num_threads(threads)
+
+
+def test_full_plan_measures_every_strategy_for_ddpg_tui_and_uniform_for_the_others():
+    rows = plan(FULL, ["ddpg-tui", "sb3", "cleanrl"], ["uniform", "softmax", "stratified"])
+    assert len(rows) == 2 * 2 * 5
+    assert {r.strategy for r in rows if r.impl != "ddpg-tui"} == {"uniform"}
+
+
+def _row(strategy, impl, sps, buffer=1_000_000):
+    return Row("Pendulum-v1", strategy, buffer, impl, sps=[sps], cpu_sps=[sps], peak_mb=[300.0])
+
+
+def test_ratio_lines_mark_each_target():
+    rows = [_row("uniform", "ddpg-tui", 300.0), _row("uniform", "sb3", 100.0),
+            _row("uniform", "cleanrl", 250.0), _row("softmax", "ddpg-tui", 270.0),
+            _row("stratified", "ddpg-tui", 200.0)]
+    memory = [{"env": "BipedalWalker-v3", "strategy": "uniform", "buffer": 1_000_000, "ratio": 1.01}]
+    lines = Report(rows, memory, FULL, Settings(), {}, "x", 0.0, 1.0, []).ratio_lines()
+    assert "ddpg-tui / sb3, Pendulum-v1, uniform, buffer 1,000,000: 3.00x (target >= 2.5x: PASS" in lines[0]
+    assert "ddpg-tui / cleanrl" in lines[1] and "1.20x" in lines[1] and "FAIL" in lines[1]
+    assert "softmax / uniform" in lines[2] and "1.111x" in lines[2] and "PASS" in lines[2]
+    assert "stratified / uniform" in lines[3] and "1.500x" in lines[3] and "FAIL" in lines[3]
+    assert "memory uniform" in lines[4] and "PASS" in lines[4]
+
+
+def test_array_bytes_counts_storage_and_sampler():
+    from ddpg.buffers import make_buffer
+
+    uniform = make_buffer({"kind": "uniform"}, 1000, 24, 4)
+    assert array_bytes(uniform) == raw_bytes(1000, 24, 4)
+    softmax = make_buffer({"kind": "softmax"}, 1000, 24, 4)
+    assert array_bytes(softmax) > raw_bytes(1000, 24, 4) + 1000 * 8  # float64 rewards and the tree
