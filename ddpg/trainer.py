@@ -40,6 +40,9 @@ class Trainer:
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         seed = config.train.seed
         torch.set_num_threads(config.train.threads)
+        # Adam's second moments of tiny gradients sink into denormal floats, which the CPU
+        # computes ~5x slower; flushing them to zero changes nothing a float32 run can see.
+        torch.set_flush_denormal(True)
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.env = make_env(config.env.id, seed)

@@ -36,9 +36,10 @@ class StratifiedSampler:
         self._x = float(x)
         self._ratio = float(ratio)
         self._part = np.full(capacity, EMPTY, dtype=np.int8)  # GOOD, BAD, STAGED or EMPTY
-        self._pools = (np.empty(capacity, np.int64), np.empty(capacity, np.int64))
+        # int32 slots (capacities stay below 2**31) halve the bookkeeping next to the data.
+        self._pools = (np.empty(capacity, np.int32), np.empty(capacity, np.int32))
         self._pool_sizes = [0, 0]
-        self._position = np.zeros(capacity, np.int64)  # slot's index in its pool
+        self._position = np.zeros(capacity, np.int32)  # slot's index in its pool
         self._returns: deque[float] = deque(maxlen=window)
         self._episode_return = 0.0
         self._episode_length = 0
@@ -95,7 +96,7 @@ class StratifiedSampler:
             n_good = math.floor(self._ratio * n + 0.5)
         good = self._pools[GOOD][rng.integers(0, max(n_good_stored, 1), size=n_good)]
         bad = self._pools[BAD][rng.integers(0, max(n_bad_stored, 1), size=n - n_good)]
-        return np.concatenate((good, bad))
+        return np.concatenate((good, bad)).astype(np.int64)
 
     def size(self) -> int:
         return self._pool_sizes[GOOD] + self._pool_sizes[BAD]
@@ -112,8 +113,8 @@ class StratifiedSampler:
             "ratio": self._ratio,
             "window": self._returns.maxlen,
             "part": torch.from_numpy(self._part[:written]),
-            "good": torch.from_numpy(self._pools[GOOD][: self._pool_sizes[GOOD]]),
-            "bad": torch.from_numpy(self._pools[BAD][: self._pool_sizes[BAD]]),
+            "good": torch.from_numpy(self._pools[GOOD][: self._pool_sizes[GOOD]].astype(np.int64)),
+            "bad": torch.from_numpy(self._pools[BAD][: self._pool_sizes[BAD]].astype(np.int64)),
             "returns": torch.tensor(list(self._returns), dtype=torch.float64),
             "episode_return": float(self._episode_return),
             "episode_length": self._episode_length,
@@ -149,8 +150,8 @@ class StratifiedSampler:
         threshold = None if state["threshold"] is None else number(state, "threshold", where, False)
 
         self._part = part
-        self._pools = (np.empty(self._capacity, np.int64), np.empty(self._capacity, np.int64))
-        self._position = np.zeros(self._capacity, np.int64)
+        self._pools = (np.empty(self._capacity, np.int32), np.empty(self._capacity, np.int32))
+        self._position = np.zeros(self._capacity, np.int32)
         for label, pool in zip((GOOD, BAD), pools):
             self._pools[label][: pool.size] = pool
             self._position[pool] = np.arange(pool.size)
