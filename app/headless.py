@@ -157,6 +157,9 @@ def consume(events, sinks) -> Finished | None:
 def drive(store: "RunStore", run_id: str, events, *, json_out: bool) -> tuple[str, float | None]:
     """Feed a run's events to the store and the terminal views; Ctrl-C as app.signals says.
     Returns the final status and the final evaluation's mean return."""
+    from ddpg.trainer import flush_denormals
+
+    flush_denormals()  # this process only trains
     err = Console(stderr=True)
     summary = RunSummary()
     sinks = [lambda e: store.record(run_id, e), summary]
@@ -218,6 +221,9 @@ def run_population_headless(configs: list[RunConfig], runs_dir: Path, *, json_ou
     """K runs trained together (``ddpg.population``), each its own run in the store.
     Returns the worst member status and the lowest final evaluation."""
     from ddpg.population import train_population
+    from ddpg.trainer import flush_denormals
+
+    flush_denormals()  # this process only trains
 
     err = Console(stderr=True)
     with RunStore(runs_dir) as store:

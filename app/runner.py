@@ -48,7 +48,9 @@ def child_main(config_json: str, events, running, stop, log_path: str | None, pa
     _redirect_output(log_path)
     step = episode = 0
     try:
-        from ddpg.trainer import train  # torch is imported here, never in the dashboard
+        from ddpg.trainer import flush_denormals, train  # torch is imported here, never in the dashboard
+
+        flush_denormals()
 
         config = RunConfig.model_validate_json(config_json)
         checkpoints = Path(checkpoint_dir) if checkpoint_dir else None

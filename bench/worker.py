@@ -15,6 +15,7 @@ def run(job: dict) -> dict:
     import torch
 
     torch.set_num_threads(job["threads"])
+    torch.set_flush_denormal(True)  # for every impl alike, as ddpg-tui's own processes do
     if job["kind"] == "memory":
         from bench import memory
 

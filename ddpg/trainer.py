@@ -40,9 +40,6 @@ class Trainer:
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         seed = config.train.seed
         torch.set_num_threads(config.train.threads)
-        # Adam's second moments of tiny gradients sink into denormal floats, which the CPU
-        # computes ~5x slower; flushing them to zero changes nothing a float32 run can see.
-        torch.set_flush_denormal(True)
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.env = make_env(config.env.id, seed)
@@ -268,6 +265,14 @@ class Trainer:
         event = self._evaluate()
         self.last_eval_step = self.step
         return event
+
+
+def flush_denormals() -> None:
+    """For a process that trains: Adam's second moments of tiny gradients sink into denormal
+    floats, which the CPU computes ~5x slower; flushing them to zero changes nothing a
+    float32 run can see. Process-wide (it also affects numpy), so the library never sets it
+    on its own: the CLI, the dashboard's training child and the benchmark workers call it."""
+    torch.set_flush_denormal(True)
 
 
 def train(

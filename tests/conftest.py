@@ -32,3 +32,13 @@ def run_cli(*args: str, runs_dir: Path | None = None, timeout: float = 300, **kw
 @pytest.fixture
 def runs_dir(tmp_path: Path) -> Path:
     return tmp_path / "runs"
+
+
+@pytest.fixture(autouse=True)
+def _keep_subnormal_floats():
+    """Training entry points flush denormals process-wide (ddpg.trainer.flush_denormals);
+    in-process tests of them must not leave that on for the tests after them."""
+    yield
+    import torch
+
+    torch.set_flush_denormal(False)
