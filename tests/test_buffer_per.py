@@ -12,7 +12,7 @@ import torch
 from pydantic import ValidationError
 
 from test_buffer_sampling import P_MIN, P_WRONG, chi_square_pvalue
-from test_buffer_state import _set, assert_same, assert_same_state, roundtrip
+from test_buffer_state import _set, assert_refused_unchanged, assert_same, assert_same_state, roundtrip
 
 from ddpg.buffers import Batch, ReplayBuffer, make_buffer
 from ddpg.config import DEFAULT_BETA_STEPS, PerStrategy, RunConfig
@@ -371,16 +371,4 @@ BAD_STATES = [
 
 @pytest.mark.parametrize("tamper, match", BAD_STATES)
 def test_unfit_per_states_raise_and_change_nothing(tamper, match, tmp_path):
-    def buffer(seed):
-        buf = make_buffer(STRATEGY, 100, OBS, ACT, seed=seed)
-        for op in script(4, 43, max_len=15):
-            step(buf, op)
-        return buf
-
-    state = roundtrip(buffer(0).state_dict(), tmp_path / "state.pt")
-    tamper(state)
-    buf, twin = buffer(1), buffer(1)
-    with pytest.raises(ValueError, match=match):
-        buf.load_state_dict(state)
-    for op in script(5, 60):
-        assert_same(step(buf, op), step(twin, op), op[0])
+    assert_refused_unchanged(STRATEGY, tamper, match, tmp_path)

@@ -207,6 +207,11 @@ BAD_STATES = [
 
 @pytest.mark.parametrize("strategy, tamper, match", BAD_STATES)
 def test_unfit_states_raise_and_change_nothing(strategy, tamper, match, tmp_path):
+    assert_refused_unchanged(strategy, tamper, match, tmp_path)
+
+
+def assert_refused_unchanged(strategy, tamper, match, tmp_path):
+    """A tampered state raises ValueError and leaves the buffer as it was."""
     def filled(seed):
         buf = make_buffer(strategy, 100, OBS, ACT, seed=seed)
         for op in script(4, 43, max_len=15):  # 43 transitions, the last 3 after a sample

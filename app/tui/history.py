@@ -19,16 +19,6 @@ ROLLING_WINDOW = 10  # the report's Figure 1 smoothing
 RATE_WINDOW_S = 30.0  # steps/s is measured over the last half minute of arrivals
 
 
-@dataclass(frozen=True)
-class EvalPoint:
-    step: int
-    episode: int
-    mean_return: float
-    std_return: float
-    q_estimate: float
-    discounted_return: float
-
-
 @dataclass
 class Series:
     x: list[float] = field(default_factory=list)
@@ -80,7 +70,7 @@ class RunHistory:
         self.fill = {name: Series() for name in (("good", "bad") if self.stratified else ("all",))}
         self.threshold = Series()
         self.last_threshold: float | None = None
-        self.evals: list[EvalPoint] = []
+        self.evals: list[Eval] = []
         self.critic_loss = Series()
         self.actor_loss = Series()
         self.mean_q = Series()
@@ -99,8 +89,7 @@ class RunHistory:
                               event.threshold, event.steps_per_second)
             self._live_rate.add(time.monotonic() if now is None else now, event.step)
         elif isinstance(event, Eval):
-            self._add_eval(EvalPoint(event.step, event.episode, event.mean_return, event.std_return,
-                                     event.q_estimate, event.discounted_return))
+            self._add_eval(event)
         elif isinstance(event, Update):
             self._add_update(event.step, event.critic_loss, event.actor_loss, event.mean_q)
         elif isinstance(event, Finished):
@@ -123,7 +112,7 @@ class RunHistory:
             self._episode_steps += length
             self._episode_seconds += length / sps
 
-    def _add_eval(self, point: EvalPoint) -> None:
+    def _add_eval(self, point: Eval) -> None:
         self.versions["evals"] += 1
         self.evals.append(point)
         self.step = max(self.step, point.step)
@@ -150,8 +139,8 @@ class RunHistory:
             fresh._add_episode(r["episode"], r["step"], r["return"], r["length"], json.loads(r["fill_json"]),
                                r["threshold"], r["steps_per_second"])
         for r in store.evals(self.run_id):
-            fresh._add_eval(EvalPoint(r["step"], r["episode"], r["mean_return"], r["std_return"],
-                                      r["q_estimate"], r["discounted_return"]))
+            fresh._add_eval(Eval(r["step"], r["episode"], r["mean_return"], r["std_return"],
+                                 r["q_estimate"], r["discounted_return"], tuple(json.loads(r["returns_json"]))))
         for r in store.updates(self.run_id):
             fresh._add_update(r["step"], r["critic_loss"], r["actor_loss"], r["mean_q"])
         fresh.step = max(fresh.step, row.steps)
