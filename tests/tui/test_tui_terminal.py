@@ -68,7 +68,9 @@ def test_keys_start_a_preset_the_charts_fill_and_q_quits(tmp_path):
     try:
         wait_screen(session, lambda s: "New run" in s and "Start" in s, what="the configure form")
         keys(session, "Enter")  # open the preset list; type to search, Enter picks
+        wait_screen(session, lambda s: "fig1-" in s, what="the open preset list")
         keys(session, "pendulum-strat", literal=True)
+        wait_screen(session, lambda s: "pendulum-stratified" in s, what="the preset search")
         keys(session, "Enter")
         wait_screen(session, lambda s: "stratified sampling" in s, what="the preset's description")
         # Focus order with a stratified preset: env, env list, strategy, x, ratio, size, budget kind, budget
