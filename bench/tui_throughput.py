@@ -13,7 +13,8 @@ back from the run store two ways:
   before its clock starts, so this ratio understates the dashboard on short runs.
 
 Key latency: while the dashboard trains, ``?`` is sent and the pane polled until the help
-screen shows, then ``escape`` until it is gone (tmux's own delay included).
+screen shows, and ``p`` until the status line says paused (tmux's own delay included, a few
+ms; Escape is not timed, since terminals make a bare Escape wait out an escape sequence).
 """
 
 from __future__ import annotations
@@ -76,7 +77,7 @@ def status_of(runs_dir: Path) -> str | None:
         return None
 
 
-def dashboard(args, runs_dir: Path, latencies: list[float]) -> dict:
+def dashboard(args, runs_dir: Path, latencies: dict[str, list[float]]) -> dict:
     width, height = args.size.split("x")
     sets = " ".join(f"--set '{s}'" for s in args.set)
     command = f"unset COLUMNS LINES; {CLI} run --preset {args.preset} --steps {args.steps} --runs-dir {runs_dir} {sets}"
@@ -87,12 +88,19 @@ def dashboard(args, runs_dir: Path, latencies: list[float]) -> dict:
         for _ in range(args.keys):
             if status_of(runs_dir) != "running":
                 break
+            # Timed: '?' until the help screen shows, 'p' until the status line says paused.
+            # Escape is not timed: terminals make a bare Escape wait out an escape sequence.
             tmux("send-keys", "-t", session, "?")
-            shown = wait_pane(session, lambda s: "What the charts show" in s, timeout=10)
+            latencies["?"].append(wait_pane(session, lambda s: "What the charts show" in s, timeout=10))
             tmux("send-keys", "-t", session, "Escape")
-            gone = wait_pane(session, lambda s: "What the charts show" not in s, timeout=10)
-            latencies += [shown, gone]
-            time.sleep(1.0)
+            wait_pane(session, lambda s: "What the charts show" not in s, timeout=10)
+            time.sleep(0.5)
+            tmux("send-keys", "-t", session, "p")
+            latencies["p"].append(wait_pane(session, lambda s: "❚❚ paused" in s, timeout=10))
+            wait_pane(session, lambda s: "Resume" in s, timeout=10)
+            tmux("send-keys", "-t", session, "p")
+            wait_pane(session, lambda s: "❚❚ paused" not in s, timeout=10)
+            time.sleep(0.5)
         while status_of(runs_dir) == "running":
             time.sleep(0.5)
         time.sleep(0.5)
@@ -115,7 +123,7 @@ def main() -> None:
         sys.exit("tmux is needed to run the dashboard in a real terminal")
 
     results: dict[str, list[dict]] = {"headless": [], "dashboard": []}
-    latencies: list[float] = []
+    latencies: dict[str, list[float]] = {"?": [], "p": []}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.repeats):
             results["headless"].append(headless(args, Path(tmp) / f"h{i}"))
@@ -131,10 +139,11 @@ def main() -> None:
            for m, rows in results.items()}
     print(f"ratio dashboard/headless (medians): training {med['dashboard']['train_sps'] / med['headless']['train_sps']:.3f}, "
           f"wall {med['dashboard']['wall_sps'] / med['headless']['wall_sps']:.3f}")
-    if latencies:
-        ms = sorted(1000 * x for x in latencies)
-        print(f"key latency over {len(ms)} presses (tmux polling included): median {statistics.median(ms):.0f} ms, "
-              f"max {ms[-1]:.0f} ms")
+    for key, times in latencies.items():
+        if times:
+            ms = sorted(1000 * x for x in times)
+            print(f"key latency of {key!r} over {len(ms)} presses (tmux polling included): "
+                  f"median {statistics.median(ms):.0f} ms, max {ms[-1]:.0f} ms")
 
 
 if __name__ == "__main__":
