@@ -48,7 +48,7 @@ def test_a_real_run_fills_the_charts_pauses_resumes_and_stops(runs_dir):
 
             await pilot.press("p")  # resume
             await wait_for(pilot, lambda: history.step > frozen, what="steps after resume")
-            assert "running" in status_text(app)
+            await wait_for(pilot, lambda: "running" in status_text(app), timeout=5, what="the status line")
 
             await pilot.press("q")  # quitting while training asks first
             await pilot.pause(0.2)
@@ -60,7 +60,8 @@ def test_a_real_run_fills_the_charts_pauses_resumes_and_stops(runs_dir):
             await pilot.press("s")
             await wait_for(pilot, lambda: not history.active, what="the stop")
             assert history.status == "interrupted"
-            assert "interrupted" in status_text(app)
+            # the status line is redrawn on the next tick after the run's end
+            await wait_for(pilot, lambda: "interrupted" in status_text(app), timeout=5, what="the status line")
             run_id = history.run_id
         with RunStore(runs_dir) as store:
             row = store.get_run(run_id)
@@ -82,7 +83,7 @@ def test_a_killed_child_is_shown_and_the_app_lives_on(runs_dir):
             assert live.history.status == "failed"
             error = str(live.query_one("#error").render())
             assert "killed by SIGKILL" in error
-            assert "failed" in status_text(app)
+            await wait_for(pilot, lambda: "failed" in status_text(app), timeout=5, what="the status line")
             await pilot.press("question_mark")  # still answering keys
             assert isinstance(app.screen, HelpScreen)
             await pilot.press("escape")
