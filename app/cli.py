@@ -10,7 +10,6 @@ import enum
 import json
 import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import NoReturn, Optional
 
@@ -305,31 +304,18 @@ def export(
     runs_dir: Optional[Path] = RUNS_DIR,
 ) -> None:
     """Export runs' per-episode (or evaluation) rows as CSV."""
-    from app.store import StoreError, check_run_id, export_csv
+    from app.store import StoreError, export_csv
+    from ddpg.atomic import atomic_write
 
-    try:
-        for run_id in run_ids:
-            check_run_id(run_id)
-    except StoreError as exc:
-        fail("invalid run id", [str(exc)])
     with _open_store(runs_dir) as store:
         try:
-            for run_id in run_ids:
-                store.get_run(run_id)
+            if str(csv_path) == "-":
+                export_csv(store, run_ids, sys.stdout, evals=evals)
+                return
+            with atomic_write(csv_path, "w", newline="", encoding="utf-8") as out:
+                count = export_csv(store, run_ids, out, evals=evals)  # checks every id first
         except StoreError as exc:
-            fail("unknown run", [str(exc)])
-        if str(csv_path) == "-":
-            export_csv(store, run_ids, sys.stdout, evals=evals)
-            return
-        csv_path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=csv_path.parent, prefix=f".{csv_path.name}.", suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w", newline="", encoding="utf-8") as out:
-                count = export_csv(store, run_ids, out, evals=evals)
-            os.replace(tmp, csv_path)
-        except BaseException:
-            os.unlink(tmp)
-            raise
+            fail("cannot export", [str(exc)])
     err.print(f"wrote {count:,} rows to {csv_path}")
 
 

@@ -143,46 +143,50 @@ def summary_table(run_id: str, summary: RunSummary) -> Table:
     return table
 
 
-def consume(events, sinks) -> Finished | None:
-    """Feed every event to every sink in order; return the final event."""
-    last = None
-    for event in events:
-        for sink in sinks:
-            sink(event)
-        if isinstance(event, Finished):
-            last = event
-    return last
-
-
-def drive(store: "RunStore", run_id: str, events, *, json_out: bool) -> tuple[str, float | None]:
-    """Feed a run's events to the store and the terminal views; Ctrl-C as app.signals says.
-    Returns the final status and the final evaluation's mean return."""
+def drive(store: "RunStore", run_ids: list[str], events, *, json_out: bool) -> tuple[str, float | None]:
+    """Feed the events of one run, or of a population's runs, to the store and the terminal
+    views; Ctrl-C as app.signals says. ``events(stop)`` yields (member index, event).
+    Returns the worst member status and the lowest final evaluation's mean return."""
     from ddpg.trainer import flush_denormals
 
     flush_denormals()  # this process only trains
     err = Console(stderr=True)
-    summary = RunSummary()
-    sinks = [lambda e: store.record(run_id, e), summary]
-    if json_out:
-        sinks.append(JsonLines(run_id, sys.stdout))
-    sinks.append(ProgressBar(err, summary))
-
-    def finish(status: str, message: str) -> None:
-        summary.finished = Finished(status, summary.step, summary.episode, message)
-        store.record(run_id, summary.finished)
+    summaries = [RunSummary() for _ in run_ids]
+    members = []
+    for run_id, summary in zip(run_ids, summaries):
+        sinks = [lambda e, r=run_id: store.record(r, e), summary]
         if json_out:
-            JsonLines(run_id, sys.stdout)(summary.finished)
+            sinks.append(JsonLines(run_id, sys.stdout))
+        members.append(sinks)
+    members[0].append(ProgressBar(err, summaries[0]))
+
+    def finish_unfinished(status: str, message: str) -> None:
+        for sinks, summary in zip(members, summaries):
+            if summary.finished is None:
+                for sink in sinks:
+                    sink(Finished(status, summary.step, summary.episode, message))
 
     with graceful_stop() as stop:
         try:
-            consume(events(stop), sinks)
+            for k, event in events(stop):
+                for sink in members[k]:
+                    sink(event)
         except KeyboardInterrupt:
-            finish("interrupted", "aborted by a second interrupt; the last checkpoint is kept")
+            finish_unfinished("interrupted", "aborted by a second interrupt; the last checkpoint is kept")
         except Exception as exc:  # the trainer could not even start (env, memory, disk)
-            finish("failed", f"{type(exc).__name__}: {exc}")
-    (err if json_out else Console()).print(summary_table(run_id, summary))
-    status = summary.finished.status if summary.finished else "failed"
-    return status, summary.last_eval.mean_return if summary.last_eval else None
+            finish_unfinished("failed", f"{type(exc).__name__}: {exc}")
+    out = err if json_out else Console()
+    for run_id, summary in zip(run_ids, summaries):
+        out.print(summary_table(run_id, summary))
+    order = {"failed": 0, "interrupted": 1, "finished": 2}
+    status = min((s.finished.status if s.finished else "failed" for s in summaries), key=order.get)
+    finals = [s.last_eval.mean_return for s in summaries if s.last_eval]
+    return status, min(finals) if finals else None
+
+
+def _single(events):
+    """A single run's event iterator factory as drive() takes it: (0, event) pairs."""
+    return lambda stop: ((0, event) for event in events(stop))
 
 
 def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool) -> tuple[str, float | None]:
@@ -192,7 +196,8 @@ def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool) -> tuple[
     with RunStore(runs_dir) as store:
         run_id = store.create_run(config)
         checkpoints = store.make_run_dir(run_id)
-        return drive(store, run_id, lambda stop: train(config, should_stop=stop, checkpoint_dir=checkpoints),
+        return drive(store, [run_id],
+                     _single(lambda stop: train(config, should_stop=stop, checkpoint_dir=checkpoints)),
                      json_out=json_out)
 
 
@@ -214,42 +219,17 @@ def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool) -> tuple[str
         else:
             trainer = Trainer(RunConfig.model_validate_json(run.config_json), checkpoints)
         store.rewind(run_id, trainer.step, trainer.episode)
-        return drive(store, run_id, trainer.run, json_out=json_out)
+        return drive(store, [run_id], _single(trainer.run), json_out=json_out)
 
 
 def run_population_headless(configs: list[RunConfig], runs_dir: Path, *, json_out: bool) -> tuple[str, float | None]:
-    """K runs trained together (``ddpg.population``), each its own run in the store.
-    Returns the worst member status and the lowest final evaluation."""
+    """K runs trained together (``ddpg.population``), each its own run in the store; the
+    progress bar follows the first."""
     from ddpg.population import train_population
-    from ddpg.trainer import flush_denormals
 
-    flush_denormals()  # this process only trains
-
-    err = Console(stderr=True)
     with RunStore(runs_dir) as store:
         run_ids = [store.create_run(c) for c in configs]
         dirs = [store.make_run_dir(r) for r in run_ids]
-        summaries = [RunSummary() for _ in configs]
-        printers = [JsonLines(r, sys.stdout) for r in run_ids] if json_out else []
-        progress = ProgressBar(err, summaries[0])
-        with graceful_stop() as stop:
-            try:
-                for k, event in train_population(configs, should_stop=stop, checkpoint_dirs=dirs):
-                    store.record(run_ids[k], event)
-                    summaries[k](event)
-                    if printers:
-                        printers[k](event)
-                    if k == 0:
-                        progress(event)
-            except KeyboardInterrupt:
-                for run_id, s in zip(run_ids, summaries):
-                    if s.finished is None:
-                        s.finished = Finished("interrupted", s.step, s.episode, "aborted by a second interrupt")
-                        store.record(run_id, s.finished)
-        out = err if json_out else Console()
-        for run_id, s in zip(run_ids, summaries):
-            out.print(summary_table(run_id, s))
-    order = {"failed": 0, "interrupted": 1, "finished": 2}
-    status = min((s.finished.status if s.finished else "failed" for s in summaries), key=order.get)
-    finals = [s.last_eval.mean_return for s in summaries if s.last_eval]
-    return status, min(finals) if finals else None
+        return drive(store, run_ids,
+                     lambda stop: train_population(configs, should_stop=stop, checkpoint_dirs=dirs),
+                     json_out=json_out)

@@ -8,14 +8,13 @@ run code. Writes are atomic: temp file, fsync, ``os.replace``, fsync of the fold
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from ddpg.atomic import atomic_write
 from ddpg.config import RunConfig
 from ddpg.networks import Actor
 
@@ -33,28 +32,15 @@ class CheckpointWriteError(OSError):
 
 
 def atomic_torch_save(payload: dict[str, Any], path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "wb") as f:
+        with atomic_write(path) as f:
             torch.save(payload, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException as exc:
-        Path(tmp).unlink(missing_ok=True)
-        if isinstance(exc, (OSError, RuntimeError)):  # torch reports short writes as RuntimeError
-            free = shutil.disk_usage(path.parent).free
-            raise CheckpointWriteError(
-                f"cannot write checkpoint {path} ({free:,} bytes free on its disk; the previous "
-                f"checkpoint is kept): {str(exc).splitlines()[0]}"
-            ) from None
-        raise
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
+    except (OSError, RuntimeError) as exc:  # torch reports short writes as RuntimeError
+        free = shutil.disk_usage(path.parent).free
+        raise CheckpointWriteError(
+            f"cannot write checkpoint {path} ({free:,} bytes free on its disk; the previous "
+            f"checkpoint is kept): {str(exc).splitlines()[0]}"
+        ) from None
 
 
 def save_checkpoint(path: Path, config: RunConfig, meta: dict[str, Any], state: dict[str, Any]) -> None:

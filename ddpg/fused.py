@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ddpg.agent import UpdateStats
 from ddpg.config import AgentConfig
 from ddpg.networks import Actor, Critic
 
@@ -308,9 +309,7 @@ class FusedAgent:
     def td_target(self, batch) -> torch.Tensor:
         return self.fused.td_target(batch.next_obs[None], batch.reward[None], batch.terminated[None])[0]
 
-    def update(self, batch):
-        from ddpg.agent import UpdateStats
-
+    def update(self, batch) -> UpdateStats:
         weights = getattr(batch, "weights", None)
         stats = self.fused.update(
             batch.obs[None], batch.action[None], batch.reward[None], batch.next_obs[None],

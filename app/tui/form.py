@@ -7,19 +7,17 @@ Errors come back per form field, worded by ``describe_errors``.
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import tomli_w
 from pydantic import ValidationError
 
 from ddpg.config import RunConfig, SoftmaxStrategy, StratifiedStrategy
-from ddpg.presets import PresetError, deep_merge, describe_errors, parse_set
+from ddpg.atomic import atomic_write
+from ddpg.presets import PresetError, config_to_toml, deep_merge, describe_errors, parse_set
 
 # Form fields per strategy; the rest (window, per's alpha and beta0) go through "More" (--set).
 STRATEGY_PARAMS = {"uniform": (), "softmax": ("beta",), "stratified": ("x", "ratio"), "per": ()}
@@ -158,21 +156,9 @@ def validate(base: dict[str, Any], values: FormValues) -> FormResult:
     return FormResult(None if errors else config, errors)
 
 
-def preset_toml(config: RunConfig) -> str:
-    """The whole config as a preset file (TOML has no null: unset fields are left out)."""
-    return tomli_w.dumps(config.model_dump(mode="json", exclude_none=True))
-
-
 def save_preset(config: RunConfig, path: Path) -> Path:
     """Write atomically, so a preset file is never left half written."""
     path = path.expanduser()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as out:
-            out.write(preset_toml(config))
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    with atomic_write(path, "w", encoding="utf-8") as out:
+        out.write(config_to_toml(config))
     return path

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from app.tui.form import preset_toml, save_preset, split_assignments, validate, values_from_config
-from ddpg.presets import build_config, load_preset
+from app.tui.form import save_preset, split_assignments, validate, values_from_config
+from ddpg.presets import build_config, config_to_toml, load_preset
 
 
 def test_values_round_trip_through_the_form():
@@ -50,4 +50,4 @@ def test_saved_presets_are_read_back_by_the_cli_loader(tmp_path):
     config = build_config("pendulum-softmax", {"train": {"episodes": 7, "steps": None}, "agent": {"tau": 0.02}})
     path = save_preset(config, tmp_path / "sub" / "p.toml")
     assert build_config(str(path)) == config
-    assert "null" not in preset_toml(config) and not list(path.parent.glob(".*.tmp"))
+    assert "null" not in config_to_toml(config) and not list(path.parent.glob(".*.tmp"))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import warnings
 from typing import Any
 
 from pydantic import ValidationError
@@ -16,7 +15,7 @@ from textual.suggester import SuggestFromList
 from textual.widgets import Button, Footer, Input, Label, Select, Static
 
 from ddpg.config import RunConfig
-from ddpg.envs import check_continuous_env, continuous_env_ids
+from ddpg.envs import continuous_env_ids
 from ddpg.presets import PresetError, build_config, describe_errors, load_preset, preset_names
 from app.tui.form import BUDGET_KINDS, STRATEGY_PARAMS, FormResult, FormValues, validate, values_from_config
 
@@ -32,21 +31,6 @@ TEXT_FIELDS = {
     "extra": ("More", "dotted.field=value …, e.g. agent.tau=0.01 agent.hidden=[64, 64]"),
 }
 NO_PRESET = "(defaults)"
-
-
-def usable_env_ids() -> list[str]:
-    """Featured first, then every other registered id this machine can create with a Box action
-    space (creating each once takes about 50 ms in all here; the check is cached)."""
-    out = []
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # gymnasium's deprecation notices for old versions
-        for env_id in continuous_env_ids():
-            try:
-                check_continuous_env(env_id)
-            except ValueError:
-                continue
-            out.append(env_id)
-    return out
 
 
 class ConfigureScreen(Screen):
@@ -77,7 +61,7 @@ class ConfigureScreen(Screen):
         return Input(id=name, placeholder=TEXT_FIELDS[name][1], compact=True, **kw)
 
     def compose(self) -> ComposeResult:
-        env_ids = usable_env_ids()
+        env_ids = continuous_env_ids()
         with VerticalScroll(id="form"):
             yield Static("New run", id="form-title")
             presets = [(name, name) for name in preset_names()]
