@@ -102,6 +102,10 @@ class AgentConfig(_Model):
     implementation: Literal["fused", "autograd"] | None = Field(
         None, description="update path; none: fused, or autograd where batch_norm needs it"
     )
+    matmul: Literal["auto", "float32", "bfloat16"] = Field(
+        "auto", description="hidden layers' matrix products on the fused path; auto: bfloat16 "
+        "where the CPU multiplies bfloat16 natively (AMX, AVX512-BF16), else float32",
+    )
 
     @model_validator(mode="after")
     def _fused_has_no_batch_norm(self) -> "AgentConfig":

@@ -25,8 +25,7 @@ class MemberAgent(FusedAgent):
 
     def __init__(self, population: FusedDDPG, k: int):
         self.config, self.population, self.k = population.configs[k], population, k
-        self.fused = FusedDDPG(population.obs_dim, population.act_dim, [self.config],
-                               actor=population.actor.member(k), critic=population.critic.member(k))
+        self.fused = population.member(k)  # acts and evaluates; updates come from Population
 
     def update(self, batch):
         raise RuntimeError("population members are updated together by Population")
@@ -46,6 +45,7 @@ def check_population(configs: list[RunConfig]) -> None:
         "agent.hidden": lambda c: c.agent.hidden,
         "agent.batch_size": lambda c: c.agent.batch_size,
         "agent.target_networks": lambda c: c.agent.target_networks,
+        "agent.matmul": lambda c: c.agent.matmul,
         "train.warmup_steps": lambda c: c.train.warmup_steps,
         "train.steps": lambda c: c.train.steps,
     }

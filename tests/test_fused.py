@@ -7,6 +7,7 @@ import torch
 from ddpg.agent import DDPGAgent
 from ddpg.config import AgentConfig
 from ddpg.fused import FusedAgent, FusedDDPG
+from ddpg.stacked import bf16_products_available
 from test_agent import random_batch
 
 
@@ -29,8 +30,8 @@ def assert_same_networks(reference: DDPGAgent, fused: FusedAgent, atol=1e-5):
 
 
 @pytest.mark.parametrize("config", [
-    AgentConfig(hidden=[64, 64], gamma=0.9, tau=0.05),
-    AgentConfig(hidden=[32, 48, 16], actor_lr=3e-3, critic_lr=5e-4),
+    AgentConfig(hidden=[64, 64], gamma=0.9, tau=0.05, matmul="float32"),
+    AgentConfig(hidden=[32, 48, 16], actor_lr=3e-3, critic_lr=5e-4, matmul="float32"),
     AgentConfig(hidden=[32], target_networks=False),
 ])
 def test_fused_updates_match_the_reference_step_for_step(config):
@@ -62,7 +63,7 @@ def test_importance_weights_scale_the_critic_loss():
 
 
 def test_population_members_are_independent_agents():
-    configs = [AgentConfig(hidden=[32, 32], critic_lr=lr, gamma=g, tau=t)
+    configs = [AgentConfig(hidden=[32, 32], critic_lr=lr, gamma=g, tau=t, matmul="float32")
                for lr, g, t in ((1e-3, 0.99, 0.005), (3e-3, 0.9, 0.05), (5e-4, 0.95, 0.01))]
     torch.manual_seed(0)
     population = FusedDDPG(3, 1, configs)
@@ -92,3 +93,30 @@ def test_fused_state_round_trips():
     torch.testing.assert_close(other.update(batch).critic_loss, fused.update(batch).critic_loss, atol=0, rtol=0)
     with pytest.raises(ValueError):
         FusedAgent(3, 1, AgentConfig(hidden=[8])).load_state_dict(fused.state_dict())
+
+
+@pytest.mark.skipif(not bf16_products_available(), reason="no native bfloat16 matrix products on this CPU")
+def test_bfloat16_hidden_products_stay_close_to_float32():
+    exact, fast = (twins(AgentConfig(hidden=[256, 256], matmul=m))[1] for m in ("float32", "bfloat16"))
+    start = exact.state_dict()
+    for step in range(30):
+        batch = random_batch(n=256, seed=step)
+        a, b = exact.update(batch), fast.update(batch)
+        torch.testing.assert_close(b.critic_loss, a.critic_loss, atol=0, rtol=2e-3)
+        torch.testing.assert_close(b.mean_q, a.mean_q, atol=1e-3, rtol=1e-2)
+    assert not torch.equal(a.td_errors, b.td_errors)  # the bfloat16 products did run
+    # Adam turns small gradient differences into lr-sized steps, so the weights drift apart
+    # a little; they must still have moved the same way.
+    for net in ("actor", "critic"):
+        for name, ref in exact.state_dict()[net].items():
+            moved, fast_moved = (s[net][name] - start[net][name] for s in (exact.state_dict(), fast.state_dict()))
+            assert torch.nn.functional.cosine_similarity(moved.flatten(), fast_moved.flatten(), dim=0) > 0.95, name
+
+
+def test_bfloat16_without_hardware_support_is_refused(monkeypatch):
+    import ddpg.fused
+
+    monkeypatch.setattr(ddpg.fused, "bf16_products_available", lambda: False)
+    with pytest.raises(ValueError, match="agent.matmul 'bfloat16' needs a CPU"):
+        FusedAgent(3, 1, AgentConfig(hidden=[16], matmul="bfloat16"))
+    assert not FusedAgent(3, 1, AgentConfig(hidden=[16, 16], matmul="auto")).fused.actor.bf16_hidden

@@ -1,0 +1,231 @@
+"""K MLPs of one shape as stacked tensors, and Adam over them, for ``ddpg.fused``.
+
+Each network's parameters live in one flat tensor, layer by layer: layer i's weights are a
+contiguous ``(K, in, out)`` block, its biases a ``(K, 1, out)`` block. Batched matrix
+products read the blocks as views; the optimizer, the soft target update and the finiteness
+check each touch the one flat tensor instead of a list of small ones.
+"""
+
+from __future__ import annotations
+
+import math
+from contextlib import contextmanager
+
+import torch
+
+_threshold_backward = torch.ops.aten.threshold_backward
+_MKLDNN_MATMUL = getattr(torch.backends.mkldnn, "matmul", None)
+_FUSED_ADAM = getattr(torch, "_fused_adam_", None)
+
+
+def bf16_products_available() -> bool:
+    """True where oneDNN runs float32 matrix products in bfloat16 natively (AMX, AVX512-BF16)."""
+    try:
+        return (_MKLDNN_MATMUL is not None and hasattr(_MKLDNN_MATMUL, "fp32_precision")
+                and torch.backends.mkldnn.is_available() and bool(torch.ops.mkldnn._is_mkldnn_bf16_supported()))
+    except (AttributeError, RuntimeError):
+        return False
+
+
+@contextmanager
+def _bf16_products():
+    """float32 in and out, bfloat16 multiplies with float32 accumulation (oneDNN)."""
+    previous = _MKLDNN_MATMUL.fp32_precision
+    _MKLDNN_MATMUL.fp32_precision = "bf16"
+    try:
+        yield
+    finally:
+        _MKLDNN_MATMUL.fp32_precision = previous
+
+
+class _Exact:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+_EXACT = _Exact()
+
+
+class StackedMLP:
+    """K MLPs: ReLU hidden layers, then tanh (actor) or identity (critic).
+
+    With ``bf16_hidden`` the products of the hidden-to-hidden layers (nearly all the FLOPs)
+    multiply in bfloat16; the first and last layers, and everything else, stay float32.
+    """
+
+    def __init__(self, sizes: list[int], members: int, tanh: bool, flat: torch.Tensor | None = None,
+                 bf16_hidden: bool = False):
+        self.sizes, self.members, self.tanh, self.bf16_hidden = list(sizes), members, tanh, bf16_hidden
+        self.flat = torch.zeros(self.numel) if flat is None else flat
+        self.weights, self.biases = self.views(self.flat)
+
+    @classmethod
+    def from_modules(cls, modules: list[torch.nn.Module], tanh: bool) -> "StackedMLP":
+        linears = [[m for m in module.modules() if isinstance(m, torch.nn.Linear)] for module in modules]
+        sizes = [linears[0][0].in_features] + [layer.out_features for layer in linears[0]]
+        stack = cls(sizes, len(modules), tanh)
+        for k, layers in enumerate(linears):
+            for w, b, layer in zip(stack.weights, stack.biases, layers):
+                w[k].copy_(layer.weight.detach().t())
+                b[k, 0].copy_(layer.bias.detach())
+        return stack
+
+    @property
+    def numel(self) -> int:
+        return self.members * sum((i + 1) * o for i, o in zip(self.sizes, self.sizes[1:]))
+
+    def views(self, flat: torch.Tensor) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        """(weights, biases) of a flat tensor in this stack's layout."""
+        weights, biases, at, k = [], [], 0, self.members
+        for n_in, n_out in zip(self.sizes, self.sizes[1:]):
+            weights.append(flat[at:at + k * n_in * n_out].view(k, n_in, n_out))
+            at += k * n_in * n_out
+            biases.append(flat[at:at + k * n_out].view(k, 1, n_out))
+            at += k * n_out
+        return weights, biases
+
+    def per_member(self, values: torch.Tensor) -> torch.Tensor:
+        """A flat tensor holding ``values[k]`` at every parameter of member k."""
+        out = torch.empty_like(self.flat)
+        for view in sum(self.views(out), []):
+            view.copy_(values.view(-1, 1, 1).expand_as(view))
+        return out
+
+    @property
+    def params(self) -> list[torch.Tensor]:
+        return [*self.weights, *self.biases]
+
+    def _precision(self, layer: int):
+        hidden = 0 < layer < len(self.weights) - 1
+        return _bf16_products() if self.bf16_hidden and hidden else _EXACT
+
+    def forward(self, x: torch.Tensor, keep: bool = False):
+        """x: (K, B, in). With ``keep``, also the layer inputs the backward pass needs."""
+        inputs = []
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            inputs.append(x)
+            with self._precision(i):
+                x = torch.baddbmm(b, x, w)
+            if i < last:
+                x.relu_()
+        if self.tanh:
+            x.tanh_()
+        return (x, inputs) if keep else x
+
+    def backward(self, grad_out: torch.Tensor, out: torch.Tensor, inputs: list[torch.Tensor],
+                 grad: torch.Tensor | None = None) -> torch.Tensor | None:
+        """Backpropagates ``grad_out``, the loss's gradient at the output ``out``.
+
+        With ``grad`` (a flat tensor in this stack's layout) the parameter gradients are
+        written into it and None is returned; without, only the input gradient is computed
+        and returned (the actor step needs dQ/da, not the critic's weight gradients).
+        """
+        g = grad_out * (1.0 - out * out) if self.tanh else grad_out
+        dw, db = self.views(grad) if grad is not None else (None, None)
+        for i in range(len(self.weights) - 1, -1, -1):
+            x = inputs[i]
+            if grad is not None:
+                with self._precision(i):
+                    torch.bmm(x.transpose(1, 2), g, out=dw[i])
+                torch.sum(g, dim=1, keepdim=True, out=db[i])
+                if i == 0:
+                    return None
+            with self._precision(i):
+                g = torch.bmm(g, self.weights[i].transpose(1, 2))
+            if i > 0:  # through the ReLU whose output was this layer's input
+                g = _threshold_backward(g, x, 0)
+        return g
+
+    def member(self, k: int) -> "StackedMLP":
+        """Member k alone, as views (no flat tensor of its own): it sees every update of the stack."""
+        view = object.__new__(StackedMLP)
+        view.sizes, view.members, view.tanh, view.bf16_hidden = self.sizes, 1, self.tanh, self.bf16_hidden
+        view.flat = None
+        view.weights = [w[k:k + 1] for w in self.weights]
+        view.biases = [b[k:k + 1] for b in self.biases]
+        return view
+
+    @classmethod
+    def concat(cls, parts: list["StackedMLP"]) -> "StackedMLP":
+        first = parts[0]
+        stack = cls(first.sizes, sum(p.members for p in parts), first.tanh, bf16_hidden=first.bf16_hidden)
+        for dst, *srcs in zip(stack.params, *(p.params for p in parts)):
+            torch.cat(srcs, out=dst)
+        return stack
+
+    def clone(self) -> "StackedMLP":
+        return StackedMLP(self.sizes, self.members, self.tanh, self.flat.clone(), self.bf16_hidden)
+
+    def is_finite(self) -> bool:
+        if self.flat is not None:
+            return bool(torch.isfinite(self.flat).all())
+        return all(bool(torch.isfinite(p).all()) for p in self.params)
+
+    def member_state_dict(self, k: int) -> dict[str, torch.Tensor]:
+        """Member k in ``nn.Sequential`` layout (``net.{2i}.weight``), as ``ddpg.networks`` saves."""
+        state = {}
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            state[f"net.{2 * i}.weight"] = w[k].t().clone()
+            state[f"net.{2 * i}.bias"] = b[k, 0].clone()
+        return state
+
+    def load_member_state_dict(self, k: int, state: dict[str, torch.Tensor]) -> None:
+        expected = {f"net.{2 * i}.{part}" for i in range(len(self.weights)) for part in ("weight", "bias")}
+        if set(state) != expected:
+            raise ValueError(f"network weights with keys {sorted(state)}; expected {sorted(expected)}")
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            weight, bias = state[f"net.{2 * i}.weight"], state[f"net.{2 * i}.bias"]
+            if weight.shape != w[k].t().shape or bias.shape != b[k, 0].shape:
+                raise ValueError(f"layer {i} weights of shape {tuple(weight.shape)}; expected {tuple(w[k].t().shape)}")
+            w[k].copy_(weight.t())
+            b[k, 0].copy_(bias)
+
+
+class StackedAdam:
+    """Adam over a stack's flat parameters, with torch.optim.Adam's arithmetic (its default
+    betas and eps); the learning rate may differ per member."""
+
+    def __init__(self, net: StackedMLP, lr: list[float], betas=(0.9, 0.999), eps=1e-8):
+        self.net, self.betas, self.eps = net, betas, eps
+        self.lr = lr[0] if len(set(lr)) == 1 else net.per_member(torch.tensor(lr, dtype=torch.float32))
+        self.m = torch.zeros_like(net.flat)
+        self.v = torch.zeros_like(net.flat)
+        self._denom = torch.empty_like(net.flat)
+        self._step = torch.zeros(())
+        self.steps = 0
+
+    def step(self, grad: torch.Tensor) -> None:
+        self.steps += 1
+        b1, b2 = self.betas
+        if isinstance(self.lr, float) and _FUSED_ADAM is not None:  # one pass over the parameters
+            self._step.fill_(self.steps)
+            _FUSED_ADAM([self.net.flat], [grad], [self.m], [self.v], [], [self._step], lr=self.lr, beta1=b1,
+                        beta2=b2, weight_decay=0.0, eps=self.eps, amsgrad=False, maximize=False)
+            return
+        self.m.lerp_(grad, 1.0 - b1)
+        self.v.mul_(b2).addcmul_(grad, grad, value=1.0 - b2)
+        denom = torch.sqrt(self.v, out=self._denom).div_(math.sqrt(1.0 - b2**self.steps)).add_(self.eps)
+        correction = 1.0 - b1**self.steps
+        if isinstance(self.lr, float):
+            self.net.flat.addcdiv_(self.m, denom, value=-(self.lr / correction))
+        else:  # a learning rate per member
+            update = torch.div(self.m, denom, out=denom).mul_(self.lr)
+            self.net.flat.sub_(update, alpha=1.0 / correction)
+
+    def member_state_dict(self, k: int) -> dict:
+        m, v = (sum(self.net.views(t), []) for t in (self.m, self.v))
+        return {"steps": self.steps, "m": [x[k].clone() for x in m], "v": [x[k].clone() for x in v]}
+
+    def load_member_state_dict(self, k: int, state: dict) -> None:
+        m, v = (sum(self.net.views(t), []) for t in (self.m, self.v))
+        if len(state["m"]) != len(m) or len(state["v"]) != len(v):
+            raise ValueError("optimizer state for another network shape")
+        for dst, src in zip(m + v, list(state["m"]) + list(state["v"])):
+            if src.shape != dst[k].shape:
+                raise ValueError(f"optimizer state of shape {tuple(src.shape)}; expected {tuple(dst[k].shape)}")
+            dst[k].copy_(src)
+        self.steps = int(state["steps"])
