@@ -321,3 +321,28 @@ def test_sumtree_rejects_bad_weights():
             tree.set_all(np.array(bad))
     with pytest.raises(IndexError):
         tree.set([8], [1.0])
+
+
+@pytest.mark.parametrize("capacity", [1, 2, 3, 1000])
+def test_a_tree_that_computes_its_leaves_matches_one_that_stores_them(capacity):
+    rng = np.random.default_rng(capacity)
+    weights = rng.exponential(size=(2, capacity))
+    stored = SumTree(capacity, channels=2)
+    computed = SumTree(capacity, channels=2, leaves=lambda slots, channel: weights[channel, slots])
+    assert computed._nodes.size < stored._nodes.size or capacity == 1
+    for channel in (0, 1):
+        stored.set_all(weights[channel], channel)
+        computed.refresh_all(channel)
+    for change in range(3):
+        for channel in (0, 1):
+            assert computed.total(channel) == pytest.approx(stored.total(channel), rel=1e-12)
+        channels = rng.integers(0, 2, 5_000)
+        prefix = rng.random(5_000) * np.array([stored.total(0), stored.total(1)])[channels]
+        assert np.array_equal(computed.find(prefix, channels), stored.find(prefix, channels))
+        assert np.array_equal(computed.get(np.arange(capacity), 1), weights[1])
+        slots = rng.integers(0, capacity, 1 + change * 40)  # some weights change, some become 0
+        weights[0, slots] = rng.exponential(size=slots.size) * (change != 1)
+        stored.set(slots, weights[0, slots], 0)
+        computed.refresh(slots, 0)
+    with pytest.raises(TypeError, match="refresh"):
+        computed.set([0], [1.0])

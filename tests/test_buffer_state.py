@@ -186,8 +186,8 @@ BAD_STATES = [
     (UNIFORM, _set("storage.reward", lambda t: t.fill_(float("nan"))), "finite"),
     (UNIFORM, _set("sampler.count", lambda n: n + 1), "count"),
     (SOFTMAX, _set("sampler.beta", 0.25), "beta"),
-    (SOFTMAX, _set("sampler.rewards", lambda t: t.float()), "rewards must be a torch.float64"),
-    (SOFTMAX, _set("sampler.rewards", lambda t: t[1:]), "rewards must be"),
+    (SOFTMAX, _set("sampler.rewards", torch.zeros(3, dtype=torch.float64)), "rewards"),  # the old layout
+    (SOFTMAX, _set("storage.reward", lambda t: t.fill_(1e6)), "anchors must be finite and enclose"),
     (SOFTMAX, _set("sampler.dirty", torch.tensor([0, 400])), "dirty"),
     (SOFTMAX, _set("sampler.anchor_high", -1e9), "anchors"),
     (SOFTMAX, _set("sampler.anchor_low", float("nan")), "anchor_low"),

@@ -47,7 +47,9 @@ class Sampler(Protocol):
     @property
     def threshold(self) -> float | None: ...
 
-    def on_write(self, slot: int, reward: float, overwrote: bool) -> None: ...
+    def on_write(self, slot: int, reward: float, evicted: float | None) -> None:
+        """After the storage wrote ``reward`` to ``slot``; ``evicted``: the reward it
+        overwrote, None if the slot was empty."""
 
     def on_episode_end(self) -> None: ...
 
@@ -59,7 +61,9 @@ class Sampler(Protocol):
 
     def state_dict(self) -> dict: ...
 
-    def load_state_dict(self, state: dict, stored: int) -> None: ...
+    def load_state_dict(self, state: dict, storage: RingStorage) -> None:
+        """Check ``state`` against the storage loaded with it, then take both (or raise
+        ValueError and change nothing)."""
 
 
 class ReplayBuffer:
@@ -90,8 +94,8 @@ class ReplayBuffer:
         reward = float(reward)
         if not math.isfinite(reward):
             raise ValueError(f"reward must be finite, got {reward}")
-        slot, overwrote = self._storage.write(obs, action, reward, next_obs, terminated)
-        self._sampler.on_write(slot, reward, overwrote)
+        slot, evicted = self._storage.write(obs, action, reward, next_obs, terminated)
+        self._sampler.on_write(slot, reward, evicted)
 
     def end_episode(self) -> None:
         self._sampler.on_episode_end()
@@ -180,7 +184,7 @@ class ReplayBuffer:
             raise ValueError(f"{where}: rng is not a numpy PCG64 state ({e})") from None
         storage = RingStorage(self.capacity, obs_dim, act_dim)  # lazily zeroed
         storage.load_state_dict(state["storage"])
-        self._sampler.load_state_dict(state["sampler"], storage.size)  # checks all, then sets
+        self._sampler.load_state_dict(state["sampler"], storage)  # checks all, then sets
         self._storage, self._rng = storage, rng
 
     def __repr__(self) -> str:

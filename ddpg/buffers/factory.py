@@ -42,8 +42,9 @@ def make_buffer(
     for name, value in (("capacity", capacity), ("obs_dim", obs_dim), ("act_dim", act_dim)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be a positive int, got {value!r}")
+    storage = RingStorage(capacity, obs_dim, act_dim)
     if isinstance(strategy, SoftmaxStrategy):
-        sampler = SoftmaxSampler(capacity, strategy.beta)
+        sampler = SoftmaxSampler(storage, strategy.beta)
     elif isinstance(strategy, StratifiedStrategy):
         sampler = StratifiedSampler(capacity, strategy.x, strategy.ratio, strategy.window)
     elif isinstance(strategy, PerStrategy):
@@ -54,4 +55,4 @@ def make_buffer(
         sampler = PerSampler(capacity, strategy.alpha, strategy.beta0, beta_steps, strategy.eps)
     else:
         sampler = UniformSampler(capacity)
-    return ReplayBuffer(RingStorage(capacity, obs_dim, act_dim), sampler, seed)
+    return ReplayBuffer(storage, sampler, seed)

@@ -119,8 +119,8 @@ class PerSampler:
         """p_i^alpha of the stored slots [0, size) (a copy)."""
         return self._tree.get(np.arange(self._count))
 
-    def on_write(self, slot: int, reward: float, overwrote: bool) -> None:
-        if not overwrote:
+    def on_write(self, slot: int, reward: float, evicted: float | None) -> None:
+        if evicted is None:
             self._count += 1
         self._adds += 1
         leaf = np.array([self._max_leaf])
@@ -188,8 +188,8 @@ class PerSampler:
             "adds": self._adds,
         }
 
-    def load_state_dict(self, state: dict, stored: int) -> None:
-        """``stored``: the size of the storage loaded with it."""
+    def load_state_dict(self, state: dict, storage) -> None:
+        stored = storage.size
         where = "buffer state['sampler']"
         check_keys(state, self.state_dict().keys(), where)
         config = (number(state, "alpha", where), number(state, "beta0", where),

@@ -15,7 +15,10 @@ weights are wA = exp((a - mu)/beta) * sum(A) and wB = exp((mu - b)/beta) * sum(B
 space). A proposal i is accepted with probability exp(|r_i - mu|/beta) / g(r_i)
 = 1 / (1 + exp(-2|r_i - mu|/beta)) >= 1/2, which makes the accepted slots i.i.d. from p.
 
-Tree leaves are brought up to date lazily, for the slots written since the last sample.
+The rewards are the storage's own float32 column (no copy), and the tree stores no leaves: it
+computes A_i and B_i from the rewards when a descent reaches them, so the sampler adds only
+the tree's internal nodes (2 x 8 bytes per slot) to the storage's memory. Tree nodes are
+brought up to date lazily, for the slots written since the last sample.
 The one approximation is float64 underflow: a leaf far below its channel's largest one
 (under ~1e-260 of it, see _DRIFT) becomes 0. Such a slot's probability is smaller still,
 far below anything float64 resolves.
@@ -29,6 +32,7 @@ import numpy as np
 import torch
 
 from ddpg.buffers.state_checks import array, check, check_keys, flag, integer, number
+from ddpg.buffers.storage import RingStorage
 from ddpg.buffers.sumtree import SumTree
 
 _HIGH, _LOW = 0, 1  # tree channels: A (anchored above the rewards) and B (anchored below)
@@ -47,13 +51,13 @@ class SoftmaxSampler:
     kind = "softmax"
     threshold = None
 
-    def __init__(self, capacity: int, beta: float) -> None:
+    def __init__(self, storage: RingStorage, beta: float) -> None:
         if not beta > 0:
             raise ValueError(f"beta must be > 0, got {beta}")
-        self._capacity = capacity
+        self._storage = storage
+        self._capacity = capacity = storage.capacity
         self._beta = float(beta)
-        self._rewards = np.zeros(capacity)  # float64 copy: the weights and mu use it
-        self._tree = SumTree(capacity, channels=2)
+        self._tree = SumTree(capacity, channels=2, leaves=self._leaf_weights)
         self._count = 0
         self._reward_sum = 0.0
         self._writes_since_resum = 0
@@ -64,18 +68,18 @@ class SoftmaxSampler:
         self._stale = True  # True: rebuild anchors and tree before the next sample
         self._accept_rate = 0.5  # running estimate, sizes each round of proposals
 
-    def on_write(self, slot: int, reward: float, overwrote: bool) -> None:
-        if overwrote:
-            self._reward_sum -= float(self._rewards[slot])
+    def on_write(self, slot: int, reward: float, evicted: float | None) -> None:
+        reward = float(self._storage.reward[slot])  # as stored: float32
+        if evicted is not None:
+            self._reward_sum -= evicted
         else:
             self._count += 1
-        self._rewards[slot] = reward
         self._reward_sum += reward
         self._writes_since_resum += 1
         if self._writes_since_resum >= self._capacity:
             # The running sum drifts by rounding; an exact sum every `capacity` writes is O(1)
             # amortized.
-            self._reward_sum = float(self._rewards[: self._count].sum())
+            self._reward_sum = float(self._stored_rewards().sum(dtype=np.float64))
             self._writes_since_resum = 0
         if self._stale:
             return
@@ -100,31 +104,39 @@ class SoftmaxSampler:
     def mean_reward(self) -> float:
         return self._reward_sum / self._count if self._count else 0.0
 
+    def _stored_rewards(self) -> np.ndarray:
+        return self._storage.reward[: self._count]
+
+    def _leaf_weights(self, slots: np.ndarray, channel) -> np.ndarray:
+        """A_i (channel _HIGH) or B_i (_LOW) of ``slots``; ``channel`` may be an array. Slots
+        not yet stored weigh 0."""
+        rewards = self._storage.reward[slots].astype(np.float64)
+        beta, high, low = self._beta, self._anchor_high, self._anchor_low
+        if np.ndim(channel) == 0:
+            weights = np.exp((rewards - high) / beta if channel == _HIGH else (low - rewards) / beta)
+        else:
+            weights = np.exp(np.where(channel == _HIGH, rewards - high, low - rewards) / beta)
+        weights[slots >= self._count] = 0.0
+        return weights
+
     def _rebuild(self) -> None:
-        rewards = self._rewards[: self._count]
+        rewards = self._stored_rewards()
         margin = _MARGIN * self._beta
         self._anchor_high = float(rewards.max()) + margin
         self._anchor_low = float(rewards.min()) - margin
-        self._tree.set_all(self._high_weights(rewards, self._anchor_high), _HIGH)
-        self._tree.set_all(self._low_weights(rewards, self._anchor_low), _LOW)
-        self._reward_sum = float(rewards.sum())
+        self._tree.refresh_all(_HIGH)
+        self._tree.refresh_all(_LOW)
+        self._reward_sum = float(rewards.sum(dtype=np.float64))
         self._writes_since_resum = 0
         self._dirty.clear()
         self._stale = False
-
-    def _high_weights(self, rewards: np.ndarray, anchor_high: float) -> np.ndarray:
-        return np.exp((rewards - anchor_high) / self._beta)
-
-    def _low_weights(self, rewards: np.ndarray, anchor_low: float) -> np.ndarray:
-        return np.exp((anchor_low - rewards) / self._beta)
 
     def _bring_tree_up_to_date(self) -> None:
         if not self._stale and self._dirty:
             slots = np.array(self._dirty, dtype=np.int64)
             self._dirty.clear()
-            rewards = self._rewards[slots]
-            self._tree.set(slots, self._high_weights(rewards, self._anchor_high), _HIGH)
-            self._tree.set(slots, self._low_weights(rewards, self._anchor_low), _LOW)
+            self._tree.refresh(slots, _HIGH)
+            self._tree.refresh(slots, _LOW)
             floor = math.exp(-_DRIFT)
             if self._tree.total(_HIGH) < floor or self._tree.total(_LOW) < floor:
                 self._stale = True
@@ -152,7 +164,7 @@ class SoftmaxSampler:
                 channel = _LOW if p_low == 1.0 else _HIGH
                 prefix = rng.random(m) * totals[channel]
             slots = self._tree.find(prefix, channel)
-            excess = np.abs(self._rewards[slots] - mu) / beta  # |r - mu| / beta
+            excess = np.abs(self._storage.reward[slots].astype(np.float64) - mu) / beta  # |r - mu| / beta
             keep = rng.random(m) * (1.0 + np.exp(-2.0 * excess)) < 1.0
             keep &= self._tree.get(slots, channel) > 0.0  # rounding may land on a zero leaf
             got = slots[keep]
@@ -162,13 +174,12 @@ class SoftmaxSampler:
         return accepted[0] if len(accepted) == 1 else np.concatenate(accepted)
 
     def state_dict(self) -> dict:
-        """Everything but the tree. Its nodes are a function of its leaves (each parent is the
-        sum of its children), and the leaves are the weights of the stored rewards under the
-        current anchors, except for dirty slots, which the next sample sets anyway: so
-        loading rebuilds the tree from the rewards and the saved anchors, exactly."""
+        """Everything but the rewards (the storage saves them) and the tree. Its nodes are sums
+        of the weights of the stored rewards under the current anchors, except for dirty
+        slots, which the next sample refreshes anyway: so loading rebuilds the tree from the
+        storage's rewards and the saved anchors, exactly."""
         return {
             "beta": self._beta,
-            "rewards": torch.from_numpy(self._rewards[: self._count]),
             "reward_sum": float(self._reward_sum),
             "writes_since_resum": self._writes_since_resum,
             "anchor_high": self._anchor_high,
@@ -178,14 +189,13 @@ class SoftmaxSampler:
             "accept_rate": self._accept_rate,
         }
 
-    def load_state_dict(self, state: dict, stored: int) -> None:
-        """``stored``: the size of the storage loaded with it."""
+    def load_state_dict(self, state: dict, storage: RingStorage) -> None:
         where = "buffer state['sampler']"
         check_keys(state, self.state_dict().keys(), where)
         beta = number(state, "beta", where)
         check(beta == self._beta, where, f"saved with beta={beta}, this buffer has {self._beta}")
-        rewards = array(state, "rewards", where, torch.float64, (stored,))
-        check(bool(np.isfinite(rewards).all()), where, "rewards must be finite")
+        stored = storage.size
+        rewards = storage.reward[:stored].astype(np.float64)
         reward_sum = number(state, "reward_sum", where)
         writes = integer(state, "writes_since_resum", where, 0, self._capacity - 1)
         high = number(state, "anchor_high", where, finite=False)
@@ -194,8 +204,6 @@ class SoftmaxSampler:
         stale = flag(state, "stale", where)
         accept_rate = number(state, "accept_rate", where)
         check(0.5 <= accept_rate <= 1.0, where, f"accept_rate {accept_rate} outside [0.5, 1]")
-        values = np.zeros(self._capacity)
-        values[:stored] = rewards
         if stale:  # the tree is rebuilt before the next sample
             check(dirty.size == 0, where, "a stale sampler has no dirty slots")
         else:  # every stored reward lies within the anchors, as the tree's leaves assume
@@ -205,17 +213,15 @@ class SoftmaxSampler:
             check(dirty.size <= self._dirty_limit
                   and (dirty.size == 0 or (0 <= dirty.min() and dirty.max() < stored)),
                   where, "dirty slots out of range")
-            leaves = (self._high_weights(values[:stored], high),
-                      self._low_weights(values[:stored], low))
-            check(leaves[_HIGH].sum() > 0 and leaves[_LOW].sum() > 0, where,
-                  "anchors too far from the rewards: the tree would hold no weight")
-        self._rewards, self._count = values, stored
+            check(np.exp((rewards - high) / beta).sum() > 0 and np.exp((low - rewards) / beta).sum() > 0,
+                  where, "anchors too far from the rewards: the tree would hold no weight")
+        self._storage, self._count = storage, stored
         self._reward_sum, self._writes_since_resum = reward_sum, writes
         self._anchor_high, self._anchor_low = high, low
         self._dirty, self._stale, self._accept_rate = dirty.tolist(), stale, accept_rate
         if not stale:
-            self._tree.set_all(leaves[_HIGH], _HIGH)
-            self._tree.set_all(leaves[_LOW], _LOW)
+            self._tree.refresh_all(_HIGH)
+            self._tree.refresh_all(_LOW)
 
 
 def _logistic(z: float) -> float:

@@ -28,19 +28,20 @@ class RingStorage:
         self.size = 0
         self._cursor = 0
 
-    def write(self, obs, action, reward: float, next_obs, terminated: bool) -> tuple[int, bool]:
-        """Store one transition; return ``(slot, overwrote)``."""
+    def write(self, obs, action, reward: float, next_obs, terminated: bool) -> tuple[int, float | None]:
+        """Store one transition; return ``(slot, evicted)``: the reward it overwrote, None
+        if the slot was empty."""
         slot = self._cursor
+        evicted = float(self.reward[slot]) if self.size == self.capacity else None
         self.obs[slot] = obs
         self.action[slot] = action
         self.reward[slot] = reward
         self.next_obs[slot] = next_obs
         self.terminated[slot] = 1.0 if terminated else 0.0
         self._cursor = slot + 1 if slot + 1 < self.capacity else 0
-        overwrote = self.size == self.capacity
-        if not overwrote:
+        if evicted is None:
             self.size += 1
-        return slot, overwrote
+        return slot, evicted
 
     def gather(self, slots: np.ndarray) -> tuple[np.ndarray, ...]:
         """Copies of the rows at ``slots``: ``(obs, action, reward, next_obs, terminated)``."""

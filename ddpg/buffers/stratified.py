@@ -46,8 +46,8 @@ class StratifiedSampler:
         self._last_slot = -1
         self.threshold: float | None = None  # t of the last finished episode
 
-    def on_write(self, slot: int, reward: float, overwrote: bool) -> None:
-        if overwrote:
+    def on_write(self, slot: int, reward: float, evicted: float | None) -> None:
+        if evicted is not None:
             part = self._part[slot]
             if part == GOOD or part == BAD:
                 self._remove(int(part), slot)
@@ -122,8 +122,8 @@ class StratifiedSampler:
             "threshold": self.threshold,
         }
 
-    def load_state_dict(self, state: dict, stored: int) -> None:
-        """``stored``: the size of the storage loaded with it."""
+    def load_state_dict(self, state: dict, storage) -> None:
+        stored = storage.size
         where = "buffer state['sampler']"
         check_keys(state, self.state_dict().keys(), where)
         config = (number(state, "x", where), number(state, "ratio", where),

@@ -17,8 +17,8 @@ class UniformSampler:
         self._capacity = capacity
         self._count = 0
 
-    def on_write(self, slot: int, reward: float, overwrote: bool) -> None:
-        if not overwrote:
+    def on_write(self, slot: int, reward: float, evicted: float | None) -> None:
+        if evicted is None:
             self._count += 1
 
     def on_episode_end(self) -> None:
@@ -37,8 +37,8 @@ class UniformSampler:
     def state_dict(self) -> dict:
         return {"count": self._count}
 
-    def load_state_dict(self, state: dict, stored: int) -> None:
-        """``stored``: the size of the storage loaded with it."""
+    def load_state_dict(self, state: dict, storage) -> None:
+        stored = storage.size
         where = "buffer state['sampler']"
         check_keys(state, ("count",), where)
         self._count = integer(state, "count", where, stored, stored)
