@@ -319,6 +319,41 @@ def export(
     err.print(f"wrote {count:,} rows to {csv_path}")
 
 
+@app.command()
+def compare(
+    targets: list[str] = typer.Argument(..., metavar="RUN_ID", help="Runs to compare, grouped by configuration."),
+    png: Optional[Path] = typer.Option(None, "--png", help="Write the return curves (report's Figure 1) as PNG."),
+    csv_path: Optional[Path] = typer.Option(None, "--csv", help="Write every number as CSV."),
+    baseline: Optional[str] = typer.Option(None, "--baseline",
+                                           help="Configuration to compare against (name or unique prefix)."),
+    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the bootstrap resampling."),
+    runs_dir: Optional[Path] = RUNS_DIR,
+    json_out: bool = JSON,
+) -> None:
+    """Compare configurations: final and AUC return (mean, IQM, 95% bootstrap CIs), P(improvement), Welch p."""
+    from app.compare import CompareError, check_outputs, compare_groups, resolve_targets
+    from app.compare_report import json_lines, render_table, write_outputs
+
+    with _open_store(runs_dir) as store:
+        try:
+            check_outputs(png, csv_path)
+            comparison = compare_groups(store, resolve_targets(store, targets), baseline, seed=seed)
+        except CompareError as exc:
+            fail("cannot compare", exc.lines)
+    for note in comparison.notes:
+        err.print(f"note: {note}", markup=False)
+    if json_out:
+        for line in json_lines(comparison):
+            typer.echo(line)
+    else:
+        Console().print(render_table(comparison))
+    try:
+        for line in write_outputs(comparison, png, csv_path):
+            err.print(line, markup=False)
+    except OSError as exc:
+        fail("cannot write the comparison", [str(exc)], code=EXIT_FAILED)
+
+
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True},
              add_help_option=False)
 def bench(ctx: typer.Context) -> None:

@@ -1,0 +1,188 @@
+"""Statistics for comparing configurations over independent runs.
+
+Per-run metrics reduce an episode-return curve to one number; aggregates summarise those
+numbers over a configuration's runs with 95% percentile-bootstrap intervals; two tests set a
+configuration against a baseline. The aggregate choices follow rliable (Agarwal et al. 2021,
+"Deep RL at the edge of the statistical precipice"): interquartile mean, percentile
+bootstrap, probability of improvement. Functions taking ``values`` work along the last axis.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from scipy.special import stdtr, stdtrit
+
+DEFAULT_RESAMPLES = 10_000
+CONFIDENCE = 0.95
+
+
+# -- per-run metrics ---------------------------------------------------------------------------
+def rolling_mean(x, window: int = 10) -> np.ndarray:
+    """Trailing rolling mean along the last axis: ``out[i] = mean(x[max(0, i-window+1) : i+1])``.
+
+    The first ``window - 1`` points average the points that exist so far (1, 2, ...,
+    ``window - 1`` of them), so the output is as long as the input.
+    """
+    x = np.asarray(x, dtype=float)
+    if window < 1:
+        raise ValueError("window must be at least 1")
+    n = x.shape[-1]
+    cumsum = np.concatenate([np.zeros(x.shape[:-1] + (1,)), np.cumsum(x, axis=-1)], axis=-1)
+    end = np.arange(1, n + 1)
+    start = np.maximum(0, end - window)
+    return (cumsum[..., end] - cumsum[..., start]) / (end - start)
+
+
+def final_return(curve, last: int = 10) -> np.ndarray | float:
+    """Mean of the last ``last`` episode returns of the curve (of each curve, for a 2-D array)."""
+    curve = np.asarray(curve, dtype=float)
+    if curve.shape[-1] < last:
+        raise ValueError(f"the final return needs {last} episodes, the curve has {curve.shape[-1]}")
+    return curve[..., -last:].mean(axis=-1)
+
+
+def auc_return(curve) -> np.ndarray | float:
+    """Area under the return curve normalised per episode: the mean of all episode returns."""
+    curve = np.asarray(curve, dtype=float)
+    if curve.shape[-1] == 0:
+        raise ValueError("the area under an empty curve is undefined")
+    return curve.mean(axis=-1)
+
+
+# -- aggregates over runs ------------------------------------------------------------------------
+def mean(values) -> np.ndarray | float:
+    return np.asarray(values, dtype=float).mean(axis=-1)
+
+
+def iqm(values) -> np.ndarray | float:
+    """Interquartile mean: drop the floor(n/4) smallest and the floor(n/4) largest of the n
+    values and average the rest.
+
+    This is ``scipy.stats.trim_mean(values, 0.25)``, which rliable uses: whole values are
+    trimmed, never fractions of one. So for n = 3 nothing is dropped (IQM = mean), for
+    n = 4..7 one value from each end, for n = 8 two ([1..8] -> mean of 3, 4, 5, 6 = 4.5).
+    """
+    values = np.sort(np.asarray(values, dtype=float), axis=-1)
+    n = values.shape[-1]
+    cut = n // 4
+    return values[..., cut:n - cut].mean(axis=-1)
+
+
+def bootstrap_ci(
+    values,
+    statistic: Callable = mean,
+    *,
+    resamples: int = DEFAULT_RESAMPLES,
+    seed: int = 0,
+    confidence: float = CONFIDENCE,
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval of ``statistic`` over the runs' values.
+
+    ``resamples`` times, draw n values with replacement (indices from
+    ``numpy.random.default_rng(seed).integers(0, n, (resamples, n))``) and apply
+    ``statistic``; the interval is the (1-confidence)/2 and (1+confidence)/2 percentiles of
+    those statistics (numpy's default linear interpolation). A fresh generator per call,
+    so a configuration's interval does not depend on what else is compared. With fewer than
+    two values there is no spread to resample: (nan, nan).
+    """
+    values = np.asarray(values, dtype=float)
+    n = values.shape[-1]
+    if n < 2:
+        return math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    resampled = statistic(values[rng.integers(0, n, size=(resamples, n))])
+    tail = 100 * (1 - confidence) / 2
+    low, high = np.percentile(resampled, [tail, 100 - tail])
+    return float(low), float(high)
+
+
+def t_interval(values, confidence: float = CONFIDENCE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean and Student-t interval mean -+ t_{(1+confidence)/2, n-1} s / sqrt(n) along the last
+    axis (s with ddof=1): the plot's band. Bounds are nan with fewer than two values."""
+    values = np.asarray(values, dtype=float)
+    n = values.shape[-1]
+    centre = values.mean(axis=-1)
+    if n < 2:
+        nan = np.full_like(centre, np.nan)
+        return centre, nan, nan
+    half = stdtrit(n - 1, (1 + confidence) / 2) * values.std(axis=-1, ddof=1) / math.sqrt(n)
+    return centre, centre - half, centre + half
+
+
+# -- against a baseline --------------------------------------------------------------------------
+def _pair_scores(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """scores[i, j] = 1 if x_i > y_j, 0.5 if equal, 0 if less."""
+    return (x[:, None] > y[None, :]) + 0.5 * (x[:, None] == y[None, :])
+
+
+def probability_of_improvement(x, y) -> float:
+    """P(X > Y) + 0.5 P(X = Y) for X a run of ``x`` and Y a run of ``y``, over all n*m pairs.
+
+    Equal to the Mann-Whitney U statistic of ``x`` divided by n*m: 0.5 means neither tends
+    to beat the other, 1 that every run of ``x`` beats every run of ``y``.
+    """
+    return float(_pair_scores(np.asarray(x, float), np.asarray(y, float)).mean())
+
+
+def _resample_counts(rng: np.random.Generator, n: int, resamples: int) -> np.ndarray:
+    """How often each of n items is drawn in each resample of n draws with replacement."""
+    draws = rng.integers(0, n, size=(resamples, n))
+    flat = (draws + n * np.arange(resamples)[:, None]).ravel()
+    return np.bincount(flat, minlength=resamples * n).reshape(resamples, n)
+
+
+def probability_of_improvement_ci(
+    x, y, *, resamples: int = DEFAULT_RESAMPLES, seed: int = 0, confidence: float = CONFIDENCE
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval of :func:`probability_of_improvement`.
+
+    Each resample draws n runs of ``x`` and m runs of ``y`` with replacement, independently
+    (x's indices first, then y's, from one ``default_rng(seed)``). (nan, nan) when either
+    side has fewer than two runs.
+    """
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    n, m = len(x), len(y)
+    if n < 2 or m < 2:
+        return math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    counts_x = _resample_counts(rng, n, resamples)
+    counts_y = _resample_counts(rng, m, resamples)
+    # The resample's pair mean, weighting each original pair (i, j) by how often both are drawn.
+    resampled = ((counts_x @ _pair_scores(x, y)) * counts_y).sum(axis=1) / (n * m)
+    tail = 100 * (1 - confidence) / 2
+    low, high = np.percentile(resampled, [tail, 100 - tail])
+    return float(low), float(high)
+
+
+@dataclass(frozen=True)
+class WelchTest:
+    t: float
+    df: float
+    p: float
+
+
+def welch_test(x, y) -> WelchTest:
+    """Welch's two-sample t-test (unequal variances), two-sided.
+
+    t = (mean x - mean y) / sqrt(s_x^2/n + s_y^2/m) with sample variances (ddof=1); the
+    Welch-Satterthwaite degrees of freedom
+    df = (s_x^2/n + s_y^2/m)^2 / ((s_x^2/n)^2/(n-1) + (s_y^2/m)^2/(m-1));
+    p = 2 P(T_df > |t|). All nan when either side has fewer than two runs or both have zero
+    variance (the test is undefined there).
+    """
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    n, m = len(x), len(y)
+    if n < 2 or m < 2:
+        return WelchTest(math.nan, math.nan, math.nan)
+    vx, vy = x.var(ddof=1) / n, y.var(ddof=1) / m
+    se2 = vx + vy
+    if se2 == 0:
+        return WelchTest(math.nan, math.nan, math.nan)
+    t = (x.mean() - y.mean()) / math.sqrt(se2)
+    df = se2**2 / (vx**2 / (n - 1) + vy**2 / (m - 1))
+    p = 2 * stdtr(df, -abs(t))
+    return WelchTest(float(t), float(df), float(p))

@@ -1,0 +1,209 @@
+"""``ddpg-tui compare`` on a store of fixed synthetic curves, checked against hand computations."""
+
+import csv
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+from PIL import Image
+from scipy import stats as scipy_stats
+
+from app import stats
+from app.compare import compare_groups, groups_from_runs
+from app.store import RunStore
+from ddpg.config import RunConfig
+from ddpg.events import Episode, Finished
+from conftest import ROOT, run_cli
+
+UNIFORM, SOFTMAX = "uniform · buffer 1M", "softmax beta=1 · buffer 1M"
+
+# Baseline: 3 runs of return(e) = -100 + 2e + c over episodes e = 0..11.
+UNIFORM_OFFSETS = [0, 30, -6]
+# Softmax: 4 runs (so the IQM drops one from each end) of -80 + 3e + d; the last run has two
+# more episodes of +1000, which the comparison must cut off (common length 12).
+SOFTMAX_OFFSETS = [0, 4, -4, 20]
+
+# By hand. Final = mean of the last 10 (e = 2..11): mean(2e) = 13, mean(3e) = 19.5.
+# AUC = mean of all 12 (e = 0..11): mean(2e) = 11, mean(3e) = 16.5.
+UNIFORM_FINAL = [-87.0, -57.0, -93.0]           # mean -79.0; n = 3 so IQM = mean
+UNIFORM_AUC = [-89.0, -59.0, -95.0]             # mean -81.0
+SOFTMAX_FINAL = [-60.5, -56.5, -64.5, -40.5]    # mean -55.5; IQM mean(-60.5, -56.5) = -58.5
+SOFTMAX_AUC = [-63.5, -59.5, -67.5, -43.5]      # mean -58.5; IQM mean(-63.5, -59.5) = -61.5
+# P(improvement), final: vs -87 and -93 all 4 softmax runs win (8), vs -57 only -56.5 and
+# -40.5 do (2): 10/12. AUC: vs -59 only -43.5 wins (1), vs -89 and -95 all 4 (8): 9/12.
+P_IMPROVEMENT = {"final": 10 / 12, "auc": 9 / 12}
+
+
+def _record_curve(store, config, returns, status="finished"):
+    run_id = store.create_run(config)
+    for episode, value in enumerate(returns, start=1):
+        store.record(run_id, Episode(episode, episode * 200, float(value), 200, {"all": episode * 200}, None, 1.0))
+    if status == "finished":
+        store.record(run_id, Finished("finished", len(returns) * 200, len(returns)))
+    return run_id
+
+
+def _config(strategy, seed, **extra):
+    return RunConfig.model_validate({"buffer": {"strategy": strategy}, "train": {"seed": seed}, **extra})
+
+
+@pytest.fixture(scope="module")
+def store_runs(tmp_path_factory):
+    runs_dir = tmp_path_factory.mktemp("compare") / "runs"
+    ids = {"uniform": [], "softmax": []}
+    with RunStore(runs_dir) as store:
+        for seed, c in enumerate(UNIFORM_OFFSETS):
+            ids["uniform"].append(_record_curve(store, _config({"kind": "uniform"}, seed),
+                                                [-100 + 2 * e + c for e in range(12)]))
+        for seed, d in enumerate(SOFTMAX_OFFSETS):
+            extra = [1000, 1000] if seed == 3 else []
+            config = _config({"kind": "softmax"}, seed, description=f"a note that differs per run {seed}")
+            ids["softmax"].append(_record_curve(store, config, [-80 + 3 * e + d for e in range(12)] + extra))
+        ids["short"] = [_record_curve(store, _config({"kind": "uniform"}, 9), [-1.0] * 5, status="running")]
+    return runs_dir, ids
+
+
+def _welch_by_hand(x, y):
+    n, m = len(x), len(y)
+    vx = sum((v - sum(x) / n) ** 2 for v in x) / (n - 1) / n
+    vy = sum((v - sum(y) / m) ** 2 for v in y) / (m - 1) / m
+    t = (sum(x) / n - sum(y) / m) / math.sqrt(vx + vy)
+    df = (vx + vy) ** 2 / (vx**2 / (n - 1) + vy**2 / (m - 1))
+    return t, df
+
+
+def test_compare_in_process_matches_the_hand_computation(store_runs):
+    runs_dir, ids = store_runs
+    with RunStore(runs_dir) as store:
+        groups = groups_from_runs(store, ids["uniform"] + ids["softmax"])
+        assert groups == {UNIFORM: ids["uniform"], SOFTMAX: ids["softmax"]}  # descriptions ignored
+        comparison = compare_groups(store, groups)
+    assert comparison.baseline == UNIFORM and comparison.episodes == 12
+    assert comparison.curves[SOFTMAX].shape == (4, 12)
+    uniform, softmax = comparison.rows
+    assert uniform.final.values == tuple(UNIFORM_FINAL) and uniform.auc.values == tuple(UNIFORM_AUC)
+    assert softmax.final.values == tuple(SOFTMAX_FINAL) and softmax.auc.values == tuple(SOFTMAX_AUC)
+    assert (uniform.final.mean, uniform.final.iqm, uniform.auc.mean, uniform.auc.iqm) == (-79, -79, -81, -81)
+    assert (softmax.final.mean, softmax.final.iqm, softmax.auc.mean, softmax.auc.iqm) == (-55.5, -58.5, -58.5, -61.5)
+    assert uniform.final_vs_baseline is None
+    assert softmax.final_vs_baseline.p_improvement == pytest.approx(10 / 12)
+    assert softmax.auc_vs_baseline.p_improvement == pytest.approx(9 / 12)
+    t, df = _welch_by_hand(SOFTMAX_FINAL, UNIFORM_FINAL)
+    assert (softmax.final_vs_baseline.welch.t, softmax.final_vs_baseline.welch.df) == pytest.approx((t, df))
+
+
+def test_configurations_differing_beyond_strategy_and_buffer_are_told_apart(tmp_path):
+    with RunStore(tmp_path) as store:
+        a = _record_curve(store, _config({"kind": "uniform"}, 0), range(10))
+        b = _record_curve(store, _config({"kind": "uniform"}, 1, agent={"tau": 0.01}), range(10))
+        c = _record_curve(store, _config({"kind": "uniform"}, 2), range(10))
+        groups = groups_from_runs(store, [a, b, c])
+    assert groups == {f"{UNIFORM} · agent.tau=0.005": [a, c], f"{UNIFORM} · agent.tau=0.01": [b]}
+
+
+def test_cli_table_csv_and_png(store_runs, tmp_path):
+    runs_dir, ids = store_runs
+    csv_path, png_path = tmp_path / "out" / "compare.csv", tmp_path / "compare.png"
+    out = run_cli("compare", *ids["uniform"], *ids["softmax"], "--csv", str(csv_path), "--png", str(png_path),
+                  runs_dir=runs_dir)
+    assert out.returncode == 0, out.stderr
+    assert "curves cut to 12 episodes" in out.stderr
+    lines = out.stdout.splitlines()
+    assert "2 configurations · 12 episodes per run · baseline: uniform · buffer 1M" in out.stdout
+
+    def row(name, metric):
+        return next(line for line in lines if name in line and metric in line) if name else \
+            next(line for line in lines if line.strip().startswith(metric))
+
+    final_p = scipy_stats.ttest_ind(SOFTMAX_FINAL, UNIFORM_FINAL, equal_var=False).pvalue
+    auc_p = scipy_stats.ttest_ind(SOFTMAX_AUC, UNIFORM_AUC, equal_var=False).pvalue
+    ci = lambda values: "[{:.1f}, {:.1f}]".format(*stats.bootstrap_ci(values, seed=0))  # noqa: E731
+    expected = {
+        (UNIFORM, "final"): ["3", f"-79.0 {ci(UNIFORM_FINAL)}", "baseline"],
+        (None, "AUC"): [f"-81.0 {ci(UNIFORM_AUC)}", "baseline"],
+        (SOFTMAX, "final"): ["4", f"-55.5 {ci(SOFTMAX_FINAL)}", "-58.5", "0.83", f"{final_p:.3f}"],
+    }
+    for (name, metric), cells in expected.items():
+        line = row(name, metric)
+        for cell in cells:
+            assert cell in line, (cell, line)
+    softmax_auc = lines[lines.index(row(SOFTMAX, "final")) + 1]
+    for cell in (f"-58.5 {ci(SOFTMAX_AUC)}", "-61.5", "0.75", f"{auc_p:.3f}"):
+        assert cell in softmax_auc, (cell, softmax_auc)
+
+    with open(csv_path, newline="", encoding="utf-8") as f:
+        records = {(r["configuration"], r["metric"]): r for r in csv.DictReader(f)}
+    assert set(records) == {(UNIFORM, "final"), (UNIFORM, "auc"), (SOFTMAX, "final"), (SOFTMAX, "auc")}
+    for (name, metric), values, iqm in (((UNIFORM, "final"), UNIFORM_FINAL, -79.0), ((UNIFORM, "auc"), UNIFORM_AUC, -81.0),
+                                        ((SOFTMAX, "final"), SOFTMAX_FINAL, -58.5), ((SOFTMAX, "auc"), SOFTMAX_AUC, -61.5)):
+        r = records[name, metric]
+        assert [float(v) for v in r["values"].split()] == values
+        assert float(r["mean"]) == pytest.approx(sum(values) / len(values))
+        assert float(r["iqm"]) == pytest.approx(iqm)
+        assert (float(r["mean_ci_low"]), float(r["mean_ci_high"])) == pytest.approx(stats.bootstrap_ci(values, seed=0))
+        assert (r["episodes"], r["baseline"], r["resamples"], r["seed"]) == ("12", UNIFORM, "10000", "0")
+        assert r["run_ids"].split() == ids["uniform" if name == UNIFORM else "softmax"]
+    assert records[UNIFORM, "final"]["p_improvement"] == records[UNIFORM, "final"]["welch_p"] == ""
+    assert float(records[SOFTMAX, "final"]["p_improvement"]) == pytest.approx(P_IMPROVEMENT["final"])
+    assert float(records[SOFTMAX, "auc"]["p_improvement"]) == pytest.approx(P_IMPROVEMENT["auc"])
+    assert float(records[SOFTMAX, "final"]["welch_p"]) == pytest.approx(final_p)
+    t, df = _welch_by_hand(SOFTMAX_AUC, UNIFORM_AUC)
+    assert (float(records[SOFTMAX, "auc"]["welch_t"]), float(records[SOFTMAX, "auc"]["welch_df"])) == pytest.approx((t, df))
+
+    data = png_path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+    with Image.open(png_path) as image:
+        assert image.size == (1320, 605)
+
+
+def test_cli_json_and_a_chosen_baseline(store_runs):
+    runs_dir, ids = store_runs
+    out = run_cli("compare", *ids["uniform"], *ids["softmax"], "--json", "--baseline", "softmax", "--seed", "3",
+                  runs_dir=runs_dir)
+    assert out.returncode == 0, out.stderr
+    records = [json.loads(line) for line in out.stdout.splitlines()]
+    assert [(r["configuration"], r["metric"]) for r in records] == [
+        (UNIFORM, "final"), (UNIFORM, "auc"), (SOFTMAX, "final"), (SOFTMAX, "auc")]
+    assert all(r["baseline"] == SOFTMAX and r["seed"] == 3 for r in records)
+    assert records[0]["p_improvement"] == pytest.approx(1 - P_IMPROVEMENT["final"])  # no ties: P(Y>X) = 1 - P(X>Y)
+    assert records[2]["p_improvement"] is None
+    assert records[0]["mean_ci_low"] == pytest.approx(stats.bootstrap_ci(UNIFORM_FINAL, seed=3)[0])
+
+
+@pytest.mark.parametrize("case, message", [
+    ("unknown", "no run 'no-such-run'"),
+    ("baseline", "--baseline: 'sofmax' is not a configuration"),
+    ("short", "5 episodes; compare needs at least 10 per run"),
+    ("twice", "is given twice"),
+    ("csv_under_a_file", "--csv: cannot create"),
+])
+def test_cli_bad_input_exits_2_and_writes_nothing(store_runs, tmp_path, case, message):
+    runs_dir, ids = store_runs
+    targets = [*ids["uniform"], *ids["softmax"]]
+    args = {"unknown": [*targets, "no-such-run"], "baseline": [*targets, "--baseline", "sofmax"],
+            "short": [*targets, *ids["short"]], "twice": [*targets, ids["uniform"][0]],
+            "csv_under_a_file": targets}[case]
+    (tmp_path / "a-file").write_text("")
+    csv_path = tmp_path / ("a-file" if case == "csv_under_a_file" else "out") / "compare.csv"
+    png_path = tmp_path / "compare.png"
+    out = run_cli("compare", *args, "--csv", str(csv_path), "--png", str(png_path), runs_dir=runs_dir)
+    assert out.returncode == 2, out.stderr
+    assert message in out.stderr
+    assert "Traceback" not in out.stderr and out.stdout == ""
+    if case == "baseline":
+        assert UNIFORM in out.stderr and SOFTMAX in out.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
+
+
+def test_png_without_matplotlib_exits_2_with_the_install_hint(store_runs, tmp_path):
+    runs_dir, ids = store_runs
+    csv_path, png_path = tmp_path / "c.csv", tmp_path / "c.png"
+    script = ("import sys; sys.modules['matplotlib'] = None; from app.cli import entry; "
+              f"sys.argv = ['ddpg-tui', 'compare', *{ids['uniform']!r}, '--runs-dir', {str(runs_dir)!r}, "
+              f"'--csv', {str(csv_path)!r}, '--png', {str(png_path)!r}]; entry()")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 2, out.stderr
+    assert "pip install 'ddpg-tui[plots]'" in out.stderr and "--png" in out.stderr
+    assert not csv_path.exists() and not png_path.exists()
