@@ -321,7 +321,8 @@ def export(
 
 @app.command()
 def compare(
-    targets: list[str] = typer.Argument(..., metavar="RUN_ID", help="Runs to compare, grouped by configuration."),
+    targets: list[str] = typer.Argument(..., metavar="SWEEP_ID | RUN_ID",
+                                        help="A sweep (its configurations), or runs grouped by configuration."),
     png: Optional[Path] = typer.Option(None, "--png", help="Write the return curves (report's Figure 1) as PNG."),
     csv_path: Optional[Path] = typer.Option(None, "--csv", help="Write every number as CSV."),
     baseline: Optional[str] = typer.Option(None, "--baseline",
@@ -352,6 +353,59 @@ def compare(
             err.print(line, markup=False)
     except OSError as exc:
         fail("cannot write the comparison", [str(exc)], code=EXIT_FAILED)
+
+
+class SweepBackend(str, enum.Enum):
+    local = "local"
+    ray = "ray"
+
+
+@app.command()
+def sweep(
+    grid: Optional[str] = typer.Argument(None, metavar="[GRID]", help="A shipped grid's name (`presets/grids/`) or a TOML path."),
+    resume_id: Optional[str] = typer.Option(None, "--resume", metavar="SWEEP_ID",
+                                            help="Continue a sweep: finished trials are kept, the rest resume from their checkpoints."),
+    seeds: Optional[int] = typer.Option(None, "--seeds", min=1, max=10_000, help="Seeds per configuration [the grid's]."),
+    episodes: Optional[int] = typer.Option(None, "--episodes", help="Budget of every trial, in episodes."),
+    steps: Optional[int] = typer.Option(None, "--steps", help="Budget of every trial, in env steps."),
+    set_: list[str] = typer.Option([], "--set", help="Override a field of every trial: dotted.field=value (repeatable)."),
+    backend: SweepBackend = typer.Option(SweepBackend.local, "--backend", help="local: a process pool; ray: Ray Tune."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Trials at once [one per core]."),
+    address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join: auto or HOST:PORT [a local Ray]."),
+    runs_dir: Optional[Path] = RUNS_DIR,
+    no_ui: bool = typer.Option(False, "--no-ui", help="Headless: one progress bar for the sweep (sweeps always run headless for now)."),
+    json_out: bool = JSON,
+) -> None:
+    """Run a grid of configurations x seeds as trials on a process pool or a Ray cluster."""
+    from app.store import StoreError
+    from app.sweeps.start import SweepError, make_backend, plan, resume_sweep, start_sweep
+
+    if (grid is None) == (resume_id is None):
+        fail("invalid sweep", ["give a GRID to start a sweep, or --resume SWEEP_ID to continue one (not both)"])
+    try:
+        if resume_id is not None:
+            given = [n for n, v in (("--seeds", seeds), ("--episodes", episodes), ("--steps", steps)) if v is not None]
+            if given or set_:
+                raise SweepError(f"{', '.join(given + ['--set'] * bool(set_))}: a resumed sweep keeps its trials' configs")
+            runner = make_backend(backend.value, workers, address)
+            counts = resume_sweep(runs_dir_option(runs_dir), resume_id, runner, json_out=json_out)
+        else:
+            flags = _flag_overrides(None, None, None, None, None, episodes, steps, None)
+            planned = plan(grid, [flags, *(parse_set(s) for s in set_)], seeds)
+            for config in {t.configuration: t.config for t in planned}.values():
+                check_memory(config)
+            runner = make_backend(backend.value, workers, address)
+            sweep_id, counts = start_sweep(runs_dir_option(runs_dir), grid, planned, runner, json_out=json_out)
+            err.print(f"sweep {sweep_id}", markup=False)
+    except (SweepError, PresetError) as exc:
+        fail("invalid sweep", getattr(exc, "lines", [str(exc)]))
+    except StoreError as exc:
+        fail("cannot run the sweep", [str(exc)])
+    err.print("trials: " + ", ".join(f"{n} {status}" for status, n in sorted(counts.items())), markup=False)
+    if counts.get("failed"):
+        raise typer.Exit(EXIT_FAILED)
+    if set(counts) != {"finished"}:
+        raise typer.Exit(EXIT_INTERRUPTED)
 
 
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True},

@@ -155,6 +155,15 @@ def resolve_targets(store: RunStore, targets: list[str]) -> dict[str, list[str]]
     twice = sorted({t for t in targets if targets.count(t) > 1})
     if twice:
         raise CompareError(f"RUN_ID: {', '.join(twice)} is given twice; each run counts once")
+    if len(targets) == 1 and targets[0].startswith("sweep-"):
+        from app.sweeps.records import SweepRecords
+
+        records = SweepRecords(store)
+        try:
+            records.get(targets[0])
+        except StoreError as exc:
+            raise CompareError(f"SWEEP_ID: {exc}") from None
+        return records.groups(targets[0])
     return groups_from_runs(store, targets)
 
 

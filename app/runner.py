@@ -44,17 +44,36 @@ def _redirect_output(log_path: str | None) -> None:
 def child_main(config_json: str, events, running, stop, log_path: str | None, parent_pid: int,
                checkpoint_dir: str | None = None) -> None:
     """Entry point of the training process; runs the trainer and puts every event on ``events``."""
+    _child(config_json, events, running, stop, log_path, parent_pid, checkpoint_dir, resume=False)
+
+
+def child_resume_main(config_json: str, events, running, stop, log_path: str | None, parent_pid: int,
+                      checkpoint_dir: str | None = None) -> None:
+    """Like ``child_main``, but continues from the checkpoint in ``checkpoint_dir`` if there
+    is one (its first event, RunStarted, tells where the run starts again)."""
+    _child(config_json, events, running, stop, log_path, parent_pid, checkpoint_dir, resume=True)
+
+
+def _child(config_json: str, events, running, stop, log_path: str | None, parent_pid: int,
+           checkpoint_dir: str | None, resume: bool) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C belongs to the dashboard, which stops us
     _redirect_output(log_path)
     step = episode = 0
     try:
-        from ddpg.trainer import flush_denormals, train  # torch is imported here, never in the dashboard
+        from ddpg.checkpoint import LATEST
+        from ddpg.trainer import flush_denormals, resume as resume_run, train  # torch: only in the child
 
         flush_denormals()
 
         config = RunConfig.model_validate_json(config_json)
         checkpoints = Path(checkpoint_dir) if checkpoint_dir else None
-        for event in train(config, should_stop=stop.is_set, checkpoint_dir=checkpoints):
+        if checkpoints is not None:  # an orphan of a killed driver may still be finishing here
+            _hold_run_lock(checkpoints)
+        if resume and checkpoints is not None and (checkpoints / LATEST).exists():
+            stream = resume_run(checkpoints / LATEST, should_stop=stop.is_set, checkpoint_dir=checkpoints)
+        else:
+            stream = train(config, should_stop=stop.is_set, checkpoint_dir=checkpoints)
+        for event in stream:
             if isinstance(event, (Episode, Eval)):
                 step, episode = event.step, event.episode
             elif isinstance(event, Update):
@@ -70,6 +89,19 @@ def child_main(config_json: str, events, running, stop, log_path: str | None, pa
     except BaseException as exc:  # the trainer reports its own errors; this is start-up and transport
         traceback.print_exc()
         events.put(Finished("failed", step, episode, f"{type(exc).__name__}: {exc}"))
+
+
+_held_locks: list = []
+
+
+def _hold_run_lock(run_dir: Path) -> None:
+    """Wait until no other process trains this run, then hold its lock until this one exits."""
+    import fcntl
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    handle = open(run_dir / "train.lock", "a+")
+    fcntl.flock(handle, fcntl.LOCK_EX)
+    _held_locks.append(handle)
 
 
 def _ensure_resource_tracker() -> None:

@@ -132,7 +132,7 @@ class RunStore:
         self.db.close()
 
     @contextmanager
-    def _transaction(self):
+    def transaction(self):
         """BEGIN IMMEDIATE takes the write lock up front, so concurrent writers queue on the
         busy timeout instead of failing with 'database is locked' on a lock upgrade."""
         self.db.execute("BEGIN IMMEDIATE")
@@ -164,21 +164,26 @@ class RunStore:
         return path
 
     # -- writing ---------------------------------------------------------------------------
-    def create_run(self, config: RunConfig, run_id: str | None = None) -> str:
+    def create_run(self, config: RunConfig, run_id: str | None = None, *, status: str = "running") -> str:
+        """A new run row (``status`` 'pending' for a sweep's trial not started yet)."""
         run_id = check_run_id(run_id or new_run_id())
         now = time.time()
-        with self._transaction():
-            self.db.execute(
-                "INSERT INTO runs (run_id, created_at, updated_at, status, env_id, strategy, config_json)"
-                " VALUES (?, ?, ?, 'running', ?, ?, ?)",
-                (run_id, now, now, config.env.id, config.strategy_summary(), config.model_dump_json()),
-            )
+        with self.transaction():
+            self.insert_run(run_id, config, status, now)
         return run_id
+
+    def insert_run(self, run_id: str, config: RunConfig, status: str, now: float) -> None:
+        """The INSERT of ``create_run``, for callers already inside ``transaction()``."""
+        self.db.execute(
+            "INSERT INTO runs (run_id, created_at, updated_at, status, env_id, strategy, config_json)"
+            " VALUES (?, ?, ?, ?, ?, ?, ?)",
+            (run_id, now, now, status, config.env.id, config.strategy_summary(), config.model_dump_json()),
+        )
 
     def rewind(self, run_id: str, step: int, episode: int) -> None:
         """Drop the rows a crashed or stopped run wrote after its checkpoint at (step, episode),
         so the resumed run writes each of them exactly once; the run is running again."""
-        with self._transaction():
+        with self.transaction():
             self.db.execute("DELETE FROM episodes WHERE run_id = ? AND episode > ?", (run_id, episode))
             self.db.execute("DELETE FROM evals WHERE run_id = ? AND step > ?", (run_id, step))
             self.db.execute("DELETE FROM updates WHERE run_id = ? AND step > ?", (run_id, step))
@@ -196,7 +201,7 @@ class RunStore:
             )
 
     def set_status(self, run_id: str, status: str, message: str | None = None) -> None:
-        with self._transaction():
+        with self.transaction():
             self.db.execute(
                 "UPDATE runs SET status = ?, message = ?, updated_at = ? WHERE run_id = ?",
                 (status, message, time.time(), run_id),
@@ -205,7 +210,7 @@ class RunStore:
     def record(self, run_id: str, event: Event) -> None:
         """Store one event of the training stream; rows are keyed so a replay overwrites."""
         if isinstance(event, Episode):
-            with self._transaction():
+            with self.transaction():
                 self.db.execute(
                     "INSERT OR REPLACE INTO episodes VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                     (run_id, event.episode, event.step, event.return_, event.length,
@@ -216,7 +221,7 @@ class RunStore:
                     (event.episode, event.step, event.return_, time.time(), run_id),
                 )
         elif isinstance(event, Eval):
-            with self._transaction():
+            with self.transaction():
                 self.db.execute(
                     "INSERT OR REPLACE INTO evals VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
                     (run_id, event.step, event.episode, event.mean_return, event.std_return,
@@ -228,19 +233,19 @@ class RunStore:
                     (event.mean_return, event.mean_return, event.mean_return, time.time(), run_id),
                 )
         elif isinstance(event, Update):
-            with self._transaction():
+            with self.transaction():
                 self.db.execute(
                     "INSERT OR REPLACE INTO updates VALUES (?, ?, ?, ?, ?, ?)",
                     (run_id, event.step, event.updates, event.critic_loss, event.actor_loss, event.mean_q),
                 )
         elif isinstance(event, Checkpoint):
-            with self._transaction():
+            with self.transaction():
                 self.db.execute(
                     "UPDATE runs SET checkpoint_step = ?, updated_at = ? WHERE run_id = ?",
                     (event.step, time.time(), run_id),
                 )
         elif isinstance(event, Finished):
-            with self._transaction():
+            with self.transaction():
                 self.db.execute(
                     "UPDATE runs SET status = ?, message = ?, steps = max(steps, ?), updated_at = ?"
                     " WHERE run_id = ?",

@@ -1,0 +1,59 @@
+"""Starting and resuming sweeps, for the CLI: inputs are checked before anything is written."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from app.store import RunStore, StoreError
+from app.sweeps.driver import Backend, drive_sweep, local_backend
+from app.sweeps.records import SweepRecords
+from ddpg.grids import GridError, Trial, grid_to_json, load_grid, trials
+
+
+class SweepError(ValueError):
+    """Bad sweep input; ``lines`` name the option or field and the rule."""
+
+    def __init__(self, *lines: str):
+        super().__init__(lines[0] if lines else "")
+        self.lines = list(lines)
+
+
+def default_workers() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def plan(grid: str, overrides: list[dict[str, Any]], seeds: int | None) -> list[Trial]:
+    try:
+        return trials(load_grid(grid), overrides, seeds)
+    except GridError as exc:
+        raise SweepError(str(exc)) from None
+
+
+def make_backend(kind: str, workers: int | None, address: str | None) -> Backend:
+    if workers is not None and workers < 1:
+        raise SweepError("--workers: must be at least 1")
+    if kind == "local":
+        if address is not None:
+            raise SweepError("--address: only for --backend ray")
+        return local_backend(workers or default_workers())
+    from app.sweeps.ray_backend import ray_backend  # raises SweepError when Ray is not installed
+
+    return ray_backend(workers, address)
+
+
+def start_sweep(runs_dir: Path, grid: str, planned: list[Trial], backend: Backend, *,
+                json_out: bool) -> tuple[str, dict[str, int]]:
+    with RunStore(runs_dir) as store:
+        sweep_id = SweepRecords(store).create(grid, grid_to_json(load_grid(grid)), planned)
+        return sweep_id, drive_sweep(store, sweep_id, backend, json_out=json_out)
+
+
+def resume_sweep(runs_dir: Path, sweep_id: str, backend: Backend, *, json_out: bool) -> dict[str, int]:
+    with RunStore(runs_dir, create=False) as store:
+        records = SweepRecords(store)
+        sweep = records.get(sweep_id)
+        if sweep.status == "finished":
+            raise StoreError(f"sweep {sweep_id} already finished; nothing to resume")
+        return drive_sweep(store, sweep_id, backend, json_out=json_out)

@@ -1,0 +1,170 @@
+"""Experiment grids: a base preset, axes whose Cartesian product gives the configurations,
+and a number of seeds. A grid is a TOML file, shipped ones in ``presets/grids/``::
+
+    description = "..."
+    base = "pendulum-uniform"          # a preset name or path
+    seeds = 30                         # trials per configuration: seeds 0 .. seeds-1
+    [set]                              # optional: applied to every configuration
+    "train.episodes" = 100
+    [[axes]]
+    field = "buffer.size"              # a dotted RunConfig field; each value replaces it
+    values = [10_000, 1_000_000]
+    labels = ["sb", "lb"]              # optional; a configuration is named by its labels
+
+A configuration's name joins its labels with "-" (``sb-uniform``); a trial is a
+configuration and a seed.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from ddpg.config import RunConfig
+from ddpg.presets import PresetError, deep_merge, describe_errors, load_preset, presets_dir, read_toml
+
+MAX_TRIALS = 100_000
+
+
+class GridError(ValueError):
+    """A grid that cannot be found, read or expanded; the message is for the user."""
+
+
+class Axis(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    field: str = Field(min_length=1, pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
+    values: list[Any] = Field(min_length=1)
+    labels: list[str] | None = None
+
+    @model_validator(mode="after")
+    def _labels_fit(self) -> "Axis":
+        if self.labels is not None and len(self.labels) != len(self.values):
+            raise ValueError(f"{len(self.labels)} labels for {len(self.values)} values")
+        if len(set(self.value_labels)) != len(self.values):
+            raise ValueError("labels must be distinct")
+        return self
+
+    @property
+    def value_labels(self) -> list[str]:
+        return self.labels if self.labels is not None else [_label(v) for v in self.values]
+
+
+class Grid(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    description: str = Field("", max_length=2_000)
+    base: str | None = Field(None, description="preset name or path the configurations start from")
+    seeds: int = Field(1, ge=1, le=10_000)
+    set: dict[str, Any] = Field(default_factory=dict, description="dotted field = value, for every configuration")
+    axes: list[Axis] = Field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Configuration:
+    name: str
+    config: RunConfig
+
+
+@dataclass(frozen=True)
+class Trial:
+    index: int
+    configuration: str
+    seed: int
+    config: RunConfig
+
+
+def _label(value: Any) -> str:
+    if isinstance(value, dict):
+        return "-".join(f"{v}" if k == "kind" else f"{k}{v}" for k, v in value.items())
+    return str(value)
+
+
+def _assign(data: dict[str, Any], dotted: str, value: Any) -> dict[str, Any]:
+    """A copy of ``data`` with the field at ``dotted`` replaced (not merged) by ``value``."""
+    head, _, rest = dotted.partition(".")
+    out = dict(data)
+    if rest:
+        inner = out.get(head)
+        out[head] = _assign(inner if isinstance(inner, dict) else {}, rest, value)
+    else:
+        out[head] = value
+    return out
+
+
+def grids_dir() -> Path:
+    return presets_dir() / "grids"
+
+
+def grid_names() -> list[str]:
+    folder = grids_dir()
+    return sorted(p.stem for p in folder.glob("*.toml")) if folder.is_dir() else []
+
+
+def load_grid(name_or_path: str) -> Grid:
+    """A shipped grid's name or a TOML path -> a validated Grid (GridError otherwise)."""
+    looks_like_path = name_or_path.endswith(".toml") or "/" in name_or_path
+    path = Path(name_or_path) if looks_like_path else grids_dir() / f"{name_or_path}.toml"
+    if not path.is_file():
+        known = ", ".join(grid_names()) or "none"
+        raise GridError(f"no grid {name_or_path!r} (shipped grids: {known})")
+    try:
+        return parse_grid(read_toml(path), where=str(path))
+    except PresetError as exc:
+        raise GridError(str(exc)) from None
+
+
+def parse_grid(data: dict[str, Any], where: str = "grid") -> Grid:
+    try:
+        return Grid.model_validate(data)
+    except ValidationError as exc:
+        raise GridError(f"{where}: " + "; ".join(describe_errors(exc))) from None
+
+
+def configurations(grid: Grid, overrides: list[dict[str, Any]] = ()) -> list[Configuration]:
+    """Every configuration of the grid, validated; ``overrides`` (``--set``, ``--episodes``)
+    come last. Raises GridError naming the configuration and the field."""
+    try:
+        base = load_preset(grid.base) if grid.base else {}
+    except PresetError as exc:
+        raise GridError(f"grid base: {exc}") from None
+    for dotted, value in grid.set.items():
+        base = _assign(base, dotted, value)
+    combos = list(itertools.product(*(list(zip(a.value_labels, a.values)) for a in grid.axes)))
+    if len(combos) * grid.seeds > MAX_TRIALS:
+        raise GridError(f"{len(combos)} configurations x {grid.seeds} seeds is more than {MAX_TRIALS:,} trials")
+    out = []
+    for combo in combos:
+        data = base
+        for axis, (_, value) in zip(grid.axes, combo):
+            data = _assign(data, axis.field, value)
+        for override in overrides:
+            data = deep_merge(data, override)
+        name = "-".join(label for label, _ in combo) or "base"
+        data = {**data, "description": f"{name}: {grid.description}" if grid.description else name}
+        try:
+            out.append(Configuration(name, RunConfig.model_validate(data)))
+        except ValidationError as exc:
+            raise GridError(f"configuration {name!r}: " + "; ".join(describe_errors(exc))) from None
+    return out
+
+
+def trials(grid: Grid, overrides: list[dict[str, Any]] = (), seeds: int | None = None) -> list[Trial]:
+    """Configurations x seeds (0 .. seeds-1), configuration-major; each trial's config
+    carries its seed. ``seeds`` overrides the grid's."""
+    out = []
+    for configuration in configurations(grid, overrides):
+        for seed in range(seeds or grid.seeds):
+            config = configuration.config.model_copy(deep=True)
+            config.train.seed = seed
+            out.append(Trial(len(out), configuration.name, seed, config))
+    return out
+
+
+def grid_to_json(grid: Grid) -> str:
+    return json.dumps(grid.model_dump(), sort_keys=True)

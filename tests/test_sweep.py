@@ -1,0 +1,163 @@
+"""Grids and sweeps: expansion, the local backend through the CLI, bad input, a killed driver."""
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import CLI, TINY, run_cli
+from ddpg.grids import GridError, configurations, load_grid, parse_grid, trials
+from ddpg.presets import build_config
+
+SMALL_GRID = """
+description = "two strategies, for tests"
+base = "pendulum-uniform"
+seeds = 2
+[set]
+"buffer.size" = 5000
+"train.checkpoint_every" = 1
+[[axes]]
+field = "buffer.strategy"
+values = [{ kind = "uniform" }, { kind = "softmax", beta = 0.5 }]
+labels = ["uniform", "softmax"]
+"""
+
+
+@pytest.fixture
+def grid_file(tmp_path: Path) -> Path:
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL_GRID)
+    return path
+
+
+def test_seed_figure1_is_the_reports_twelve_configurations():
+    grid = load_grid("seed-figure1")
+    names = [c.name for c in configurations(grid)]
+    assert len(names) == 12 and grid.seeds == 30
+    for c in configurations(grid):
+        preset = build_config(f"fig1-{c.name}")
+        assert c.config.model_copy(update={"description": ""}) == preset.model_copy(update={"description": ""})
+    planned = trials(grid, seeds=3)
+    assert [(t.configuration, t.seed) for t in planned[:4]] == [
+        ("sb-uniform", 0), ("sb-uniform", 1), ("sb-uniform", 2), ("sb-softmax-b1", 0)]
+    assert [t.config.train.seed for t in planned[:3]] == [0, 1, 2]
+
+
+def test_bipedal_grid_expands():
+    assert [c.name for c in configurations(load_grid("bipedal-strategies"))] == [
+        "uniform", "softmax-b1", "strat-xm0.5-sr0.5", "per"]
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"axes": [{"field": "buffer.size", "values": [1, 2], "labels": ["a"]}]}, "1 labels for 2 values"),
+    ({"axes": [{"field": "buffer.sise", "values": [10]}]}, "configuration '10'.*sise"),
+    ({"axes": [{"field": "buffer.size", "values": [0]}]}, "buffer.size"),
+    ({"seeds": 0}, "seeds"),
+    ({"axis": []}, "axis"),
+])
+def test_bad_grids_name_the_field(data, message):
+    with pytest.raises(GridError, match=message):
+        configurations(parse_grid(data))
+
+
+def _store(runs_dir: Path) -> sqlite3.Connection:
+    db = sqlite3.connect(runs_dir / "runs.sqlite")
+    db.row_factory = sqlite3.Row
+    return db
+
+
+def _trials(runs_dir: Path) -> list[sqlite3.Row]:
+    with _store(runs_dir) as db:
+        return db.execute("SELECT t.*, r.status, r.episodes FROM trials t JOIN runs r USING (run_id)"
+                          " ORDER BY trial").fetchall()
+
+
+def _episode_numbers(runs_dir: Path, run_id: str) -> list[int]:
+    with _store(runs_dir) as db:
+        return [r[0] for r in db.execute("SELECT episode FROM episodes WHERE run_id = ? ORDER BY episode", (run_id,))]
+
+
+def test_local_sweep_stores_every_trial_and_compares(runs_dir, grid_file, tmp_path):
+    done = run_cli("sweep", str(grid_file), "--steps", "2000", "--workers", "2", "--json", *TINY, runs_dir=runs_dir)
+    assert done.returncode == 0, done.stderr
+    rows = _trials(runs_dir)
+    assert [(r["configuration"], r["seed"]) for r in rows] == [
+        ("uniform", 0), ("uniform", 1), ("softmax", 0), ("softmax", 1)]
+    for r in rows:
+        assert r["status"] == "finished"
+        assert _episode_numbers(runs_dir, r["run_id"]) == list(range(1, 11))
+    lines = [json.loads(line) for line in done.stdout.splitlines()]
+    sweep_id = rows[0]["sweep_id"]
+    assert {(line["trial"], line["configuration"]) for line in lines if line["event"] == "finished"} == {
+        (0, "uniform"), (1, "uniform"), (2, "softmax"), (3, "softmax")}
+    assert all(line["sweep_id"] == sweep_id for line in lines)
+    seeds = {r["run_id"]: r["seed"] for r in rows}
+    with _store(runs_dir) as db:  # each trial trained with its own seed, single-threaded
+        for run_id, config_json in db.execute("SELECT run_id, config_json FROM runs"):
+            assert json.loads(config_json)["train"]["seed"] == seeds[run_id]
+
+    csv = tmp_path / "cmp.csv"
+    compared = run_cli("compare", sweep_id, "--csv", str(csv), runs_dir=runs_dir)
+    assert compared.returncode == 0, compared.stderr
+    assert "uniform" in compared.stdout and "softmax" in compared.stdout
+    assert csv.read_text().count("\n") > 4
+
+    again = run_cli("sweep", "--resume", sweep_id, runs_dir=runs_dir)
+    assert again.returncode == 2 and "already finished" in again.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    ([], "give a GRID"),
+    (["no-such-grid"], "no grid 'no-such-grid'"),
+    (["seed-figure1", "--resume", "sweep-x"], "not both"),
+    (["seed-figure1", "--address", "auto"], "--address: only for --backend ray"),
+    (["seed-figure1", "--set", "agent.gama=0.9"], "gama"),
+    (["seed-figure1", "--workers", "0"], "--workers"),
+    (["--resume", "sweep-x", "--seeds", "3"], "keeps its trials' configs"),
+])
+def test_bad_sweep_input_exits_2_and_writes_nothing(runs_dir, args, message):
+    done = run_cli("sweep", *args, runs_dir=runs_dir)
+    assert done.returncode == 2, done.stderr
+    assert message in done.stderr
+    assert not runs_dir.exists()
+
+
+def test_a_killed_driver_resumes_with_each_trial_exactly_once(runs_dir, grid_file):
+    env = {**os.environ, "DDPG_TUI_RUNS_DIR": str(runs_dir), "COLUMNS": "120"}
+    args = [CLI, "sweep", str(grid_file), "--steps", "3000", "--workers", "1", *TINY]
+    driver = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:  # kill it once a trial has finished and the next is under way
+            time.sleep(0.3)
+            if not (runs_dir / "runs.sqlite").exists():
+                continue
+            rows = _trials(runs_dir)
+            if any(r["status"] == "finished" for r in rows) and any(
+                    r["status"] == "running" and r["episodes"] >= 3 for r in rows):
+                break
+        else:
+            pytest.fail("the sweep never got going")
+        os.kill(driver.pid, signal.SIGKILL)
+        driver.wait(10)
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+    before = {r["run_id"]: (r["status"], r["episodes"]) for r in _trials(runs_dir)}
+    assert "pending" in {s for s, _ in before.values()}
+    sweep_id = _trials(runs_dir)[0]["sweep_id"]
+
+    done = run_cli("sweep", "--resume", sweep_id, "--workers", "2", runs_dir=runs_dir)
+    assert done.returncode == 0, done.stderr
+    for r in _trials(runs_dir):
+        assert r["status"] == "finished"
+        assert _episode_numbers(runs_dir, r["run_id"]) == list(range(1, 16))  # 3,000 steps: 15 episodes, once each
+    with _store(runs_dir) as db:
+        assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        assert db.execute("SELECT status FROM sweeps").fetchone()[0] == "finished"
