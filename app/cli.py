@@ -126,6 +126,14 @@ def resolve_config(preset, strategy, flags: dict, sets: list[str]) -> RunConfig:
         fail("invalid configuration", describe_errors(exc))
 
 
+def check_device(config: RunConfig) -> None:
+    if config.agent.device == "cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            fail("invalid configuration", ["agent.device: 'cuda', but torch sees no CUDA GPU on this machine"])
+
+
 def check_memory(config: RunConfig) -> None:
     from ddpg.resources import InsufficientMemory, check_buffer_fits
 
@@ -158,10 +166,14 @@ def run(
     fail_below: Optional[float] = typer.Option(None, "--fail-below", help="Exit 3 if the final eval mean is below."),
     population: int = typer.Option(1, "--population", min=1, max=256,
                                    help="Train K agents (seeds seed..seed+K-1) together in one process, headless."),
+    device: Optional[str] = typer.Option(None, "--device", help="cpu or cuda (agent.device) [cpu]."),
 ) -> None:
     """Train one run from a preset and/or flags: in the dashboard's live view, or headless."""
     flags = _flag_overrides(env, beta, x, ratio, buffer_size, episodes, steps, seed)
+    if device is not None:
+        flags["agent"] = {"device": device}
     config = resolve_config(preset, strategy, flags, set_)
+    check_device(config)
     check_memory(config)
     if population > 1:
         _exit_for(*_population(config, population, runs_dir_option(runs_dir), json_out), fail_below)
@@ -393,6 +405,7 @@ def sweep(
             flags = _flag_overrides(None, None, None, None, None, episodes, steps, None)
             planned = plan(grid, [flags, *(parse_set(s) for s in set_)], seeds)
             for config in {t.configuration: t.config for t in planned}.values():
+                check_device(config)
                 check_memory(config)
             runner = make_backend(backend.value, workers, address)
             sweep_id, counts = start_sweep(runs_dir_option(runs_dir), grid, planned, runner, json_out=json_out)

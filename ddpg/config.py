@@ -102,6 +102,9 @@ class AgentConfig(_Model):
     implementation: Literal["fused", "autograd"] | None = Field(
         None, description="update path; none: fused, or autograd where batch_norm needs it"
     )
+    device: Literal["cpu", "cuda"] = Field(
+        "cpu", description="where the networks train; cuda needs the fused path and a visible GPU",
+    )
     matmul: Literal["auto", "float32", "bfloat16"] = Field(
         "auto", description="hidden layers' matrix products on the fused path; auto: bfloat16 "
         "where the CPU multiplies bfloat16 natively (AMX, AVX512-BF16), else float32",
@@ -111,6 +114,8 @@ class AgentConfig(_Model):
     def _fused_has_no_batch_norm(self) -> "AgentConfig":
         if self.implementation == "fused" and self.batch_norm:
             raise ValueError("agent.implementation 'fused' has no batch normalization; use 'autograd'")
+        if self.device == "cuda" and self.resolved_implementation != "fused":
+            raise ValueError("agent.device 'cuda' needs the fused update (no batch_norm, implementation fused)")
         return self
 
     @property

@@ -31,12 +31,27 @@ class FusedStats:
     td_errors: torch.Tensor
 
 
+def resolve_device(configs: list[AgentConfig]) -> torch.device:
+    devices = {c.device for c in configs}
+    if len(devices) > 1:
+        raise ValueError("fused agents need one agent.device for all members")
+    device = devices.pop()
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ValueError("agent.device 'cuda': torch sees no CUDA GPU on this machine")
+    return torch.device(device)
+
+
 def resolve_bf16(configs: list[AgentConfig]) -> bool:
-    """Whether the hidden layers multiply in bfloat16 (``agent.matmul``; one value for all)."""
+    """Whether the hidden layers multiply in bfloat16 (``agent.matmul``; one value for all);
+    a CPU-only setting: on a GPU the products stay float32."""
     settings = {c.matmul for c in configs}
     if len(settings) > 1:
         raise ValueError("fused agents need one agent.matmul for all members")
     setting = settings.pop()
+    if any(c.device != "cpu" for c in configs):
+        if setting == "bfloat16":
+            raise ValueError("agent.matmul 'bfloat16' is for CPUs; use 'auto' or 'float32' with agent.device 'cuda'")
+        return False
     if setting == "bfloat16" and not bf16_products_available():
         raise ValueError("agent.matmul 'bfloat16' needs a CPU with native bfloat16 products "
                          "(AMX or AVX512-BF16); use 'auto' or 'float32'")
@@ -48,6 +63,7 @@ class StackedPolicy:
 
     def __init__(self, obs_dim: int, act_dim: int, actor: StackedMLP, critic: StackedMLP):
         self.obs_dim, self.act_dim, self.actor, self.critic = obs_dim, act_dim, actor, critic
+        self.device = actor.weights[0].device
 
     @property
     def members(self) -> int:
@@ -56,13 +72,14 @@ class StackedPolicy:
     @torch.no_grad()
     def act(self, obs: np.ndarray) -> np.ndarray:
         """mu(s) for one state per member: obs (K, obs_dim) -> (K, act_dim)."""
-        x = torch.as_tensor(obs, dtype=torch.float32).view(self.members, 1, self.obs_dim)
-        return self.actor.forward(x).view(self.members, self.act_dim).numpy()
+        x = torch.as_tensor(obs, dtype=torch.float32).to(self.device).view(self.members, 1, self.obs_dim)
+        return self.actor.forward(x).view(self.members, self.act_dim).cpu().numpy()
 
     @torch.no_grad()
     def q_values(self, obs: torch.Tensor) -> torch.Tensor:
-        """Q(s, mu(s)) for states (K, N, obs_dim)."""
-        return self.critic.forward(torch.cat([obs, self.actor.forward(obs)], dim=-1)).squeeze(-1)
+        """Q(s, mu(s)) for states (K, N, obs_dim), on the CPU."""
+        obs = obs.to(self.device)
+        return self.critic.forward(torch.cat([obs, self.actor.forward(obs)], dim=-1)).squeeze(-1).cpu()
 
     def is_finite(self) -> bool:
         return self.actor.is_finite() and self.critic.is_finite()
@@ -81,8 +98,9 @@ class FusedDDPG(StackedPolicy):
             # Initialise through the nn.Modules so a fused run starts from the same weights
             # (and consumes the same random numbers) as the autograd reference.
             modules = [(Actor(obs_dim, act_dim, hidden), Critic(obs_dim, act_dim, hidden)) for _ in configs]
-            actor = StackedMLP.from_modules([a for a, _ in modules], tanh=True)
-            critic = StackedMLP.from_modules([c for _, c in modules], tanh=False)
+            device = resolve_device(configs)
+            actor = StackedMLP.from_modules([a for a, _ in modules], tanh=True, device=device)
+            critic = StackedMLP.from_modules([c for _, c in modules], tanh=False, device=device)
         actor.bf16_hidden = critic.bf16_hidden = resolve_bf16(configs)
         super().__init__(obs_dim, act_dim, actor, critic)
         self.configs = configs
@@ -91,7 +109,7 @@ class FusedDDPG(StackedPolicy):
             raise ValueError("fused agents need target networks on for all members or none")
         self.actor_target = self.actor.clone() if self.target_networks else self.actor
         self.critic_target = self.critic.clone() if self.target_networks else self.critic
-        self.gamma = torch.tensor([c.gamma for c in configs], dtype=torch.float32).view(-1, 1)
+        self.gamma = torch.tensor([c.gamma for c in configs], dtype=torch.float32, device=self.device).view(-1, 1)
         taus = [c.tau for c in configs]
         self.actor_tau, self.critic_tau = (taus[0] if len(set(taus)) == 1 else net.per_member(torch.tensor(taus))
                                            for net in (actor, critic))
@@ -119,7 +137,12 @@ class FusedDDPG(StackedPolicy):
     @torch.no_grad()
     def update(self, obs, action, reward, next_obs, terminated, weights=None) -> FusedStats:
         """One update of every member from stacked batches: obs (K, B, obs_dim), reward (K, B).
-        ``weights`` (K, B): importance weights on the critic loss (prioritized replay)."""
+        ``weights`` (K, B): importance weights on the critic loss (prioritized replay).
+        Batches may come from the CPU; the returned stats stay on the agent's device."""
+        if obs.device != self.device:
+            obs, action, reward, next_obs, terminated = (
+                t.to(self.device, non_blocking=True) for t in (obs, action, reward, next_obs, terminated))
+            weights = None if weights is None else weights.to(self.device, non_blocking=True)
         batch = obs.shape[1]
         target = self.td_target(next_obs, reward, terminated)
 

@@ -57,16 +57,16 @@ class StackedMLP:
     """
 
     def __init__(self, sizes: list[int], members: int, tanh: bool, flat: torch.Tensor | None = None,
-                 bf16_hidden: bool = False):
+                 bf16_hidden: bool = False, device: str | torch.device = "cpu"):
         self.sizes, self.members, self.tanh, self.bf16_hidden = list(sizes), members, tanh, bf16_hidden
-        self.flat = torch.zeros(self.numel) if flat is None else flat
+        self.flat = torch.zeros(self.numel, device=device) if flat is None else flat
         self.weights, self.biases = self.views(self.flat)
 
     @classmethod
-    def from_modules(cls, modules: list[torch.nn.Module], tanh: bool) -> "StackedMLP":
+    def from_modules(cls, modules: list[torch.nn.Module], tanh: bool, device: str = "cpu") -> "StackedMLP":
         linears = [[m for m in module.modules() if isinstance(m, torch.nn.Linear)] for module in modules]
         sizes = [linears[0][0].in_features] + [layer.out_features for layer in linears[0]]
-        stack = cls(sizes, len(modules), tanh)
+        stack = cls(sizes, len(modules), tanh, device=device)
         for k, layers in enumerate(linears):
             for w, b, layer in zip(stack.weights, stack.biases, layers):
                 w[k].copy_(layer.weight.detach().t())
@@ -90,6 +90,7 @@ class StackedMLP:
     def per_member(self, values: torch.Tensor) -> torch.Tensor:
         """A flat tensor holding ``values[k]`` at every parameter of member k."""
         out = torch.empty_like(self.flat)
+        values = values.to(out.device)
         for view in sum(self.views(out), []):
             view.copy_(values.view(-1, 1, 1).expand_as(view))
         return out
@@ -152,7 +153,8 @@ class StackedMLP:
     @classmethod
     def concat(cls, parts: list["StackedMLP"]) -> "StackedMLP":
         first = parts[0]
-        stack = cls(first.sizes, sum(p.members for p in parts), first.tanh, bf16_hidden=first.bf16_hidden)
+        stack = cls(first.sizes, sum(p.members for p in parts), first.tanh, bf16_hidden=first.bf16_hidden,
+                    device=first.weights[0].device)
         for dst, *srcs in zip(stack.params, *(p.params for p in parts)):
             torch.cat(srcs, out=dst)
         return stack
@@ -169,8 +171,8 @@ class StackedMLP:
         """Member k in ``nn.Sequential`` layout (``net.{2i}.weight``), as ``ddpg.networks`` saves."""
         state = {}
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
-            state[f"net.{2 * i}.weight"] = w[k].t().clone()
-            state[f"net.{2 * i}.bias"] = b[k, 0].clone()
+            state[f"net.{2 * i}.weight"] = w[k].t().cpu().clone()  # checkpoints hold CPU tensors
+            state[f"net.{2 * i}.bias"] = b[k, 0].cpu().clone()
         return state
 
     def load_member_state_dict(self, k: int, state: dict[str, torch.Tensor]) -> None:
@@ -195,7 +197,7 @@ class StackedAdam:
         self.m = torch.zeros_like(net.flat)
         self.v = torch.zeros_like(net.flat)
         self._denom = torch.empty_like(net.flat)
-        self._step = torch.zeros(())
+        self._step = torch.zeros((), device=net.flat.device)
         self.steps = 0
 
     def step(self, grad: torch.Tensor) -> None:
@@ -218,7 +220,7 @@ class StackedAdam:
 
     def member_state_dict(self, k: int) -> dict:
         m, v = (sum(self.net.views(t), []) for t in (self.m, self.v))
-        return {"steps": self.steps, "m": [x[k].clone() for x in m], "v": [x[k].clone() for x in v]}
+        return {"steps": self.steps, "m": [x[k].cpu().clone() for x in m], "v": [x[k].cpu().clone() for x in v]}
 
     def load_member_state_dict(self, k: int, state: dict) -> None:
         m, v = (sum(self.net.views(t), []) for t in (self.m, self.v))

@@ -162,3 +162,23 @@ def test_population_flag_trains_k_runs_in_one_process(runs_dir):
     assert len(listed) == 3 and all(r["status"] == "finished" and r["episodes"] == 2 for r in listed)
     out = run_cli("run", "--no-ui", "--population", "2", "--episodes", "2", runs_dir=runs_dir)
     assert out.returncode == 2 and "steps budget" in out.stderr
+
+
+def test_device_cuda_without_a_gpu_exits_2_and_writes_nothing(runs_dir):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("a GPU is present")
+    done = run_cli("run", "--preset", "pendulum-uniform", "--device", "cuda", "--no-ui", runs_dir=runs_dir)
+    assert done.returncode == 2 and "agent.device" in done.stderr and "no CUDA GPU" in done.stderr
+    assert not runs_dir.exists()
+
+
+def test_device_cuda_trains_where_a_gpu_exists(runs_dir):
+    import torch
+
+    if not torch.cuda.is_available():
+        pytest.skip("no CUDA GPU")
+    done = run_cli("run", "--preset", "pendulum-uniform", "--steps", "600", "--device", "cuda", "--population", "4",
+                   *TINY, "--no-ui", runs_dir=runs_dir)
+    assert done.returncode == 0, done.stderr

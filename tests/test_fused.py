@@ -120,3 +120,33 @@ def test_bfloat16_without_hardware_support_is_refused(monkeypatch):
     with pytest.raises(ValueError, match="agent.matmul 'bfloat16' needs a CPU"):
         FusedAgent(3, 1, AgentConfig(hidden=[16], matmul="bfloat16"))
     assert not FusedAgent(3, 1, AgentConfig(hidden=[16, 16], matmul="auto")).fused.actor.bf16_hidden
+
+
+cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA GPU")
+
+
+@cuda
+def test_a_cuda_population_updates_like_the_cpu_one():
+    configs = [AgentConfig(hidden=[64, 64], critic_lr=lr, matmul="float32") for lr in (1e-3, 3e-3)]
+    agents = []
+    for device in ("cpu", "cuda"):
+        torch.manual_seed(0)
+        agents.append(FusedDDPG(3, 1, [c.model_copy(update={"device": device}) for c in configs]))
+    for step in range(10):
+        batches = [random_batch(n=64, seed=10 * k + step) for k in range(2)]
+        stack = lambda f: torch.stack([getattr(b, f) for b in batches])  # noqa: E731
+        cpu, gpu = (a.update(stack("obs"), stack("action"), stack("reward"), stack("next_obs"), stack("terminated"))
+                    for a in agents)
+        torch.testing.assert_close(gpu.critic_loss.cpu(), cpu.critic_loss, atol=1e-4, rtol=1e-3)
+    for k in range(2):
+        for key, value in agents[0].actor.member_state_dict(k).items():
+            torch.testing.assert_close(agents[1].actor.member_state_dict(k)[key], value, atol=1e-4, rtol=1e-3)
+    obs = np.zeros((2, 3), np.float32)
+    np.testing.assert_allclose(agents[1].act(obs), agents[0].act(obs), atol=1e-4)
+
+
+def test_cuda_without_a_gpu_is_refused():
+    if torch.cuda.is_available():
+        pytest.skip("a GPU is present")
+    with pytest.raises(ValueError, match="no CUDA GPU"):
+        FusedAgent(3, 1, AgentConfig(hidden=[16], device="cuda"))
