@@ -37,6 +37,8 @@ class Mode:
     window: int  # timed steps
     repeats: int
     memory_size: int  # capacity of the memory rows (0: none)
+    populations: tuple[int, ...] = (4,)  # members of the population rows (0: none); Pendulum-v1
+    gpu_population: int = 32  # members of the GPU population row, where torch sees a GPU
 
 
 FULL = Mode(("Pendulum-v1", "BipedalWalker-v3"), (10_000, 1_000_000), (10_000, 1_000_000),
@@ -130,6 +132,36 @@ def measure_memory(mode: Mode, strategies: list[str], threads: int, log) -> list
     return out
 
 
+def measure_populations(mode: Mode, threads: int, log) -> list[dict]:
+    """Population rows: one process of K members (threads: the machine's cores) against K
+    single-threaded processes at once; plus a GPU population where torch sees a GPU."""
+    from bench.population import measure_separate, population_case
+
+    import torch
+
+    cores = os.cpu_count() or 1
+    plans = [(k, "cpu") for k in mode.populations if k > 0]
+    if torch.cuda.is_available() and mode.gpu_population > 0:
+        plans.append((mode.gpu_population, "cuda"))
+    out = []
+    for members, device in plans:
+        row = {"env": "Pendulum-v1", "members": members, "device": device}
+        job = {"kind": "population", "threads": cores if device == "cpu" else threads, "env": row["env"],
+               "members": members, "device": device, "skip": mode.skip, "window": mode.window}
+        try:
+            row["population_sps"] = run_job(job)["sps"]
+            if device == "cpu":
+                row["separate_sps"] = measure_separate(population_case(row["env"], mode.skip, mode.window),
+                                                       members, str(ROOT))["sps"]
+        except (RuntimeError, subprocess.TimeoutExpired, ValueError) as exc:
+            row["error"] = str(exc)
+        out.append(row)
+        log(f"population {members} on {device}: " + (row.get("error") or
+            f"{row['population_sps']:.1f} aggregate steps/s" +
+            (f" vs {row['separate_sps']:.1f} as separate processes" if "separate_sps" in row else "")))
+    return out
+
+
 def parse_args(argv: list[str], prog: str) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog=prog, description="Training steps/s of ddpg-tui, SB3 DDPG and a "
                                 "CleanRL-style loop on identical settings; writes BENCHMARKS.md.")
@@ -145,6 +177,7 @@ def parse_args(argv: list[str], prog: str) -> argparse.Namespace:
                        ("skip", f"updated steps not timed (multiple of {LOG_EVERY})"),
                        ("window", f"timed steps (multiple of {LOG_EVERY})"), ("repeats", "repeats"),
                        ("memory-size", "capacity of the memory rows, 0 for none"),
+                       ("population", "members of the CPU population row, 0 for none"),
                        ("warmup", f"random-action steps before updates [{Settings().warmup}]")):
         p.add_argument(f"--{name}", type=int, help=what if name == "warmup" else f"{what} [mode's]")
     args = p.parse_args(argv)
@@ -161,7 +194,8 @@ def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
     mode = QUICK if args.quick else FULL
     overrides = {"envs": args.env and tuple(args.env), "buffers": args.buffer and tuple(args.buffer),
                  "prefill": args.prefill, "skip": args.skip, "window": args.window,
-                 "repeats": args.repeats, "memory_size": args.memory_size}
+                 "repeats": args.repeats, "memory_size": args.memory_size,
+                 "populations": None if args.population is None else (args.population,)}
     mode = replace(mode, **{k: v for k, v in overrides.items() if v is not None})
     if args.buffer:
         mode = replace(mode, strategy_buffers=mode.buffers)
@@ -177,8 +211,9 @@ def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
     log(f"{len(rows)} rows x {mode.repeats} repeats" + (f"; not installed: {', '.join(skipped)}" if skipped else ""))
     measure_rows(rows, mode, settings, args.threads, log)
     memory = measure_memory(mode, strategies, args.threads, log) if mode.memory_size else []
+    populations = measure_populations(mode, args.threads, log)
     report = Report(rows, memory, mode, settings, info, " ".join([prog, *map(shlex.quote, argv)]),
-                    started, time.time(), skipped)
+                    started, time.time(), skipped, populations)
     args.out.write_text(report.markdown(), encoding="utf-8")
     log(f"wrote {args.out}")
     for line in report.ratio_lines():

@@ -64,23 +64,29 @@ def _prefill(case: Case):
 LOG_EVERY = 50  # Update events come every LOG_EVERY updates: skip and window are multiples
 
 
-def ddpg_tui(case: Case, threads: int) -> dict[str, float]:
-    from ddpg.events import Finished, Update
+def ddpg_tui_config(case: Case, threads: int, seed: int | None = None):
+    """The RunConfig every ddpg-tui row trains with (``seed``: the case's by default)."""
     from ddpg.presets import build_config
-    from ddpg.trainer import Trainer
 
     s = case.settings
     if case.skip % LOG_EVERY or case.window % LOG_EVERY:
         raise ValueError(f"ddpg-tui: skip and window must be multiples of {LOG_EVERY}")
-    config = build_config(None, {
+    return build_config(None, {
         "env": {"id": case.env},
         "agent": {"hidden": list(s.hidden), "batch_size": s.batch_size, "actor_lr": s.lr,
                   "critic_lr": s.lr, "gamma": s.gamma, "tau": s.tau,
                   "noise": {"kind": "gaussian", "sigma": s.noise_sigma}},
         "buffer": {"size": case.buffer, "strategy": STRATEGIES[case.strategy]},
         "train": {"steps": case.end, "warmup_steps": s.warmup, "eval_every": 10**9,
-                  "log_every": LOG_EVERY, "seed": case.seed, "threads": threads},
+                  "log_every": LOG_EVERY, "seed": case.seed if seed is None else seed, "threads": threads},
     })
+
+
+def ddpg_tui(case: Case, threads: int) -> dict[str, float]:
+    from ddpg.events import Finished, Update
+    from ddpg.trainer import Trainer
+
+    config = ddpg_tui_config(case, threads)
     trainer = Trainer(config)
     add, written = trainer.buffer.add, 0
     for obs, action, reward, next_obs, done in _prefill(case):

@@ -74,6 +74,7 @@ class Report:
     started: float
     finished: float
     skipped: list[str]
+    populations: list[dict] = None
 
     def _sps(self, env: str, strategy: str, buffer: int, impl: str, key: str = "sps") -> float | None:
         for row in self.rows:
@@ -106,6 +107,14 @@ class Report:
                     cpu = self._cpu((env, "uniform", buffer, "ddpg-tui"), (env, strategy, buffer, "ddpg-tui"))
                     lines.append(f"step time {strategy} / uniform, ddpg-tui, {env}, buffer {buffer:,}: "
                                  f"{u / s:.3f}x ({target}{cpu})")
+        from bench.population import TARGET as POPULATION_TARGET
+
+        for p in self.populations or []:
+            if "separate_sps" in p:
+                ratio = p["population_sps"] / p["separate_sps"]
+                lines.append(f"aggregate steps/s population / separate processes, {p['members']} agents, "
+                             f"{p['env']}: {ratio:.2f}x (target >= {POPULATION_TARGET}x: "
+                             f"{_mark(ratio, POPULATION_TARGET, True)})")
         for m in self.memory:
             if "ratio" in m:
                 target = (f"target <= {MEMORY_TARGET}x: {_mark(m['ratio'], MEMORY_TARGET, False)}"
@@ -172,5 +181,22 @@ class Report:
                 else:
                     out.append(f"| {r['env']} | {r['strategy']} | {r['buffer']:,} | {r['raw_mb']:.1f} | "
                                f"{r['arrays_mb']:.1f} | {r['rss_growth_mb']:.1f} | {r['ratio']:.3f} |")
+        if self.populations:
+            cores = os.cpu_count()
+            out += ["", "## Populations", "",
+                    f"`--population K` on Pendulum-v1 (buffer 10,000, the settings above, no pre-fill): K agents "
+                    f"in one process with batched networks ({cores} torch threads on the CPU) against the same K "
+                    "agents as K single-threaded processes started together. Aggregate steps/s: K x the timed "
+                    "window over the population's wall time; the separate processes' rates summed.", "",
+                    "| agents | device | population steps/s | separate processes steps/s | ratio |",
+                    "| ---: | --- | ---: | ---: | ---: |"]
+            for p in self.populations:
+                if "error" in p:
+                    out.append(f"| {p['members']} | {p['device']} | failed: {p['error']} | | |")
+                    continue
+                sep = p.get("separate_sps")
+                ratio = f"{p['population_sps'] / sep:.2f}" if sep else "-"
+                out.append(f"| {p['members']} | {p['device']} | {p['population_sps']:.1f} | "
+                           f"{f'{sep:.1f}' if sep else '-'} | {ratio} |")
         out += ["", "## Ratios against the targets", "", *[f"- {line}" for line in self.ratio_lines()], ""]
         return "\n".join(out)

@@ -20,6 +20,11 @@ def run(job: dict) -> dict:
         from bench import memory
 
         out = memory.measure(job["env"], job["buffer"], job["strategy"], job.get("seed", 0))
+    elif job["kind"] == "population":
+        from bench.population import measure_population, population_case
+
+        case = population_case(job["env"], job["skip"], job["window"])
+        out = measure_population(case, job["members"], job["threads"], job["device"])
     else:
         from bench.impls import IMPLS, Case
         from bench.settings import Settings

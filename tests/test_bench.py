@@ -17,7 +17,7 @@ from bench.settings import Settings  # noqa: E402
 
 KEYS = {"env", "strategy", "buffer", "impl", "sps", "peak_mb"}  # the issue's; more may follow
 TINY = ["--env", "Pendulum-v1", "--buffer", "1000", "--strategy", "uniform", "--warmup", "300",
-        "--skip", "50", "--window", "50", "--prefill", "1000", "--repeats", "1", "--memory-size", "2000"]
+        "--skip", "50", "--window", "50", "--prefill", "1000", "--repeats", "1", "--memory-size", "2000", "--population", "2"]
 
 
 def test_bench_command_prints_rows_and_writes_the_report(tmp_path):
@@ -38,6 +38,8 @@ def test_bench_command_prints_rows_and_writes_the_report(tmp_path):
     assert "| Pendulum-v1 | uniform | 1,000 | cleanrl |" in text
     assert "ddpg-tui bench --env Pendulum-v1" in text and "## Machine" in text
     assert "steps/s ddpg-tui / cleanrl, Pendulum-v1, uniform, buffer 1,000" in text
+    assert "## Populations" in text and "| 2 | cpu |" in text
+    assert "population / separate processes, 2 agents, Pendulum-v1" in text
 
 
 def test_sb3_row_in_process():
@@ -85,4 +87,4 @@ def test_array_bytes_counts_storage_and_sampler():
     uniform = make_buffer({"kind": "uniform"}, 1000, 24, 4)
     assert array_bytes(uniform) == raw_bytes(1000, 24, 4)
     softmax = make_buffer({"kind": "softmax"}, 1000, 24, 4)
-    assert array_bytes(softmax) > raw_bytes(1000, 24, 4) + 1000 * 8  # float64 rewards and the tree
+    assert array_bytes(softmax) > raw_bytes(1000, 24, 4) + 1000 * 8  # the tree's internal nodes, 2 x 8 bytes a slot

@@ -1,0 +1,64 @@
+"""Populations: K agents in one process (``--population K``, batched networks) against the
+same K agents as separate single-threaded processes started together, on the same cores.
+
+Both sides time the same window of training steps per agent (no pre-fill: the buffers hold
+what the warm-up and the window put there). Aggregate steps/s is K x window over the
+population's wall time, and the sum of the separate processes' own rates.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from dataclasses import asdict
+
+from bench.impls import Case, ddpg_tui_config, rates, stamp
+from bench.settings import Settings
+
+TARGET = 2.0  # population / separate processes, aggregate steps/s, at least
+
+
+def measure_population(case: Case, members: int, threads: int, device: str) -> dict[str, float]:
+    """One process, ``threads`` torch threads (the machine's cores for a fair CPU comparison)."""
+    from ddpg.events import Update
+    from ddpg.population import Population
+
+    configs = []
+    for k in range(members):
+        config = ddpg_tui_config(case, threads, seed=case.seed + k)
+        config.agent.device = device
+        configs.append(config)
+    clock: dict[int, tuple] = {}
+    events = Population(configs).run()
+    for k, event in events:
+        if k == 0 and isinstance(event, Update):  # members step together: member 0's clock is all's
+            clock[event.step] = stamp()
+            if event.step >= case.end:
+                break
+    events.close()
+    one = rates(case, clock)
+    return {"sps": one["sps"] * members, "cpu_sps": one["cpu_sps"] * members}
+
+
+def measure_separate(case: Case, members: int, root: str) -> dict[str, float]:
+    """K ``bench.worker`` processes at once, one torch thread each; their rates summed."""
+    env = {**os.environ, "PYTHONPATH": root}
+    procs = []
+    for k in range(members):
+        job = {"kind": "speed", "threads": 1, "settings": case.settings.to_dict(),
+               "case": {**{f: v for f, v in asdict(case).items() if f != "settings"}, "seed": case.seed + k}}
+        procs.append(subprocess.Popen([sys.executable, "-m", "bench.worker", json.dumps(job)], cwd=root, env=env,
+                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    results = []
+    for proc in procs:
+        out, errors = proc.communicate(timeout=3_600)
+        if proc.returncode != 0:
+            raise RuntimeError(f"separate worker exited {proc.returncode}: {errors.strip().splitlines()[-1:]}")
+        results.append(json.loads(out.strip().splitlines()[-1]))
+    return {"sps": sum(r["sps"] for r in results), "cpu_sps": sum(r["cpu_sps"] for r in results)}
+
+
+def population_case(env: str, skip: int, window: int) -> Case:
+    return Case(env, "uniform", 10_000, "ddpg-tui", prefill=0, skip=skip, window=window, settings=Settings())
