@@ -58,6 +58,20 @@ def _version(value: bool) -> None:
 
 RUNS_DIR = typer.Option(None, "--runs-dir", help="Run store folder [default: $DDPG_TUI_RUNS_DIR or ./runs]")
 JSON = typer.Option(False, "--json", help="Machine-readable output on stdout.")
+TENSORBOARD = typer.Option(None, "--tensorboard", metavar="DIR",
+                           help="Also write TensorBoard event files, one folder per run: DIR/RUN_ID/.")
+
+
+def tensorboard_option(value: Optional[Path]) -> Optional[Path]:
+    """Checked before anything is written: exits 2 naming --tensorboard."""
+    from app.tensorboard import check_log_dir
+
+    if value is not None:
+        try:
+            check_log_dir(value)
+        except ValueError as exc:
+            fail("invalid options", [f"--tensorboard {value}: {exc}"])
+    return value
 
 
 def interactive() -> bool:
@@ -65,13 +79,13 @@ def interactive() -> bool:
     return sys.stdin.isatty() and sys.stdout.isatty()
 
 
-def open_dashboard(runs_dir: Path, start: RunConfig | None = None) -> str | None:
+def open_dashboard(runs_dir: Path, start: RunConfig | None = None, tensorboard: Path | None = None) -> str | None:
     """Run the Textual app until it quits; returns the id of the run ``start`` began."""
     from app.store import StoreError
     from app.tui.app import make_app
 
     try:
-        dashboard = make_app(runs_dir, start=start)
+        dashboard = make_app(runs_dir, start=start, tensorboard=tensorboard)
     except StoreError as exc:
         fail("cannot open the run store", [str(exc)])
     dashboard.run()
@@ -167,6 +181,7 @@ def run(
     population: int = typer.Option(1, "--population", min=1, max=256,
                                    help="Train K agents (seeds seed..seed+K-1) together in one process, headless."),
     device: Optional[str] = typer.Option(None, "--device", help="cpu or cuda (agent.device) [cpu]."),
+    tensorboard: Optional[Path] = TENSORBOARD,
 ) -> None:
     """Train one run from a preset and/or flags: in the dashboard's live view, or headless."""
     flags = _flag_overrides(env, beta, x, ratio, buffer_size, episodes, steps, seed)
@@ -175,27 +190,28 @@ def run(
     config = resolve_config(preset, strategy, flags, set_)
     check_device(config)
     check_memory(config)
+    tensorboard = tensorboard_option(tensorboard)
     if population > 1:
-        _exit_for(*_population(config, population, runs_dir_option(runs_dir), json_out), fail_below)
+        _exit_for(*_population(config, population, runs_dir_option(runs_dir), json_out, tensorboard), fail_below)
         return
     if not (no_ui or json_out) and interactive():
-        _exit_for(*_dashboard_outcome(runs_dir_option(runs_dir), config), fail_below)
+        _exit_for(*_dashboard_outcome(runs_dir_option(runs_dir), config, tensorboard), fail_below)
         return
     from app.headless import run_headless  # imports torch: only once the input is valid
     from app.store import StoreError
 
     try:
-        outcome = run_headless(config, runs_dir_option(runs_dir), json_out=json_out)
+        outcome = run_headless(config, runs_dir_option(runs_dir), json_out=json_out, tensorboard=tensorboard)
     except StoreError as exc:
         fail("cannot store the run", [str(exc)])
     _exit_for(*outcome, fail_below)
 
 
-def _dashboard_outcome(runs_dir: Path, config: RunConfig) -> tuple[str, float | None]:
+def _dashboard_outcome(runs_dir: Path, config: RunConfig, tensorboard: Path | None) -> tuple[str, float | None]:
     """The dashboard's first run, as the exit code sees it (quitting mid-run: interrupted)."""
     from app.store import RunStore
 
-    run_id = open_dashboard(runs_dir, start=config)
+    run_id = open_dashboard(runs_dir, start=config, tensorboard=tensorboard)
     if run_id is None:
         return "failed", None
     with RunStore(runs_dir) as store:
@@ -203,7 +219,8 @@ def _dashboard_outcome(runs_dir: Path, config: RunConfig) -> tuple[str, float | 
     return row.status, row.final_eval
 
 
-def _population(config: RunConfig, size: int, runs_dir: Path, json_out: bool) -> tuple[str, float | None]:
+def _population(config: RunConfig, size: int, runs_dir: Path, json_out: bool,
+                tensorboard: Path | None) -> tuple[str, float | None]:
     from app.headless import run_population_headless
     from app.store import StoreError
     from ddpg.population import check_population
@@ -212,7 +229,7 @@ def _population(config: RunConfig, size: int, runs_dir: Path, json_out: bool) ->
                for k in range(size)]
     try:
         check_population(configs)
-        return run_population_headless(configs, runs_dir, json_out=json_out)
+        return run_population_headless(configs, runs_dir, json_out=json_out, tensorboard=tensorboard)
     except ValueError as exc:
         fail("invalid configuration", [f"--population: {exc}"])
     except StoreError as exc:
@@ -236,14 +253,17 @@ def resume(
     no_ui: bool = typer.Option(False, "--no-ui", help="Headless: progress bar on stderr, summary at the end."),
     json_out: bool = JSON,
     fail_below: Optional[float] = typer.Option(None, "--fail-below", help="Exit 3 if the final eval mean is below."),
+    tensorboard: Optional[Path] = TENSORBOARD,
 ) -> None:
     """Continue an interrupted or crashed run from its last checkpoint to its planned end."""
     from app.headless import resume_headless
     from app.store import StoreError, check_run_id
     from ddpg.checkpoint import CheckpointError
 
+    tensorboard = tensorboard_option(tensorboard)
     try:
-        outcome = resume_headless(check_run_id(run_id), runs_dir_option(runs_dir), json_out=json_out)
+        outcome = resume_headless(check_run_id(run_id), runs_dir_option(runs_dir), json_out=json_out,
+                                  tensorboard=tensorboard)
     except StoreError as exc:
         fail("cannot resume", [str(exc)])
     except CheckpointError as exc:
@@ -387,6 +407,7 @@ def sweep(
     runs_dir: Optional[Path] = RUNS_DIR,
     no_ui: bool = typer.Option(False, "--no-ui", help="Headless: one progress bar for the sweep (sweeps always run headless for now)."),
     json_out: bool = JSON,
+    tensorboard: Optional[Path] = TENSORBOARD,
 ) -> None:
     """Run a grid of configurations x seeds as trials on a process pool or a Ray cluster."""
     from app.store import StoreError
@@ -394,13 +415,15 @@ def sweep(
 
     if (grid is None) == (resume_id is None):
         fail("invalid sweep", ["give a GRID to start a sweep, or --resume SWEEP_ID to continue one (not both)"])
+    tensorboard = tensorboard_option(tensorboard)
     try:
         if resume_id is not None:
             given = [n for n, v in (("--seeds", seeds), ("--episodes", episodes), ("--steps", steps)) if v is not None]
             if given or set_:
                 raise SweepError(f"{', '.join(given + ['--set'] * bool(set_))}: a resumed sweep keeps its trials' configs")
             runner = make_backend(backend.value, workers, address)
-            counts = resume_sweep(runs_dir_option(runs_dir), resume_id, runner, json_out=json_out)
+            counts = resume_sweep(runs_dir_option(runs_dir), resume_id, runner, json_out=json_out,
+                                  tensorboard=tensorboard)
         else:
             flags = _flag_overrides(None, None, None, None, None, episodes, steps, None)
             planned = plan(grid, [flags, *(parse_set(s) for s in set_)], seeds)
@@ -408,7 +431,8 @@ def sweep(
                 check_device(config)
                 check_memory(config)
             runner = make_backend(backend.value, workers, address)
-            sweep_id, counts = start_sweep(runs_dir_option(runs_dir), grid, planned, runner, json_out=json_out)
+            sweep_id, counts = start_sweep(runs_dir_option(runs_dir), grid, planned, runner, json_out=json_out,
+                                           tensorboard=tensorboard)
             err.print(f"sweep {sweep_id}", markup=False)
     except (SweepError, PresetError) as exc:
         fail("invalid sweep", getattr(exc, "lines", [str(exc)]))
@@ -419,6 +443,34 @@ def sweep(
         raise typer.Exit(EXIT_FAILED)
     if set(counts) != {"finished"}:
         raise typer.Exit(EXIT_INTERRUPTED)
+
+
+@app.command()
+def sweeps(
+    watch: Optional[str] = typer.Option(None, "--watch", metavar="SWEEP_ID",
+                                        help="Follow the sweep in the dashboard (without a terminal, or with --json: print its trials)."),
+    runs_dir: Optional[Path] = RUNS_DIR,
+    json_out: bool = JSON,
+) -> None:
+    """List the sweeps in the store, or watch one: its trials and each configuration's curve over seeds."""
+    from app.store import StoreError
+    from app.sweeps.listing import check_sweep, print_sweep, print_sweeps
+
+    root = runs_dir_option(runs_dir)
+    headless = json_out or not interactive()
+    try:
+        if watch is None:
+            print_sweeps(root, json_out=json_out)
+        elif headless:
+            print_sweep(root, watch, json_out=json_out)
+        else:
+            check_sweep(root, watch)
+    except StoreError as exc:
+        fail("cannot read the sweeps" if watch is None else "cannot watch the sweep", [str(exc)])
+    if watch is not None and not headless:
+        from app.tui.app import make_app
+
+        make_app(root, sweep=watch).run()
 
 
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True},

@@ -16,6 +16,7 @@ from rich.text import Text
 
 from app.signals import graceful_stop
 from app.store import RunStore, StoreError
+from app.tensorboard import TensorBoardWriter
 from ddpg.config import RunConfig
 from ddpg.events import Episode, Eval, Event, Finished, RunStarted
 
@@ -143,20 +144,26 @@ def summary_table(run_id: str, summary: RunSummary) -> Table:
     return table
 
 
-def drive(store: "RunStore", run_ids: list[str], events, *, json_out: bool) -> tuple[str, float | None]:
-    """Feed the events of one run, or of a population's runs, to the store and the terminal
-    views; Ctrl-C as app.signals says. ``events(stop)`` yields (member index, event).
-    Returns the worst member status and the lowest final evaluation's mean return."""
+def drive(store: "RunStore", run_ids: list[str], events, *, json_out: bool,
+          tensorboard: Path | None = None) -> tuple[str, float | None]:
+    """Feed the events of one run, or of a population's runs, to the store, the terminal
+    views and, given ``tensorboard``, an event file per run; Ctrl-C as app.signals says.
+    ``events(stop)`` yields (member index, event). Returns the worst member status and the
+    lowest final evaluation's mean return."""
     from ddpg.trainer import flush_denormals
 
     flush_denormals()  # this process only trains
     err = Console(stderr=True)
     summaries = [RunSummary() for _ in run_ids]
     members = []
+    writers: list[TensorBoardWriter] = []
     for run_id, summary in zip(run_ids, summaries):
         sinks = [lambda e, r=run_id: store.record(r, e), summary]
         if json_out:
             sinks.append(JsonLines(run_id, sys.stdout))
+        if tensorboard is not None:
+            writers.append(TensorBoardWriter(tensorboard, run_id))
+            sinks.append(writers[-1])
         members.append(sinks)
     members[0].append(ProgressBar(err, summaries[0]))
 
@@ -175,6 +182,9 @@ def drive(store: "RunStore", run_ids: list[str], events, *, json_out: bool) -> t
             finish_unfinished("interrupted", "aborted by a second interrupt; the last checkpoint is kept")
         except Exception as exc:  # the trainer could not even start (env, memory, disk)
             finish_unfinished("failed", f"{type(exc).__name__}: {exc}")
+        finally:
+            for writer in writers:
+                writer.close()
     out = err if json_out else Console()
     for run_id, summary in zip(run_ids, summaries):
         out.print(summary_table(run_id, summary))
@@ -189,7 +199,8 @@ def _single(events):
     return lambda stop: ((0, event) for event in events(stop))
 
 
-def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool) -> tuple[str, float | None]:
+def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool,
+                 tensorboard: Path | None = None) -> tuple[str, float | None]:
     """Start a new run in this process. Raises StoreError when the runs dir is unusable."""
     from ddpg.trainer import train
 
@@ -198,10 +209,11 @@ def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool) -> tuple[
         checkpoints = store.make_run_dir(run_id)
         return drive(store, [run_id],
                      _single(lambda stop: train(config, should_stop=stop, checkpoint_dir=checkpoints)),
-                     json_out=json_out)
+                     json_out=json_out, tensorboard=tensorboard)
 
 
-def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool) -> tuple[str, float | None]:
+def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool,
+                    tensorboard: Path | None = None) -> tuple[str, float | None]:
     """Continue a stopped or crashed run from its last checkpoint (or from the start if it
     crashed before its first). Raises StoreError or CheckpointError before any row changes."""
     from ddpg.checkpoint import LATEST, load_checkpoint
@@ -219,10 +231,11 @@ def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool) -> tuple[str
         else:
             trainer = Trainer(RunConfig.model_validate_json(run.config_json), checkpoints)
         store.rewind(run_id, trainer.step, trainer.episode)
-        return drive(store, [run_id], _single(trainer.run), json_out=json_out)
+        return drive(store, [run_id], _single(trainer.run), json_out=json_out, tensorboard=tensorboard)
 
 
-def run_population_headless(configs: list[RunConfig], runs_dir: Path, *, json_out: bool) -> tuple[str, float | None]:
+def run_population_headless(configs: list[RunConfig], runs_dir: Path, *, json_out: bool,
+                            tensorboard: Path | None = None) -> tuple[str, float | None]:
     """K runs trained together (``ddpg.population``), each its own run in the store; the
     progress bar follows the first."""
     from ddpg.population import train_population
@@ -232,4 +245,4 @@ def run_population_headless(configs: list[RunConfig], runs_dir: Path, *, json_ou
         dirs = [store.make_run_dir(r) for r in run_ids]
         return drive(store, run_ids,
                      lambda stop: train_population(configs, should_stop=stop, checkpoint_dirs=dirs),
-                     json_out=json_out)
+                     json_out=json_out, tensorboard=tensorboard)

@@ -22,6 +22,7 @@ import traceback
 from collections.abc import Callable
 from pathlib import Path
 
+from app.tensorboard import TensorBoardWriter
 from ddpg.config import RunConfig
 from ddpg.events import Episode, Eval, Event, Finished, Update
 
@@ -266,12 +267,15 @@ class TrainingProcess:
 
 
 class RecordedRun:
-    """A training process whose events the parent records into the run store as they arrive."""
+    """A training process whose events the parent records into the run store (and, given
+    ``tensorboard``, into ``tensorboard/RUN_ID/``) as they arrive."""
 
-    def __init__(self, store, config: RunConfig, *, target: Callable[..., None] = child_main):
+    def __init__(self, store, config: RunConfig, *, target: Callable[..., None] = child_main,
+                 tensorboard: Path | None = None):
         self.store = store
         self.config = config
         self.run_id = store.create_run(config)
+        self.tensorboard = TensorBoardWriter(tensorboard, self.run_id) if tensorboard is not None else None
         run_dir = store.run_dir(self.run_id)
         self.process = TrainingProcess(config, log_path=run_dir / LOG_NAME, checkpoint_dir=run_dir, target=target)
         self._pending: list[Event] = []
@@ -293,6 +297,8 @@ class RecordedRun:
         events, self._pending = [*self._pending, *self.process.poll()], []
         for event in events:
             self.store.record(self.run_id, event)
+            if self.tensorboard is not None:
+                self.tensorboard(event)
         return events
 
     def abandon(self, message: str) -> list[Event]:

@@ -14,6 +14,7 @@ import json
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -21,6 +22,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from app.signals import graceful_stop
 from app.store import RunStore, StoreError
 from app.sweeps.records import SweepRecords, TrialRow
+from app.tensorboard import TensorBoardWriter
 from ddpg.events import Episode, Event, Finished, RunStarted
 
 Backend = Callable[[RunStore, list[TrialRow], Callable[[], bool]], Iterator[tuple[int, Event]]]
@@ -72,8 +74,10 @@ class SweepProgress:
         self.progress.stop()
 
 
-def drive_sweep(store: RunStore, sweep_id: str, backend: Backend, *, json_out: bool) -> dict[str, int]:
-    """Run every trial of the sweep that has not finished; returns the trials' status counts."""
+def drive_sweep(store: RunStore, sweep_id: str, backend: Backend, *, json_out: bool,
+                tensorboard: Path | None = None) -> dict[str, int]:
+    """Run every trial of the sweep that has not finished; returns the trials' status counts.
+    Given ``tensorboard``, the driver also writes each trial's run as ``tensorboard/RUN_ID/``."""
     records = SweepRecords(store)
     with sweep_lock(store, sweep_id):
         rows = records.trials(sweep_id)
@@ -81,12 +85,17 @@ def drive_sweep(store: RunStore, sweep_id: str, backend: Backend, *, json_out: b
         by_index = {t.trial: t for t in rows}
         records.set_status(sweep_id, "running")
         err = Console(stderr=True)
+        writers: dict[int, TensorBoardWriter] = {}
 
         def record(trial: int, event: Event) -> None:
             run_id = by_index[trial].run_id
             if isinstance(event, RunStarted):
                 store.rewind(run_id, event.start_step, event.start_episode)
             store.record(run_id, event)
+            if tensorboard is not None:
+                if trial not in writers:
+                    writers[trial] = TensorBoardWriter(tensorboard, run_id)
+                writers[trial](event)
             if json_out:
                 line = event.to_dict()
                 line = {"event": line.pop("event"), "run_id": run_id, "sweep_id": sweep_id, "trial": trial,
@@ -106,6 +115,8 @@ def drive_sweep(store: RunStore, sweep_id: str, backend: Backend, *, json_out: b
                 status, message = "failed", f"{type(exc).__name__}: {exc}"
             if stop():
                 status, message = "interrupted", message or "stopped; `ddpg-tui sweep --resume` continues it"
+            for writer in writers.values():
+                writer.close()
         for t in records.trials(sweep_id):  # trials a broken backend left running, or never started
             if t.status == "running":
                 store.set_status(t.run_id, "interrupted", message or "the sweep driver stopped")

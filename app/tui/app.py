@@ -43,9 +43,10 @@ class DashboardApp(App, inherit_bindings=False):
 
     def __init__(self, store: RunStore, *, start: RunConfig | None = None, preset: str | None = None,
                  target: Callable[..., None] = child_main, theme: str | None = None,
-                 watch: str | None = None):
+                 watch: str | None = None, tensorboard: Path | None = None):
         super().__init__()
         self.store = store
+        self.tensorboard = tensorboard  # every run this dashboard starts is also written there
         self.watch_run_id = watch
         self.start_config = start
         self.start_preset = preset
@@ -68,7 +69,7 @@ class DashboardApp(App, inherit_bindings=False):
 
     # -- runs --------------------------------------------------------------------------------
     def start_run(self, config: RunConfig, *, replace_screen=None) -> str:
-        run = RecordedRun(self.store, config, target=self.target).start()
+        run = RecordedRun(self.store, config, target=self.target, tensorboard=self.tensorboard).start()
         self.live_runs[run.run_id] = run
         history = RunHistory(run.run_id, config)
         self.histories[run.run_id] = history
@@ -210,9 +211,9 @@ class DashboardApp(App, inherit_bindings=False):
 
 def make_app(runs_dir: Path | str, *, start: RunConfig | None = None, preset: str | None = None,
              target: Callable[..., None] = child_main, theme: str | None = None,
-             watch: str | None = None) -> DashboardApp:
+             watch: str | None = None, tensorboard: Path | None = None) -> DashboardApp:
     """The dashboard on the run store in ``runs_dir``: on the configure form (``preset`` fills
     it), straight on the live view of a new run of ``start``, or watching run ``watch``'s
-    policy. Raises StoreError."""
+    policy. ``tensorboard``: write the runs it starts there too. Raises StoreError."""
     return DashboardApp(RunStore(runs_dir), start=start, preset=preset, target=target, theme=theme,
-                        watch=watch)
+                        watch=watch, tensorboard=tensorboard)
