@@ -370,7 +370,8 @@ def compare(
     with _open_store(runs_dir) as store:
         try:
             check_outputs(png, csv_path)
-            comparison = compare_groups(store, resolve_targets(store, targets), baseline, seed=seed)
+            groups, notes = resolve_targets(store, targets)
+            comparison = compare_groups(store, groups, baseline, seed=seed, notes=notes)
         except CompareError as exc:
             fail("cannot compare", exc.lines)
     for note in comparison.notes:

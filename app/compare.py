@@ -149,9 +149,10 @@ def groups_from_runs(store: RunStore, run_ids: Iterable[str]) -> dict[str, list[
     return groups
 
 
-def resolve_targets(store: RunStore, targets: list[str]) -> dict[str, list[str]]:
-    """The CLI's RUN_ID arguments as configuration groups; every id is checked first.
-    (A sweep id would resolve here to its sweep's own groups.)"""
+def resolve_targets(store: RunStore, targets: list[str]) -> tuple[dict[str, list[str]], list[str]]:
+    """The CLI's arguments as configuration groups, every id checked first, and notes: a
+    SWEEP_ID gives its configurations' finished trials (the others are noted); RUN_IDs are
+    grouped by configuration."""
     twice = sorted({t for t in targets if targets.count(t) > 1})
     if twice:
         raise CompareError(f"RUN_ID: {', '.join(twice)} is given twice; each run counts once")
@@ -163,8 +164,12 @@ def resolve_targets(store: RunStore, targets: list[str]) -> dict[str, list[str]]
             records.get(targets[0])
         except StoreError as exc:
             raise CompareError(f"SWEEP_ID: {exc}") from None
-        return records.groups(targets[0])
-    return groups_from_runs(store, targets)
+        groups, unfinished = records.finished_groups(targets[0])
+        if not groups:
+            raise CompareError(f"SWEEP_ID {targets[0]}: no trial has finished yet")
+        notes = [f"{len(unfinished)} unfinished trials left out (`ddpg-tui sweep --resume {targets[0]}`)"]
+        return groups, notes if unfinished else []
+    return groups_from_runs(store, targets), []
 
 
 def choose_baseline(names: list[str], uniform: list[str], requested: str | None) -> str:
@@ -211,6 +216,7 @@ def compare_groups(
     *,
     seed: int = 0,
     resamples: int = stats.DEFAULT_RESAMPLES,
+    notes: Iterable[str] = (),
 ) -> Comparison:
     """Compare named groups of runs (configuration name -> run ids); ``baseline`` names one
     (see :func:`choose_baseline`). Raises CompareError for unknown runs, empty groups, a run
@@ -250,7 +256,7 @@ def compare_groups(
     return Comparison(
         rows=tuple(rows), baseline=chosen, episodes=episodes, seed=seed, resamples=resamples,
         env_ids=tuple(dict.fromkeys(c.env.id for cs in configs.values() for c in cs)),
-        curves=curves, notes=tuple(_notes(store, groups, raw, episodes)),
+        curves=curves, notes=(*notes, *_notes(store, groups, raw, episodes)),
     )
 
 

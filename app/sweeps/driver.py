@@ -81,7 +81,8 @@ def drive_sweep(store: RunStore, sweep_id: str, backend: Backend, *, json_out: b
     records = SweepRecords(store)
     with sweep_lock(store, sweep_id):
         rows = records.trials(sweep_id)
-        todo = [t for t in rows if t.status != "finished"]
+        # Seed-major: a sweep stopped early has about as many seeds of every configuration.
+        todo = sorted((t for t in rows if t.status != "finished"), key=lambda t: (t.seed, t.trial))
         by_index = {t.trial: t for t in rows}
         records.set_status(sweep_id, "running")
         err = Console(stderr=True)

@@ -113,6 +113,17 @@ class SweepRecords:
             out.setdefault(t.configuration, []).append(t.run_id)
         return out
 
+    def finished_groups(self, sweep_id: str) -> tuple[dict[str, list[str]], list[str]]:
+        """``groups`` of the finished trials only, and the run ids of the others."""
+        groups: dict[str, list[str]] = {}
+        unfinished = []
+        for t in self.trials(sweep_id):
+            if t.status == "finished":
+                groups.setdefault(t.configuration, []).append(t.run_id)
+            else:
+                unfinished.append(t.run_id)
+        return groups, unfinished
+
     def set_status(self, sweep_id: str, status: str, message: str | None = None) -> None:
         with self.store.transaction():
             self.db.execute("UPDATE sweeps SET status = ?, message = ?, updated_at = ? WHERE sweep_id = ?",
