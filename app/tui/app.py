@@ -25,6 +25,7 @@ from app.tui.screens.help import HelpScreen
 from app.tui.screens.live import LiveScreen
 from app.tui.screens.overlay import OverlayScreen
 from app.tui.screens.runs import RunsScreen
+from app.tui.screens.sweeps import SweepsScreen
 
 POLL_S = 0.2  # how often the children's queues are drained
 QUIT_MESSAGE = "stopped when the dashboard quit"
@@ -43,11 +44,12 @@ class DashboardApp(App, inherit_bindings=False):
 
     def __init__(self, store: RunStore, *, start: RunConfig | None = None, preset: str | None = None,
                  target: Callable[..., None] = child_main, theme: str | None = None,
-                 watch: str | None = None, tensorboard: Path | None = None):
+                 watch: str | None = None, tensorboard: Path | None = None, sweep: str | None = None):
         super().__init__()
         self.store = store
         self.tensorboard = tensorboard  # every run this dashboard starts is also written there
         self.watch_run_id = watch
+        self.watch_sweep_id = sweep
         self.start_config = start
         self.start_preset = preset
         self.target = target
@@ -64,6 +66,9 @@ class DashboardApp(App, inherit_bindings=False):
         elif self.watch_run_id is not None:
             self.push_screen(ConfigureScreen(preset=self.start_preset))
             self.watch_agent(self.watch_run_id)
+        elif self.watch_sweep_id is not None:
+            self.push_screen(SweepsScreen())  # escape goes from the sweep to the list of sweeps
+            self.open_sweep(self.watch_sweep_id)
         else:
             self.push_screen(ConfigureScreen(preset=self.start_preset))
 
@@ -151,6 +156,17 @@ class DashboardApp(App, inherit_bindings=False):
     def overlay_runs(self, run_ids: list[str]) -> None:
         self.push_screen(OverlayScreen([self.history_of(r) for r in run_ids]))
 
+    def open_sweep(self, sweep_id: str) -> None:
+        """The sweep's trials and curves, followed while another process runs it."""
+        from app.tui.screens.sweep import SweepScreen
+
+        try:
+            screen = SweepScreen.open(self.store.runs_dir, sweep_id)
+        except StoreError as exc:
+            self.notify(str(exc), severity="error")
+            return
+        self.push_screen(screen)
+
     # -- navigation ------------------------------------------------------------------------
     def action_new_run(self) -> None:
         current = self.screen
@@ -164,6 +180,14 @@ class DashboardApp(App, inherit_bindings=False):
                     self.pop_screen()
                 return
         self.push_screen(RunsScreen())
+
+    def action_show_sweeps(self) -> None:
+        for screen in self.screen_stack:
+            if isinstance(screen, SweepsScreen):
+                while self.screen is not screen:
+                    self.pop_screen()
+                return
+        self.push_screen(SweepsScreen())
 
     def action_back(self) -> None:
         if len(self.screen_stack) > 2:  # the bottom one is Textual's empty default screen
@@ -211,9 +235,11 @@ class DashboardApp(App, inherit_bindings=False):
 
 def make_app(runs_dir: Path | str, *, start: RunConfig | None = None, preset: str | None = None,
              target: Callable[..., None] = child_main, theme: str | None = None,
-             watch: str | None = None, tensorboard: Path | None = None) -> DashboardApp:
+             watch: str | None = None, tensorboard: Path | None = None,
+             sweep: str | None = None) -> DashboardApp:
     """The dashboard on the run store in ``runs_dir``: on the configure form (``preset`` fills
     it), straight on the live view of a new run of ``start``, or watching run ``watch``'s
-    policy. ``tensorboard``: write the runs it starts there too. Raises StoreError."""
+    policy, or following sweep ``sweep``. ``tensorboard``: write the runs it starts there
+    too. Raises StoreError."""
     return DashboardApp(RunStore(runs_dir), start=start, preset=preset, target=target, theme=theme,
-                        watch=watch, tensorboard=tensorboard)
+                        watch=watch, tensorboard=tensorboard, sweep=sweep)

@@ -18,6 +18,9 @@ buffer   stratified: good and bad fill, and the threshold t on the right axis;
 losses   critic loss (left axis) and actor loss (right axis), means over each loss report
 Q        mean Q of the training batches; at each evaluation the critic's estimate Q(s, μ(s))
          (◆) against the discounted return actually observed from those states (+)
+sweep    per configuration, the mean over its seeds of each trial's rolling mean over 10
+         episodes (line) and the 95% Student-t interval of that mean (dotted); each
+         episode averages the trials that have reached it (the legend says how many)
 Long runs are drawn with about one point per column (min and max of each column)."""
 
 
@@ -38,9 +41,12 @@ def help_sections():
     from app.tui.screens.configure import ConfigureScreen
     from app.tui.screens.live import LiveScreen
     from app.tui.screens.runs import RunsScreen
+    from app.tui.screens.sweep import SweepScreen
+    from app.tui.screens.sweeps import SweepsScreen
 
     return [("everywhere", [*DashboardApp.BINDINGS, Binding("ctrl+p", "command_palette", "commands: themes, screenshots, keys")]), ("configure", ConfigureScreen.BINDINGS),
-            ("live view", LiveScreen.BINDINGS), ("runs", RunsScreen.BINDINGS)]
+            ("live view", LiveScreen.BINDINGS), ("runs", RunsScreen.BINDINGS),
+            ("sweeps", SweepsScreen.BINDINGS), ("sweep", SweepScreen.BINDINGS)]
 
 
 def help_text() -> Text:

@@ -28,6 +28,7 @@ class RunsScreen(Screen):
         Binding("space", "mark", "Mark", tooltip="mark or unmark the run for the overlay"),
         Binding("o", "overlay", "Overlay", tooltip="overlay the marked runs' returns on one chart"),
         Binding("v", "view_agent", "Agent", tooltip="watch the run's policy from its latest checkpoint"),
+        Binding("w", "app.show_sweeps", "Sweeps", tooltip="the sweeps in the store: watch one's trials and curves"),
         Binding("n", "app.new_run", "New run", tooltip="configure and start a new run"),
         Binding("escape", "app.back", "Back", tooltip="back to the previous screen"),
         Binding("q", "app.quit", "Quit"),
