@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from app.store import DB_NAME, RUN_ID_PATTERN, StoreError
-from app.sweeps.records import SweepRow, TrialRow
+from app.sweeps.records import SweepRow, TrialRow, read_trials
 
 
 @dataclass(frozen=True)
@@ -129,11 +129,7 @@ class SweepReader:
 
     def trials(self, sweep_id: str) -> list[TrialRow]:
         """Every trial with its config; a sweep's trials are fixed when it is created."""
-        rows = self.db.execute(
-            "SELECT t.trial, t.configuration, t.seed, t.run_id, r.status, r.episodes, r.steps,"
-            " r.last_return, r.final_eval, r.config_json FROM trials t JOIN runs r USING (run_id)"
-            " WHERE t.sweep_id = ? ORDER BY t.trial", (sweep_id,)).fetchall()
-        return [TrialRow(**{k: r[k] for k in TrialRow.__dataclass_fields__}) for r in rows]
+        return read_trials(self.db, sweep_id)
 
     def states(self, sweep_id: str) -> list[TrialState]:
         """The polled columns of every trial (no config: a few bytes a trial)."""

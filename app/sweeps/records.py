@@ -60,6 +60,15 @@ class SweepRow:
     message: str | None
 
 
+def read_trials(db, sweep_id: str) -> list[TrialRow]:
+    """Every trial of the sweep with its run's columns (shared with the read-only watcher)."""
+    rows = db.execute(
+        "SELECT t.trial, t.configuration, t.seed, t.run_id, r.status, r.episodes, r.steps,"
+        " r.last_return, r.final_eval, r.config_json FROM trials t JOIN runs r USING (run_id)"
+        " WHERE t.sweep_id = ? ORDER BY t.trial", (sweep_id,)).fetchall()
+    return [TrialRow(**{k: r[k] for k in TrialRow.__dataclass_fields__}) for r in rows]
+
+
 def new_sweep_id() -> str:
     return "sweep-" + time.strftime("%Y%m%d-%H%M%S") + "-" + secrets.token_hex(2)
 
@@ -100,11 +109,7 @@ class SweepRecords:
         return [SweepRow(**{k: r[k] for k in SweepRow.__dataclass_fields__}) for r in rows]
 
     def trials(self, sweep_id: str) -> list[TrialRow]:
-        rows = self.db.execute(
-            "SELECT t.trial, t.configuration, t.seed, t.run_id, r.status, r.episodes, r.steps,"
-            " r.last_return, r.final_eval, r.config_json FROM trials t JOIN runs r USING (run_id)"
-            " WHERE t.sweep_id = ? ORDER BY t.trial", (sweep_id,)).fetchall()
-        return [TrialRow(**{k: r[k] for k in TrialRow.__dataclass_fields__}) for r in rows]
+        return read_trials(self.db, sweep_id)
 
     def groups(self, sweep_id: str) -> dict[str, list[str]]:
         """Configuration name -> its trials' run ids, in grid order (for ``compare``)."""

@@ -7,6 +7,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Static
+from app.tui.tables import cursor_key
 
 STATUS_STYLES = {"running": "bold", "finished": "", "interrupted": "italic", "failed": "bold reverse"}
 REFRESH_S = 2.0
@@ -99,10 +100,7 @@ class RunsScreen(Screen):
         hint.update(Text(line))
 
     def current_run_id(self) -> str | None:
-        table = self.query_one(DataTable)
-        if not table.row_count:
-            return None
-        return table.coordinate_to_cell_key(table.cursor_coordinate).row_key.value
+        return cursor_key(self.query_one(DataTable))
 
     def on_data_table_row_selected(self, event: DataTable.RowSelected) -> None:
         event.stop()

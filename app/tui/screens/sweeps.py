@@ -12,6 +12,7 @@ from textual.widgets import DataTable, Footer, Static
 
 from app.sweeps.listing import grid_name
 from app.sweeps.reader import SweepReader
+from app.tui.tables import cursor_key
 
 REFRESH_S = 2.0
 COLUMNS = ("sweep", "grid", "status", "finished")
@@ -73,10 +74,7 @@ class SweepsScreen(Screen):
             else "no sweeps yet: `ddpg-tui sweep GRID` runs one (headless); it shows here as it runs")
 
     def current_sweep_id(self) -> str | None:
-        table = self.query_one(DataTable)
-        if not table.row_count:
-            return None
-        return table.coordinate_to_cell_key(table.cursor_coordinate).row_key.value
+        return cursor_key(self.query_one(DataTable))
 
     def on_data_table_row_selected(self, event: DataTable.RowSelected) -> None:
         event.stop()
