@@ -406,7 +406,8 @@ def sweep(
     workers: Optional[int] = typer.Option(None, "--workers", help="Trials at once [one per core]."),
     address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join: auto or HOST:PORT [a local Ray]."),
     runs_dir: Optional[Path] = RUNS_DIR,
-    no_ui: bool = typer.Option(False, "--no-ui", help="Headless: one progress bar for the sweep (sweeps always run headless for now)."),
+    no_ui: bool = typer.Option(False, "--no-ui", help="Headless, as every sweep driver runs: one progress bar for the "
+                               "sweep; watch it in the dashboard with `ddpg-tui sweeps --watch SWEEP_ID`."),
     json_out: bool = JSON,
     tensorboard: Optional[Path] = TENSORBOARD,
 ) -> None:
