@@ -1,0 +1,213 @@
+"""The Ray backend: a sweep's trials as Ray Tune trials, on a Ray this process starts or
+on a cluster it joins (``--address``).
+
+``Tuner.fit()`` runs in a background thread; the trials (``app.sweeps.ray_trial``) put
+their events on a channel actor, which the driver drains and yields, so the driver stays
+the run store's only writer. The channel also carries the driver's stop request back:
+each trial reads it in the answer to its next event, and stops at the episode's end.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+from app.store import RunStore
+from app.sweeps.driver import Backend
+from app.sweeps.records import TrialRow
+from app.sweeps.start import SweepError
+from ddpg.config import RunConfig
+from ddpg.events import Episode, Eval, Event, Finished, RunStarted, Update
+
+try:
+    import ray
+    from ray import tune
+    from ray.tune.progress_reporter import TrialProgressCallback
+except ImportError as exc:
+    raise SweepError(f"--backend ray needs Ray ({exc})", "install it with: pip install 'ddpg-tui[ray]'") from None
+
+from app.sweeps.ray_cluster import connect
+from app.sweeps.ray_trial import train_trial
+
+_IDLE_S = 0.1
+_MAX_FAILURES = 2  # Ray retries a trial whose worker died, from its last checkpoint
+_ABORT_WAIT_S = 10.0
+
+
+class Channel:
+    """An actor: events from the trials, in arrival order, and the driver's stop request."""
+
+    def __init__(self):
+        self.items: list[tuple[int, Event]] = []
+        self.stop_requested = False
+
+    def put(self, trial: int, event: Event) -> bool:
+        self.items.append((trial, event))
+        return self.stop_requested
+
+    def drain(self) -> list[tuple[int, Event]]:
+        items, self.items = self.items, []
+        return items
+
+    def stopping(self) -> bool:
+        return self.stop_requested
+
+    def stop(self) -> None:
+        self.stop_requested = True
+
+
+class SilentProgress(TrialProgressCallback):
+    """Tune prints trial results to stdout, where ``--json`` lines go; the progress bar is ours."""
+
+    def on_trial_result(self, *args, **kwargs):
+        pass
+
+    def on_trial_error(self, *args, **kwargs):
+        pass
+
+    def on_trial_complete(self, *args, **kwargs):
+        pass
+
+
+class AbortSwitch(tune.Stopper):
+    """Ends every trial at once: the driver was aborted (a second Ctrl-C) or broke."""
+
+    def __init__(self):
+        self.event = threading.Event()
+
+    def __call__(self, trial_id, result) -> bool:
+        return False
+
+    def stop_all(self) -> bool:
+        return self.event.is_set()
+
+    def __getstate__(self):  # the Tuner pickles its run config; a lock does not pickle
+        return {}
+
+    def __setstate__(self, state):
+        self.event = threading.Event()
+
+
+def _quiet_tune() -> None:
+    # Read by Tune in this process when fit() starts: the legacy reporter, which
+    # SilentProgress replaces, instead of the new one, which always prints a header; no
+    # warning about snapshotting the experiment at every (tiny, pointer-only) checkpoint.
+    os.environ["RAY_AIR_NEW_OUTPUT"] = "0"
+    os.environ["TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S"] = "0"
+    # Nor about a trial that reported no result: after a stop, trials that Tune still
+    # starts return at once (they stay pending in the run store).
+    logging.getLogger("ray.tune.analysis.experiment_analysis").setLevel(logging.ERROR)
+
+
+def _last_line(error: BaseException | None) -> str:
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    return lines[-1] if lines else type(error).__name__
+
+
+class TuneSweep:
+    """One driver session's trials as one Tune experiment, under ``runs/ray/``."""
+
+    def __init__(self, store: RunStore, trials: list[TrialRow], workers: int | None):
+        self.trials, self.workers = trials, workers
+        self.storage = store.runs_dir.resolve() / "ray"
+        self.specs = {}
+        for t in trials:
+            config = RunConfig.model_validate_json(t.config_json)
+            config.train.threads = 1  # one CPU per trial, as Ray accounts them
+            self.specs[t.trial] = (str(store.run_dir(t.run_id).resolve()), config.model_dump_json())
+        self.sweep_id = trials[0].run_id.rsplit("-", 1)[0] if trials else "sweep"
+
+    def tuner(self, channel, abort: AbortSwitch):
+        _quiet_tune()
+        trainable = tune.with_resources(tune.with_parameters(train_trial, channel=channel, trials=self.specs),
+                                        {"cpu": 1})
+        return tune.Tuner(
+            trainable,
+            param_space={"trial": tune.grid_search(list(self.specs))},  # in the driver's order
+            tune_config=tune.TuneConfig(max_concurrent_trials=self.workers, reuse_actors=False),
+            run_config=tune.RunConfig(
+                name=f"{self.sweep_id}-{time.strftime('%Y%m%d-%H%M%S')}", storage_path=str(self.storage),
+                failure_config=tune.FailureConfig(max_failures=_MAX_FAILURES),
+                checkpoint_config=tune.CheckpointConfig(num_to_keep=1),
+                stop=abort, callbacks=[SilentProgress()], verbose=0,
+            ),
+        )
+
+    def run(self, stop: Callable[[], bool]) -> Iterator[tuple[int, Event]]:
+        if not self.trials:
+            return
+        channel = ray.remote(num_cpus=0)(Channel).remote()
+        abort = AbortSwitch()
+        outcome: dict = {}
+        tuner = self.tuner(channel, abort)
+        fit = threading.Thread(target=self._fit, args=(tuner, outcome), name="ray-tune-fit", daemon=True)
+        fit.start()
+        progress: dict[int, tuple[int, int]] = {}  # trial -> (step, episode) of its latest event
+        finished: set[int] = set()
+        stopping = False
+        try:
+            while True:
+                if stop() and not stopping:
+                    stopping = True
+                    channel.stop.remote()
+                ended = not fit.is_alive()  # before draining: a trial's last events precede fit's end
+                items = ray.get(channel.drain.remote())
+                for trial, event in items:
+                    step, episode = progress.get(trial, (0, 0))
+                    if isinstance(event, RunStarted):
+                        step, episode = event.start_step, event.start_episode
+                    elif isinstance(event, (Episode, Eval)):
+                        step, episode = event.step, event.episode
+                    elif isinstance(event, Update):
+                        step = event.step
+                    elif isinstance(event, Finished):
+                        finished.add(trial)
+                    progress[trial] = (step, episode)
+                    yield trial, event
+                if ended and not items:
+                    break
+                if not items:
+                    time.sleep(_IDLE_S)
+            if "error" in outcome:
+                raise outcome["error"]
+            yield from self._unreported_ends(outcome["results"], progress, finished, stopping)
+        finally:
+            if fit.is_alive():  # aborted, or the driver broke: end the trials now, not at episode ends
+                abort.event.set()
+                fit.join(_ABORT_WAIT_S)
+
+    @staticmethod
+    def _fit(tuner, outcome: dict) -> None:
+        try:
+            outcome["results"] = tuner.fit()
+        except BaseException as exc:
+            outcome["error"] = exc
+
+    def _unreported_ends(self, results, progress, finished, stopping) -> Iterator[tuple[int, Event]]:
+        """A Finished for every trial that Ray gave up on (its worker died ``_MAX_FAILURES``
+        + 1 times, say). After a stop, trials that never began stay pending."""
+        errors = {r.config["trial"]: r.error for r in results if r.config}
+        for t in self.trials:
+            if t.trial in finished or (stopping and t.trial not in progress):
+                continue
+            step, episode = progress.get(t.trial, (0, 0))
+            error = errors.get(t.trial)
+            message = (f"Ray gave up on the trial: {_last_line(error)}" if error is not None
+                       else "the trial ended without reporting its end")
+            yield t.trial, Finished("failed", step, episode, message)
+
+
+def ray_backend(workers: int | None, address: str | None) -> Backend:
+    """Ray is up (started or joined) when this returns; it goes down when the sweep ends."""
+    connect(workers, address)
+
+    def run(store: RunStore, trials: list[TrialRow], stop: Callable[[], bool]) -> Iterator[tuple[int, Event]]:
+        try:
+            yield from TuneSweep(store, trials, workers).run(stop)
+        finally:
+            ray.shutdown()  # stops the Ray we started; from a joined cluster, only disconnects
+
+    return run
