@@ -9,7 +9,6 @@ check each touch the one flat tensor instead of a list of small ones.
 from __future__ import annotations
 
 import math
-from contextlib import contextmanager
 
 import torch
 
@@ -27,15 +26,17 @@ def bf16_products_available() -> bool:
         return False
 
 
-@contextmanager
-def _bf16_products():
-    """float32 in and out, bfloat16 multiplies with float32 accumulation (oneDNN)."""
-    previous = _MKLDNN_MATMUL.fp32_precision
-    _MKLDNN_MATMUL.fp32_precision = "bf16"
-    try:
-        yield
-    finally:
-        _MKLDNN_MATMUL.fp32_precision = previous
+class _Bf16Products:
+    """float32 in and out, bfloat16 multiplies with float32 accumulation (oneDNN). A plain
+    class, not @contextmanager: it is entered ~20 times per update."""
+
+    def __enter__(self):
+        self.previous = _MKLDNN_MATMUL.fp32_precision
+        _MKLDNN_MATMUL.fp32_precision = "bf16"
+
+    def __exit__(self, *exc):
+        _MKLDNN_MATMUL.fp32_precision = self.previous
+        return False
 
 
 class _Exact:
@@ -46,7 +47,10 @@ class _Exact:
         return False
 
 
-_EXACT = _Exact()
+_BF16, _EXACT = _Bf16Products(), _Exact()
+# Below this many rows (acting on one state, say) bfloat16 gains nothing: oneDNN converts
+# the whole weight matrix for a handful of multiplies.
+_BF16_MIN_ROWS = 64
 
 
 class StackedMLP:
@@ -99,9 +103,9 @@ class StackedMLP:
     def params(self) -> list[torch.Tensor]:
         return [*self.weights, *self.biases]
 
-    def _precision(self, layer: int):
+    def _precision(self, layer: int, rows: int):
         hidden = 0 < layer < len(self.weights) - 1
-        return _bf16_products() if self.bf16_hidden and hidden else _EXACT
+        return _BF16 if self.bf16_hidden and hidden and rows >= _BF16_MIN_ROWS else _EXACT
 
     def forward(self, x: torch.Tensor, keep: bool = False):
         """x: (K, B, in). With ``keep``, also the layer inputs the backward pass needs."""
@@ -109,7 +113,7 @@ class StackedMLP:
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             inputs.append(x)
-            with self._precision(i):
+            with self._precision(i, x.shape[1]):
                 x = torch.baddbmm(b, x, w)
             if i < last:
                 x.relu_()
@@ -126,20 +130,29 @@ class StackedMLP:
         and returned (the actor step needs dQ/da, not the critic's weight gradients).
         """
         g = grad_out * (1.0 - out * out) if self.tanh else grad_out
-        dw, db = self.views(grad) if grad is not None else (None, None)
+        dw, db = self._grad_views(grad) if grad is not None else (None, None)
+        rows = g.shape[1]
         for i in range(len(self.weights) - 1, -1, -1):
             x = inputs[i]
             if grad is not None:
-                with self._precision(i):
+                with self._precision(i, rows):
                     torch.bmm(x.transpose(1, 2), g, out=dw[i])
                 torch.sum(g, dim=1, keepdim=True, out=db[i])
                 if i == 0:
                     return None
-            with self._precision(i):
+            with self._precision(i, rows):
                 g = torch.bmm(g, self.weights[i].transpose(1, 2))
             if i > 0:  # through the ReLU whose output was this layer's input
                 g = _threshold_backward(g, x, 0)
         return g
+
+    def _grad_views(self, grad: torch.Tensor):
+        """``views(grad)``, made once per gradient buffer (the update reuses two)."""
+        cache = self.__dict__.setdefault("_grad_view_cache", {})
+        key = (grad.data_ptr(), grad.numel())
+        if key not in cache:
+            cache[key] = self.views(grad)
+        return cache[key]
 
     def member(self, k: int) -> "StackedMLP":
         """Member k alone, as views (no flat tensor of its own): it sees every update of the stack."""
