@@ -10,6 +10,12 @@ from pathlib import Path
 from typing import IO
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextmanager
 def atomic_write(path: Path, mode: str = "wb", **open_args) -> Iterator[IO]:
     """Write to a temp file beside ``path``; on success fsync it, ``os.replace`` it over
@@ -18,6 +24,7 @@ def atomic_write(path: Path, mode: str = "wb", **open_args) -> Iterator[IO]:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # what open() would give; mkstemp makes it 0600
         with os.fdopen(fd, mode, **open_args) as f:
             yield f
             f.flush()
