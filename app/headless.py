@@ -227,7 +227,14 @@ def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool,
         latest = checkpoints / LATEST
         if latest.exists():
             config, meta, tensors = load_checkpoint(latest)
-            trainer = Trainer.restored(config, meta, tensors, checkpoints)
+            if int(meta["episode"]) > store.recorded_episodes(run_id):
+                # A training child that outlived its dashboard checkpointed episodes nobody
+                # recorded: resuming there would lose them, so the run starts over.
+                Console(stderr=True).print(f"{run_id}: its checkpoint is ahead of the stored episodes; "
+                                           "the run starts over", markup=False)
+                trainer = Trainer(config, checkpoints)
+            else:
+                trainer = Trainer.restored(config, meta, tensors, checkpoints)
         else:
             trainer = Trainer(RunConfig.model_validate_json(run.config_json), checkpoints)
         store.rewind(run_id, trainer.step, trainer.episode)

@@ -274,6 +274,12 @@ class RunStore:
     def updates(self, run_id: str) -> list[sqlite3.Row]:
         return self.db.execute("SELECT * FROM updates WHERE run_id = ? ORDER BY step", (run_id,)).fetchall()
 
+    def recorded_episodes(self, run_id: str) -> int:
+        """How many of the run's episodes 1, 2, ... are stored without a gap (0 with a gap)."""
+        row = self.db.execute("SELECT count(*), coalesce(max(episode), 0) FROM episodes WHERE run_id = ?",
+                              (run_id,)).fetchone()
+        return row[0] if row[0] == row[1] else 0
+
     def integrity_ok(self) -> bool:
         return self.db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
 

@@ -71,6 +71,17 @@ def load_checkpoint(path: Path) -> tuple[RunConfig, dict[str, Any], dict[str, An
     return config, meta, payload
 
 
+def checkpoint_position(path: Path) -> tuple[int, int]:
+    """(step, episode) a checkpoint resumes from, without reading its tensors (memory-mapped).
+    Raises CheckpointError for a damaged file."""
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+        meta = json.loads(payload["meta_json"])
+        return int(meta["step"]), int(meta["episode"])
+    except Exception as exc:
+        raise CheckpointError(f"{path} is damaged or not a ddpg-tui checkpoint: {exc}".splitlines()[0]) from None
+
+
 def load_policy(path: Path) -> tuple[Actor, RunConfig]:
     """The trained actor (eval mode) and the run's config, e.g. to render the policy."""
     config, meta, state = load_checkpoint(path)

@@ -82,8 +82,9 @@ def _episode_numbers(runs_dir: Path, run_id: str) -> list[int]:
         return [r[0] for r in db.execute("SELECT episode FROM episodes WHERE run_id = ? ORDER BY episode", (run_id,))]
 
 
-def test_local_sweep_stores_every_trial_and_compares(runs_dir, grid_file, tmp_path):
-    done = run_cli("sweep", str(grid_file), "--steps", "2000", "--workers", "2", "--json", *TINY, runs_dir=runs_dir)
+def check_small_sweep(runs_dir: Path, done: subprocess.CompletedProcess) -> list[sqlite3.Row]:
+    """The small grid's 2 x 2 trials all finished, each with episodes 1..10 stored once,
+    and the JSON lines on stdout (nothing else) tag every trial."""
     assert done.returncode == 0, done.stderr
     rows = _trials(runs_dir)
     assert [(r["configuration"], r["seed"]) for r in rows] == [
@@ -92,10 +93,16 @@ def test_local_sweep_stores_every_trial_and_compares(runs_dir, grid_file, tmp_pa
         assert r["status"] == "finished"
         assert _episode_numbers(runs_dir, r["run_id"]) == list(range(1, 11))
     lines = [json.loads(line) for line in done.stdout.splitlines()]
-    sweep_id = rows[0]["sweep_id"]
     assert {(line["trial"], line["configuration"]) for line in lines if line["event"] == "finished"} == {
         (0, "uniform"), (1, "uniform"), (2, "softmax"), (3, "softmax")}
-    assert all(line["sweep_id"] == sweep_id for line in lines)
+    assert all(line["sweep_id"] == rows[0]["sweep_id"] for line in lines)
+    return rows
+
+
+def test_local_sweep_stores_every_trial_and_compares(runs_dir, grid_file, tmp_path):
+    done = run_cli("sweep", str(grid_file), "--steps", "2000", "--workers", "2", "--json", *TINY, runs_dir=runs_dir)
+    rows = check_small_sweep(runs_dir, done)
+    sweep_id = rows[0]["sweep_id"]
     seeds = {r["run_id"]: r["seed"] for r in rows}
     with _store(runs_dir) as db:  # each trial trained with its own seed, single-threaded
         for run_id, config_json in db.execute("SELECT run_id, config_json FROM runs"):
@@ -161,3 +168,31 @@ def test_a_killed_driver_resumes_with_each_trial_exactly_once(runs_dir, grid_fil
     with _store(runs_dir) as db:
         assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
         assert db.execute("SELECT status FROM sweeps").fetchone()[0] == "finished"
+
+
+def test_a_checkpoint_ahead_of_the_stored_episodes_makes_its_trial_start_over(runs_dir, grid_file):
+    """A killed driver's child may checkpoint episodes the driver never recorded; resuming
+    from that checkpoint would leave them missing."""
+    env = {**os.environ, "DDPG_TUI_RUNS_DIR": str(runs_dir), "COLUMNS": "120"}
+    args = [CLI, "sweep", str(grid_file), "--seeds", "1", "--steps", "3000", "--workers", "1", *TINY]
+    driver = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:
+            time.sleep(0.3)
+            if (runs_dir / "runs.sqlite").exists() and any(r["episodes"] >= 4 for r in _trials(runs_dir)):
+                break
+        driver.send_signal(signal.SIGINT)  # graceful: the trial checkpoints at its episode end
+        assert driver.wait(60) == 130
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+    (first, *_) = [r for r in _trials(runs_dir) if r["status"] == "interrupted"]
+    with _store(runs_dir) as db:  # the driver "never saw" the last two episodes
+        last = db.execute("SELECT max(episode) FROM episodes WHERE run_id = ?", (first["run_id"],)).fetchone()[0]
+        db.execute("DELETE FROM episodes WHERE run_id = ? AND episode > ?", (first["run_id"], last - 2))
+    done = run_cli("sweep", "--resume", first["sweep_id"], runs_dir=runs_dir)
+    assert done.returncode == 0, done.stderr
+    assert f"{first['run_id']}: its checkpoint is ahead of the stored episodes; the trial starts over" in done.stderr
+    for r in _trials(runs_dir):
+        assert _episode_numbers(runs_dir, r["run_id"]) == list(range(1, 16))

@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from conftest import TINY, run_cli
-from test_sweep import SMALL_GRID, _episode_numbers, _trials
+from test_sweep import SMALL_GRID, check_small_sweep
 
 
 @pytest.fixture
@@ -20,16 +20,8 @@ def test_ray_sweep_stores_every_trial(runs_dir, grid_file):
     pytest.importorskip("ray")
     done = run_cli("sweep", str(grid_file), "--backend", "ray", "--workers", "2", "--steps", "2000", "--json",
                    *TINY, runs_dir=runs_dir)
-    assert done.returncode == 0, done.stderr
-    rows = _trials(runs_dir)
-    assert [(r["configuration"], r["seed"]) for r in rows] == [
-        ("uniform", 0), ("uniform", 1), ("softmax", 0), ("softmax", 1)]
-    for r in rows:
-        assert r["status"] == "finished"
-        assert _episode_numbers(runs_dir, r["run_id"]) == list(range(1, 11))
-    lines = [json.loads(line) for line in done.stdout.splitlines()]  # Tune printed nothing to stdout
-    assert {(line["trial"], line["configuration"]) for line in lines if line["event"] == "finished"} == {
-        (0, "uniform"), (1, "uniform"), (2, "softmax"), (3, "softmax")}
+    check_small_sweep(runs_dir, done)  # also: Tune printed nothing else to stdout
+    lines = [json.loads(line) for line in done.stdout.splitlines()]
     assert {line["trial"] for line in lines if line["event"] == "episode"} == {0, 1, 2, 3}
     assert list((runs_dir / "ray").iterdir()), "Tune's experiment lives in the runs folder"
 

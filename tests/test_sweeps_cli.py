@@ -79,8 +79,9 @@ def test_watch_in_a_terminal_opens_the_sweep_view(sweep_dir):
     tmux("new-session", "-d", "-s", "w", "-x", "100", "-y", "30", command)
     try:
         deadline, screen = time.monotonic() + 60, ""
-        while time.monotonic() < deadline and "b Band" not in screen:
-            time.sleep(0.3)
+        expected = ("b Band", "3/6 finished", "return, mean of 10 over seeds")
+        while time.monotonic() < deadline and not all(text in screen for text in expected):
+            time.sleep(0.3)  # the first frames may lack the title or the chart's legend
             screen = tmux("capture-pane", "-p", "-t", "w").stdout
         assert "3/6 finished" in screen and "return, mean of 10 over seeds" in screen, screen
         tmux("send-keys", "-t", "w", "q")

@@ -74,6 +74,28 @@ class SweepProgress:
         self.progress.stop()
 
 
+def set_aside_checkpoints_ahead_of_the_store(store: RunStore, trials: list[TrialRow]) -> list[str]:
+    """A trial's child can outlive a killed driver long enough to checkpoint episodes whose
+    rows the driver never recorded. Resuming from such a checkpoint would leave those
+    episodes missing, so the trial starts over instead (its checkpoint is renamed, not
+    deleted). Returns the run ids that start over."""
+    from ddpg.checkpoint import LATEST, CheckpointError, checkpoint_position
+
+    restarted = []
+    for t in trials:
+        path = store.run_dir(t.run_id) / LATEST
+        if not path.exists():
+            continue
+        try:
+            _, episode = checkpoint_position(path)
+        except CheckpointError:
+            episode = 1 + store.recorded_episodes(t.run_id)  # unreadable: start over as well
+        if episode > store.recorded_episodes(t.run_id):
+            path.replace(path.with_name(LATEST + ".ahead-of-store"))
+            restarted.append(t.run_id)
+    return restarted
+
+
 def drive_sweep(store: RunStore, sweep_id: str, backend: Backend, *, json_out: bool,
                 tensorboard: Path | None = None) -> dict[str, int]:
     """Run every trial of the sweep that has not finished; returns the trials' status counts.
@@ -86,6 +108,9 @@ def drive_sweep(store: RunStore, sweep_id: str, backend: Backend, *, json_out: b
         by_index = {t.trial: t for t in rows}
         records.set_status(sweep_id, "running")
         err = Console(stderr=True)
+        for run_id in set_aside_checkpoints_ahead_of_the_store(store, todo):
+            err.print(f"{run_id}: its checkpoint is ahead of the stored episodes; the trial starts over",
+                      markup=False)
         writers: dict[int, TensorBoardWriter] = {}
 
         def record(trial: int, event: Event) -> None:
