@@ -97,12 +97,21 @@ _held_locks: list = []
 
 def _hold_run_lock(run_dir: Path) -> None:
     """Wait until no other process trains this run, then hold its lock until this one exits."""
+    _held_locks.append(_lock_run(run_dir))
+
+
+def wait_until_untrained(run_dir: Path) -> None:
+    """Return once no process (an orphan of a killed driver, say) trains this run."""
+    _lock_run(run_dir).close()
+
+
+def _lock_run(run_dir: Path):
     import fcntl
 
     run_dir.mkdir(parents=True, exist_ok=True)
     handle = open(run_dir / "train.lock", "a+")
     fcntl.flock(handle, fcntl.LOCK_EX)
-    _held_locks.append(handle)
+    return handle
 
 
 def _ensure_resource_tracker() -> None:

@@ -79,10 +79,12 @@ def set_aside_checkpoints_ahead_of_the_store(store: RunStore, trials: list[Trial
     rows the driver never recorded. Resuming from such a checkpoint would leave those
     episodes missing, so the trial starts over instead (its checkpoint is renamed, not
     deleted). Returns the run ids that start over."""
+    from app.runner import wait_until_untrained
     from ddpg.checkpoint import LATEST, CheckpointError, checkpoint_position
 
     restarted = []
     for t in trials:
+        wait_until_untrained(store.run_dir(t.run_id))  # an orphan may still be writing its checkpoint
         path = store.run_dir(t.run_id) / LATEST
         if not path.exists():
             continue
