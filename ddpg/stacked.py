@@ -9,6 +9,7 @@ check each touch the one flat tensor instead of a list of small ones.
 from __future__ import annotations
 
 import math
+from contextlib import nullcontext
 
 import torch
 
@@ -39,15 +40,7 @@ class _Bf16Products:
         return False
 
 
-class _Exact:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-
-_BF16, _EXACT = _Bf16Products(), _Exact()
+_BF16, _EXACT = _Bf16Products(), nullcontext()
 # Below this many rows (acting on one state, say) bfloat16 gains nothing: oneDNN converts
 # the whole weight matrix for a handful of multiplies.
 _BF16_MIN_ROWS = 64

@@ -12,7 +12,7 @@ import torch
 from pydantic import ValidationError
 
 from test_buffer_sampling import P_MIN, P_WRONG, chi_square_pvalue
-from test_buffer_state import _set, assert_refused_unchanged, assert_same, assert_same_state, roundtrip
+from test_buffer_state import _set, assert_refused_unchanged, check_continuation, roundtrip
 
 from ddpg.buffers import Batch, ReplayBuffer, make_buffer
 from ddpg.config import DEFAULT_BETA_STEPS, PerStrategy, RunConfig
@@ -322,24 +322,10 @@ STRATEGY = per(alpha=0.6, beta0=0.4, beta_steps=500)
 def test_per_continues_exactly(capacity, tmp_path):
     ops = script(0, 700)
     cuts = set(range(0, len(ops), 61)) | {1, len(ops) - 1}
-    original = make_buffer(STRATEGY, capacity, OBS, ACT, seed=7)
-    seen, states = [], {}
-    for i, op in enumerate(ops):
-        if i in cuts:
-            states[i] = roundtrip(original.state_dict(), tmp_path / f"cut{i}.pt")
-        seen.append(step(original, op))
-    assert any(s["sampler"]["adds"] > capacity for s in states.values())  # wrapped
-    assert any(s["sampler"]["max_priority"] > 1 for s in states.values())
-    for cut, state in states.items():
-        restored = make_buffer(STRATEGY, capacity, OBS, ACT, seed=123)
-        for op in script(cut + 1, 60):  # another history first
-            step(restored, op)
-        restored.load_state_dict(state)
-        reference = torch.load(tmp_path / f"cut{cut}.pt", weights_only=True)
-        assert_same_state(restored.state_dict(), reference, f"cut {cut}: loaded")
-        for i in range(cut, len(ops)):
-            assert_same(step(restored, ops[i]), seen[i], f"cut {cut}, op {i} {ops[i][0]}")
-        assert_same_state(restored.state_dict(), original.state_dict(), f"cut {cut}: end")
+    states = check_continuation(STRATEGY, capacity, ops, cuts, tmp_path, apply=step,
+                                other_history=lambda cut: script(cut + 1, 60), dims=(OBS, ACT))
+    assert any(s["sampler"]["adds"] > capacity for s in states)  # wrapped
+    assert any(s["sampler"]["max_priority"] > 1 for s in states)
 
 
 def test_per_state_holds_only_the_filled_slots(tmp_path):

@@ -3,7 +3,6 @@ real torch.save / torch.load(weights_only=True) file, and refusal of states that
 
 from __future__ import annotations
 
-import copy
 import json
 
 import numpy as np
@@ -77,26 +76,30 @@ def assert_same_state(a, b, where: str) -> None:
         assert type(a) is type(b) and a == b, where
 
 
-def check_continuation(strategy, capacity, ops, cuts, tmp_path) -> list[dict]:
+def check_continuation(strategy, capacity, ops, cuts, tmp_path, *, apply=None, other_history=None,
+                       dims=(OBS, ACT)) -> list[dict]:
     """Run ``ops`` on one buffer, checkpointing before each op index in ``cuts``; another
-    buffer (other seed, other history) loaded from each checkpoint must hold that state, and show
-    exactly what the original showed for the rest of ``ops``, ending in the same state.
+    buffer (other seed, ``other_history(cut)`` first) loaded from each checkpoint must hold that
+    state, and show exactly what the original showed for the rest of ``ops``, ending in the same
+    state. ``apply(buf, op)`` performs an op and returns what it shows (``step`` by default).
     Returns the checkpoints, for checks of what they cover."""
-    original = make_buffer(strategy, capacity, OBS, ACT, seed=7)
+    apply = apply or step
+    other_history = other_history or (lambda cut: script(cut, 50))
+    original = make_buffer(strategy, capacity, *dims, seed=7)
     seen, states = [], {}
     for i, op in enumerate(ops):
         if i in cuts:
             states[i] = roundtrip(original.state_dict(), tmp_path / f"cut{i}.pt")
-        seen.append(step(original, op))
+        seen.append(apply(original, op))
     for cut, state in states.items():
-        restored = make_buffer(strategy, capacity, OBS, ACT, seed=123)
-        for op in script(cut, 50):
-            step(restored, op)
+        restored = make_buffer(strategy, capacity, *dims, seed=123)
+        for op in other_history(cut):
+            apply(restored, op)
         restored.load_state_dict(state)
         reference = torch.load(tmp_path / f"cut{cut}.pt", weights_only=True)
         assert_same_state(restored.state_dict(), reference, f"cut {cut}: loaded")
         for i in range(cut, len(ops)):
-            assert_same(step(restored, ops[i]), seen[i], f"cut {cut}, op {i} {ops[i][0]}")
+            assert_same(apply(restored, ops[i]), seen[i], f"cut {cut}, op {i} {ops[i][0]}")
         assert_same_state(restored.state_dict(), original.state_dict(), f"cut {cut}: end")
     return list(states.values())
 

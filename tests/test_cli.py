@@ -4,7 +4,6 @@ import csv
 import json
 import signal
 import subprocess
-import time
 
 import pytest
 

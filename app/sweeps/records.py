@@ -7,7 +7,6 @@ the sweep in one transaction and marked 'pending' until it starts, so ``runs``, 
 
 from __future__ import annotations
 
-import json
 import secrets
 import time
 from dataclasses import dataclass
@@ -104,19 +103,8 @@ class SweepRecords:
             raise StoreError(f"no sweep {sweep_id!r} in {self.store.path}{hint}")
         return SweepRow(**{k: row[k] for k in SweepRow.__dataclass_fields__})
 
-    def sweeps(self) -> list[SweepRow]:
-        rows = self.db.execute("SELECT * FROM sweeps ORDER BY created_at").fetchall()
-        return [SweepRow(**{k: r[k] for k in SweepRow.__dataclass_fields__}) for r in rows]
-
     def trials(self, sweep_id: str) -> list[TrialRow]:
         return read_trials(self.db, sweep_id)
-
-    def groups(self, sweep_id: str) -> dict[str, list[str]]:
-        """Configuration name -> its trials' run ids, in grid order (for ``compare``)."""
-        out: dict[str, list[str]] = {}
-        for t in self.trials(sweep_id):
-            out.setdefault(t.configuration, []).append(t.run_id)
-        return out
 
     def finished_groups(self, sweep_id: str) -> tuple[dict[str, list[str]], list[str]]:
         """``groups`` of the finished trials only, and the run ids of the others."""
@@ -139,8 +127,3 @@ class SweepRecords:
         for t in self.trials(sweep_id):
             counts[t.status] = counts.get(t.status, 0) + 1
         return counts
-
-    def to_json(self, sweep_id: str) -> str:
-        sweep = self.get(sweep_id)
-        return json.dumps({"sweep_id": sweep.sweep_id, "status": sweep.status, "grid": sweep.grid,
-                           "trials": self.summary(sweep_id)})

@@ -45,7 +45,6 @@ class AgentScreen(Screen):
         from ddpg.render import policy_frames
 
         worker = get_current_worker()
-        view = self.query_one(AgentView)
         for frame in policy_frames(self.checkpoint, seed=self.seed, max_steps=self.max_steps):
             if worker.is_cancelled:
                 return
