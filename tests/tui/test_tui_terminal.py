@@ -18,7 +18,7 @@ TMUX = shutil.which("tmux")
 pytestmark = pytest.mark.skipif(TMUX is None, reason="tmux is not installed")
 
 OVERRIDES = ("agent.hidden=[32, 32] agent.batch_size=32 train.warmup_steps=100 "
-             "train.log_every=50 train.eval_every=400 train.eval_episodes=1")
+             "train.log_every=50 train.eval_every=2000 train.eval_episodes=1")
 
 
 SOCKET = f"ddpg-tui-test-{uuid.uuid4().hex[:8]}"  # a private tmux server: no one else's sessions
@@ -75,7 +75,8 @@ def test_keys_start_a_preset_the_charts_fill_and_q_quits(tmp_path):
         wait_screen(session, lambda s: "stratified sampling" in s, what="the preset's description")
         # Focus order with a stratified preset: env, env list, strategy, x, ratio, size, budget kind, budget
         keys(session, *["Tab"] * 8, "End", "C-u")
-        keys(session, "2000", literal=True)
+        # Long enough (a few seconds) that the poll below sees the run while it trains.
+        keys(session, "10000", literal=True)
         keys(session, "Tab", "Tab")
         keys(session, OVERRIDES, literal=True)
         wait_screen(session, lambda s: "ready" in s, what="a valid form")
@@ -83,9 +84,9 @@ def test_keys_start_a_preset_the_charts_fill_and_q_quits(tmp_path):
 
         early = wait_screen(session, lambda s: "running" in s and episodes(s) >= 3 and braille(s) > 20,
                             what="three episodes drawn")
-        assert "Pendulum-v1 · stratified x=-0.5 ratio=0.5 · 2,000 steps" in early
+        assert "Pendulum-v1 · stratified x=-0.5 ratio=0.5 · 10,000 steps" in early
         later = wait_screen(session, lambda s: "finished" in s, what="the end of the run")
-        assert episodes(later) == 10 and braille(later) > braille(early), "the charts did not fill"
+        assert episodes(later) == 50 and braille(later) > braille(early), "the charts did not fill"
         assert "100%" in later and "good" in later and "bad" in later
 
         keys(session, "q")  # nothing trains any more: quits without asking
@@ -99,5 +100,5 @@ def test_keys_start_a_preset_the_charts_fill_and_q_quits(tmp_path):
 
     with RunStore(runs) as store:
         (run,) = store.runs()
-        assert run.status == "finished" and run.steps == 2000
+        assert run.status == "finished" and run.steps == 10000
         assert '"hidden":[32,32]' in run.config_json.replace(" ", "")
