@@ -13,7 +13,9 @@ from contextlib import nullcontext
 
 import torch
 
-_threshold_backward = torch.ops.aten.threshold_backward
+# The out= overload, given its own input: the ReLU's backward overwrites the gradient in
+# place instead of allocating a fresh (K, B, hidden) tensor (measured ~4% of an update).
+_relu_backward_ = torch.ops.aten.threshold_backward.grad_input
 _MKLDNN_MATMUL = getattr(torch.backends.mkldnn, "matmul", None)
 _FUSED_ADAM = getattr(torch, "_fused_adam_", None)
 
@@ -136,7 +138,7 @@ class StackedMLP:
             with self._precision(i, rows):
                 g = torch.bmm(g, self.weights[i].transpose(1, 2))
             if i > 0:  # through the ReLU whose output was this layer's input
-                g = _threshold_backward(g, x, 0)
+                g = _relu_backward_(g, x, 0, grad_input=g)
         return g
 
     def _grad_views(self, grad: torch.Tensor):
