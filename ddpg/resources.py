@@ -11,8 +11,9 @@ from ddpg.config import PerStrategy, RunConfig, SoftmaxStrategy, StratifiedStrat
 
 # Bookkeeping bytes per slot beside the transition itself: softmax keeps a float64 reward
 # and a two-channel float64 sum tree (up to 4 nodes per slot); stratified a label, two
-# index pools and a position map; prioritized replay a sum tree and a min tree (float64).
-_SAMPLER_BYTES = {SoftmaxStrategy: 8 + 4 * 8, StratifiedStrategy: 1 + 3 * 8, PerStrategy: 4 * 8 * 2}
+# index pools and a position map; prioritized replay a float32 leaf, and the internal nodes
+# of a float64 sum tree and a float32 min tree (up to 2 nodes each per slot).
+_SAMPLER_BYTES = {SoftmaxStrategy: 8 + 4 * 8, StratifiedStrategy: 1 + 3 * 8, PerStrategy: 4 + 2 * 8 + 2 * 4}
 
 
 class InsufficientMemory(ValueError):

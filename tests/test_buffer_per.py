@@ -44,6 +44,9 @@ def leaves(buf) -> np.ndarray:
     return buf._sampler.priorities()
 
 
+LEAF_RTOL = 2**-24  # leaves are stored as float32: p^alpha to the nearest float32
+
+
 # -- frequencies ------------------------------------------------------------------------------
 
 
@@ -85,15 +88,15 @@ def test_priorities_start_at_one_and_new_ones_take_the_running_max():
     np.testing.assert_array_equal(leaves(buf), np.ones(5))  # max priority starts at 1
     buf.update_priorities(np.arange(5), np.array([0.5, -2.0, 9.0, 0.1, 0.2]))
     p = np.abs([0.5, -2.0, 9.0, 0.1, 0.2]) + 0.01
-    np.testing.assert_allclose(leaves(buf), p**0.5, rtol=1e-15)
+    np.testing.assert_allclose(leaves(buf), p**0.5, rtol=LEAF_RTOL)
     assert buf._sampler.max_priority == pytest.approx(9.01)
     buf.update_priorities(np.array([2]), np.array([0.0]))  # the max is the max ever seen
     assert buf._sampler.max_priority == pytest.approx(9.01)
     buf.add(np.zeros(OBS), np.zeros(ACT), 0.0, np.zeros(OBS), False)
-    assert leaves(buf)[5] == pytest.approx(9.01**0.5, rel=1e-15)
+    assert leaves(buf)[5] == pytest.approx(9.01**0.5, rel=LEAF_RTOL)
     buf.update_priorities(np.array([0]), np.array([-20.0]))
     buf.add(np.zeros(OBS), np.zeros(ACT), 0.0, np.zeros(OBS), False)
-    assert leaves(buf)[6] == pytest.approx(20.01**0.5, rel=1e-15)
+    assert leaves(buf)[6] == pytest.approx(20.01**0.5, rel=LEAF_RTOL)
 
 
 def test_an_evicted_slot_gets_the_max_priority_and_leaves_the_minimum():
@@ -106,7 +109,7 @@ def test_an_evicted_slot_gets_the_max_priority_and_leaves_the_minimum():
     buf.add(np.full(OBS, 9), np.zeros(ACT), 1.0, np.full(OBS, 9), False)  # overwrites slot 0
     assert len(buf) == 4
     p[0] = 4.0 + 1e-6  # the max priority seen
-    np.testing.assert_allclose(leaves(buf), p, rtol=1e-15)
+    np.testing.assert_allclose(leaves(buf), p, rtol=LEAF_RTOL)
     batch = buf.sample(4_000)
     np.testing.assert_allclose(batch.weights.numpy(), p.min() / p[batch.indices], rtol=1e-6)
     assert batch.weights.max().item() == 1.0  # slot 1 is the minimum now
@@ -206,7 +209,7 @@ def test_batches_carry_weights_only_for_per():
     want = np.abs(td.detach().numpy().reshape(-1).astype(np.float64)) + 1e-6
     got = leaves(buf)[batch.indices]
     last = {s: i for i, s in enumerate(batch.indices)}  # a repeated slot keeps its last value
-    np.testing.assert_allclose(got, [want[last[s]] ** 0.6 for s in batch.indices], rtol=1e-12)
+    np.testing.assert_allclose(got, [want[last[s]] ** 0.6 for s in batch.indices], rtol=LEAF_RTOL)
 
 
 def test_update_priorities_refuses_bad_input_and_changes_nothing():

@@ -6,7 +6,7 @@ Each stored slot i has a priority p_i and is drawn with
 
 i.i.d. with replacement (not the paper's stratified segments: i.i.d. keeps the draws
 independent, which the statistical tests rely on), by a prefix-sum descent of a SumTree whose
-leaves are p_i^alpha: O(log capacity) per draw. ``update_priorities(slots, td_errors)`` sets
+leaves are p_i^alpha (float32): O(log capacity) per draw. ``update_priorities(slots, td_errors)`` sets
 p_i = |delta_i| + eps. A new transition, and one that overwrites an evicted slot, gets the
 largest priority seen so far (1 until a larger one is set), so it is replayed soon at least once.
 
@@ -24,6 +24,8 @@ beta = beta0 + (1 - beta0) * min(1, adds / beta_steps), evaluated when the batch
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import torch
 
@@ -34,40 +36,53 @@ _INF = float("inf")
 
 
 class MinTree:
-    """Minimum over leaves (empty leaves are +inf), with point updates in O(log capacity)."""
+    """Minimum over leaves that it reads through ``leaves(slots)`` instead of storing them
+    (+inf past ``capacity``); internal nodes only, float32, which holds a minimum of float32
+    leaves exactly. Point updates in O(log capacity)."""
 
-    def __init__(self, capacity: int) -> None:
+    def __init__(self, capacity: int, leaves: Callable[[np.ndarray], np.ndarray]) -> None:
+        self._capacity, self._leaves = capacity, leaves
         self._depth = (capacity - 1).bit_length()
         self._width = 1 << self._depth
-        self._nodes = np.full(2 * self._width, _INF)
+        self._nodes = np.full(self._width, _INF, dtype=np.float32)  # node 1 is the root
 
     def min(self) -> float:
+        if self._depth == 0:  # one slot: its leaf is the root
+            return float(self._leaves(np.zeros(1, dtype=np.int64))[0])
         return float(self._nodes[1])
 
-    def set(self, slots: np.ndarray, values: np.ndarray) -> None:
-        """Set leaves (a repeated slot keeps its last value, as in SumTree.set)."""
+    def _leaf_values(self, leaf_nodes: np.ndarray) -> np.ndarray:
+        slots = leaf_nodes - self._width
+        values = self._leaves(np.minimum(slots, self._capacity - 1))
+        return np.where(slots < self._capacity, values, _INF)
+
+    def refresh(self, slots: np.ndarray) -> None:
+        """Recompute the ancestors of ``slots`` from their leaves."""
+        if self._depth == 0:
+            return
         nodes = self._nodes
-        if slots.size == 1:
-            i = self._width + int(slots[0])
-            nodes[i] = values[0]
-            for _ in range(self._depth):
-                i >>= 1
+        parents = np.unique((self._width + slots) >> 1)
+        pair = self._leaf_values(np.concatenate([2 * parents, 2 * parents + 1]))
+        nodes[parents] = np.minimum(pair[: parents.size], pair[parents.size:])
+        if parents.size == 1:  # one write per env step: a Python walk beats numpy's per-call cost
+            i = int(parents[0]) >> 1
+            while i:
                 left, right = nodes[2 * i], nodes[2 * i + 1]
                 nodes[i] = left if left <= right else right
+                i >>= 1
             return
-        leaves, first = np.unique(self._width + slots[::-1], return_index=True)
-        nodes[leaves] = values[::-1][first]
-        parents = leaves
-        for _ in range(self._depth):
+        for _ in range(self._depth - 1):
             parents = np.unique(parents >> 1)
             nodes[parents] = np.minimum(nodes[2 * parents], nodes[2 * parents + 1])
 
-    def set_all(self, values: np.ndarray) -> None:
-        """Replace every leaf; slots past ``values`` become empty (+inf)."""
-        nodes, width = self._nodes, self._width
-        nodes[width : width + values.size] = values
-        nodes[width + values.size :] = _INF
-        for level in range(self._depth - 1, -1, -1):
+    def refresh_all(self) -> None:
+        """Recompute every node; O(capacity)."""
+        if self._depth == 0:
+            return
+        nodes, n = self._nodes, self._width // 2
+        leaves = self._leaf_values(self._width + np.arange(self._width, dtype=np.int64))
+        np.minimum(leaves[0::2], leaves[1::2], out=nodes[n : 2 * n])
+        for level in range(self._depth - 2, -1, -1):
             lo, n = 1 << level, 1 << level
             np.minimum(nodes[2 * lo : 2 * lo + 2 * n : 2], nodes[2 * lo + 1 : 2 * lo + 2 * n : 2],
                        out=nodes[lo : lo + n])
@@ -88,19 +103,26 @@ class PerSampler:
             raise ValueError(f"eps must be finite and > 0, got {eps}")
         self._capacity = capacity
         self._alpha, self._beta0, self._beta_steps, self._eps = float(alpha), float(beta0), beta_steps, float(eps)
-        self._tree = SumTree(capacity)  # leaves p_i^alpha; 0 for slots never written
-        self._min = MinTree(capacity)  # the same leaves; +inf for slots never written
+        # p_i^alpha per slot, rounded to float32 (0 for slots never written): the only copy
+        # of the leaves. Both trees read it and keep their internal nodes alone, which holds
+        # the sampler to 16 bytes a slot.
+        self._leaf = np.zeros(capacity, dtype=np.float32)
+        self._tree = SumTree(capacity, leaves=lambda slots, channel: self._leaf[slots].astype(np.float64))
+        self._min = MinTree(capacity, leaves=self._stored_leaf)  # +inf for slots never written
         self._count = 0
         self._adds = 0  # transitions added since creation: beta's clock
         self._set_max_priority(1.0)
 
     def _set_max_priority(self, p: float) -> None:
         self._max_priority = p
-        self._max_leaf = float(self._leaves(np.array([p]))[0])
+        self._max_leaf = float(self._leaf_weights(np.array([p]))[0])
 
-    def _leaves(self, priorities: np.ndarray) -> np.ndarray:
+    def _leaf_weights(self, priorities: np.ndarray) -> np.ndarray:
         # One code path for every leaf, so a reloaded state reproduces them bit for bit.
-        return np.power(priorities, self._alpha)
+        return np.power(priorities, self._alpha).astype(np.float32)
+
+    def _stored_leaf(self, slots: np.ndarray) -> np.ndarray:
+        return np.where(slots < self._count, self._leaf[slots], _INF)
 
     @property
     def alpha(self) -> float:
@@ -117,16 +139,16 @@ class PerSampler:
 
     def priorities(self) -> np.ndarray:
         """p_i^alpha of the stored slots [0, size) (a copy)."""
-        return self._tree.get(np.arange(self._count))
+        return self._leaf[: self._count].astype(np.float64)
 
     def on_write(self, slot: int, reward: float, evicted: float | None) -> None:
         if evicted is None:
             self._count += 1
         self._adds += 1
-        leaf = np.array([self._max_leaf])
+        self._leaf[slot] = self._max_leaf
         slots = np.array([slot], dtype=np.int64)
-        self._tree.set(slots, leaf)
-        self._min.set(slots, leaf)
+        self._tree.refresh(slots)
+        self._min.refresh(slots)
 
     def on_episode_end(self) -> None:
         pass
@@ -162,9 +184,9 @@ class PerSampler:
         if not np.isfinite(td).all():
             raise ValueError("TD errors must be finite")
         priorities = np.abs(td) + self._eps
-        leaves = self._leaves(priorities)
-        self._tree.set(slots, leaves)
-        self._min.set(slots, leaves)
+        self._leaf[slots] = self._leaf_weights(priorities)  # a repeated slot: the last one wins
+        self._tree.refresh(slots)
+        self._min.refresh(slots)
         top = float(priorities.max())
         if top > self._max_priority:
             self._set_max_priority(top)
@@ -203,11 +225,17 @@ class PerSampler:
         adds = integer(state, "adds", where, stored, 2**62)
         check(adds == stored or stored == self._capacity, where,
               f"{adds} transitions added but only {stored} stored in a buffer that is not full")
-        max_leaf = float(self._leaves(np.array([max_priority]))[0])
+        max_leaf = float(self._leaf_weights(np.array([max_priority]))[0])
+        # Leaves are float32 values (saved as float64 with nothing lost); the tolerance lets a
+        # state whose leaves were float64 load, rounded.
         check(bool(np.isfinite(leaves).all() and (leaves > 0).all())
-              and (stored == 0 or leaves.max() <= max_leaf * (1 + 1e-12)), where,
+              and (stored == 0 or leaves.max() <= max_leaf * (1 + 1e-6)), where,
               "leaves must be finite, > 0 and at most max_priority^alpha")
-        self._tree.set_all(leaves)
-        self._min.set_all(leaves)
+        leaves = np.minimum(leaves, max_leaf).astype(np.float32)
+        check(bool((leaves > 0).all()), where, "leaves must be > 0 in float32 (at least 1.2e-38)")
+        self._leaf[:stored] = leaves
+        self._leaf[stored:] = 0.0
         self._count, self._adds = stored, adds
+        self._tree.refresh_all()
+        self._min.refresh_all()
         self._set_max_priority(max_priority)
