@@ -108,8 +108,11 @@ class StackedMLP:
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             inputs.append(x)
-            with self._precision(i, x.shape[1]):
-                x = torch.baddbmm(b, x, w)
+            precision = self._precision(i, x.shape[1])
+            with precision:
+                # oneDNN's bfloat16 product adds a broadcast bias slower than a separate add
+                # does (82 against 73 us at 256x256x256); float32 products take it as it is.
+                x = torch.bmm(x, w).add_(b) if precision is _BF16 else torch.baddbmm(b, x, w)
             if i < last:
                 x.relu_()
         if self.tanh:
