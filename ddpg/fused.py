@@ -156,8 +156,8 @@ class FusedDDPG(StackedPolicy):
         mu, actor_inputs = self.actor.forward(obs, keep=True)
         q_pi, critic_inputs = self.critic.forward(torch.cat([obs, mu], dim=-1), keep=True)
         grad_q = torch.full_like(q_pi, -1.0 / batch)
-        grad_x = self.critic.backward(grad_q, q_pi, critic_inputs)
-        self.actor.backward(grad_x[..., self.obs_dim:], mu, actor_inputs, self._actor_grad)
+        grad_a = self.critic.backward(grad_q, q_pi, critic_inputs, inputs_from=self.obs_dim)
+        self.actor.backward(grad_a, mu, actor_inputs, self._actor_grad)
         self.actor_opt.step(self._actor_grad)
 
         if self.target_networks:

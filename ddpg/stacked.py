@@ -120,12 +120,13 @@ class StackedMLP:
         return (x, inputs) if keep else x
 
     def backward(self, grad_out: torch.Tensor, out: torch.Tensor, inputs: list[torch.Tensor],
-                 grad: torch.Tensor | None = None) -> torch.Tensor | None:
+                 grad: torch.Tensor | None = None, inputs_from: int = 0) -> torch.Tensor | None:
         """Backpropagates ``grad_out``, the loss's gradient at the output ``out``.
 
         With ``grad`` (a flat tensor in this stack's layout) the parameter gradients are
         written into it and None is returned; without, only the input gradient is computed
-        and returned (the actor step needs dQ/da, not the critic's weight gradients).
+        and returned, for the input columns from ``inputs_from`` on (the actor step needs
+        dQ/da: neither the critic's weight gradients nor dQ/ds).
         """
         g = grad_out * (1.0 - out * out) if self.tanh else grad_out
         dw, db = self._grad_views(grad) if grad is not None else (None, None)
@@ -138,8 +139,9 @@ class StackedMLP:
                 torch.sum(g, dim=1, keepdim=True, out=db[i])
                 if i == 0:
                     return None
+            w = self.weights[i] if i > 0 else self.weights[0][:, inputs_from:]
             with self._precision(i, rows):
-                g = torch.bmm(g, self.weights[i].transpose(1, 2))
+                g = torch.bmm(g, w.transpose(1, 2))
             if i > 0:  # through the ReLU whose output was this layer's input
                 g = _relu_backward_(g, x, 0, grad_input=g)
         return g
