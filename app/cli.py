@@ -403,7 +403,10 @@ def sweep(
     steps: Optional[int] = typer.Option(None, "--steps", help="Budget of every trial, in env steps."),
     set_: list[str] = typer.Option([], "--set", help="Override a field of every trial: dotted.field=value (repeatable)."),
     backend: SweepBackend = typer.Option(SweepBackend.local, "--backend", help="local: a process pool; ray: Ray Tune."),
-    workers: Optional[int] = typer.Option(None, "--workers", help="Trials at once [one per core]."),
+    workers: Optional[int] = typer.Option(None, "--workers", help="Processes at once [one per core]."),
+    population: int = typer.Option(1, "--population", min=1, max=256,
+                                   help="Train up to K fresh trials of one env, network shape and steps budget "
+                                        "per process, as one population with batched networks (local backend)."),
     address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join: auto or HOST:PORT [a local Ray]."),
     runs_dir: Optional[Path] = RUNS_DIR,
     no_ui: bool = typer.Option(False, "--no-ui", help="Headless, as every sweep driver runs: one progress bar for the "
@@ -423,7 +426,7 @@ def sweep(
             given = [n for n, v in (("--seeds", seeds), ("--episodes", episodes), ("--steps", steps)) if v is not None]
             if given or set_:
                 raise SweepError(f"{', '.join(given + ['--set'] * bool(set_))}: a resumed sweep keeps its trials' configs")
-            runner = make_backend(backend.value, workers, address)
+            runner = make_backend(backend.value, workers, address, population)
             counts = resume_sweep(runs_dir_option(runs_dir), resume_id, runner, json_out=json_out,
                                   tensorboard=tensorboard)
         else:
@@ -432,7 +435,7 @@ def sweep(
             for config in {t.configuration: t.config for t in planned}.values():
                 check_device(config)
                 check_memory(config)
-            runner = make_backend(backend.value, workers, address)
+            runner = make_backend(backend.value, workers, address, population)
             sweep_id, counts = start_sweep(runs_dir_option(runs_dir), grid, planned, runner, json_out=json_out,
                                            tensorboard=tensorboard)
             err.print(f"sweep {sweep_id}", markup=False)

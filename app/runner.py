@@ -13,6 +13,7 @@ event the trainer yields (an episode end or a loss report), and the trainer chec
 from __future__ import annotations
 
 import faulthandler
+import json
 import multiprocessing as mp
 import os
 import queue
@@ -75,21 +76,61 @@ def _child(config_json: str, events, running, stop, log_path: str | None, parent
         else:
             stream = train(config, should_stop=stop.is_set, checkpoint_dir=checkpoints)
         for event in stream:
-            if isinstance(event, (Episode, Eval)):
-                step, episode = event.step, event.episode
-            elif isinstance(event, Update):
-                step = event.step
+            step, episode = position(event, step, episode)
             events.put(event)
-            if isinstance(event, Finished):
-                return
-            while not running.wait(_ORPHAN_CHECK_S):
-                if os.getppid() != parent_pid:
-                    return
-            if os.getppid() != parent_pid:  # orphaned: nobody would record what we produce
+            if isinstance(event, Finished) or not _go_on(running, parent_pid):
                 return
     except BaseException as exc:  # the trainer reports its own errors; this is start-up and transport
         traceback.print_exc()
         events.put(Finished("failed", step, episode, f"{type(exc).__name__}: {exc}"))
+
+
+def child_population_main(configs_json: str, events, running, stop, log_path: str | None, parent_pid: int,
+                          checkpoint_dirs_json: str) -> None:
+    """Fresh runs trained as one population (a sweep's pack of trials): puts (member, event)
+    pairs on ``events``; every member ends with its own Finished."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _redirect_output(log_path)
+    configs_json, checkpoint_dirs = json.loads(configs_json), [Path(d) for d in json.loads(checkpoint_dirs_json)]
+    where = {k: (0, 0) for k in range(len(configs_json))}  # members not finished: (step, episode)
+    try:
+        from ddpg.population import train_population
+        from ddpg.trainer import flush_denormals
+
+        flush_denormals()
+        configs = [RunConfig.model_validate_json(c) for c in configs_json]
+        for run_dir in checkpoint_dirs:
+            _hold_run_lock(run_dir)
+        for k, event in train_population(configs, should_stop=stop.is_set, checkpoint_dirs=checkpoint_dirs):
+            where[k] = position(event, *where[k])
+            events.put((k, event))
+            if isinstance(event, Finished):
+                del where[k]
+                if not where:
+                    return
+            if not _go_on(running, parent_pid):
+                return
+    except BaseException as exc:
+        traceback.print_exc()
+        for k, (step, episode) in where.items():
+            events.put((k, Finished("failed", step, episode, f"{type(exc).__name__}: {exc}")))
+
+
+def position(event: Event, step: int, episode: int) -> tuple[int, int]:
+    """(step, episode) of a run after ``event``, given where it was before."""
+    if isinstance(event, (Episode, Eval)):
+        return event.step, event.episode
+    if isinstance(event, Update):
+        return event.step, episode
+    return step, episode
+
+
+def _go_on(running, parent_pid: int) -> bool:
+    """Wait out a pause; False once orphaned (nobody would record what we produce)."""
+    while not running.wait(_ORPHAN_CHECK_S):
+        if os.getppid() != parent_pid:
+            return False
+    return os.getppid() == parent_pid
 
 
 _held_locks: list = []
@@ -159,9 +200,14 @@ def _log_tail(log_path: Path | None, lines: int = 1) -> str:
 class TrainingProcess:
     """One training run in a spawned child; control it with pause/resume/stop/kill."""
 
+    members = 1
+
     def __init__(self, config: RunConfig, *, log_path: Path | None = None, checkpoint_dir: Path | None = None,
                  target: Callable[..., None] = child_main):
         self.config = config
+        self._spawn(target, config.model_dump_json(), log_path, str(checkpoint_dir) if checkpoint_dir else None)
+
+    def _spawn(self, target: Callable[..., None], payload: str, log_path: Path | None, checkpoints: str | None):
         self.log_path = log_path
         _ensure_resource_tracker()
         self._events = _SPAWN.Queue()
@@ -170,15 +216,14 @@ class TrainingProcess:
         self._stop = _SPAWN.Event()
         self._process = _SPAWN.Process(
             target=target,
-            args=(config.model_dump_json(), self._events, self._running, self._stop,
-                  str(log_path) if log_path else None, os.getpid(),
-                  str(checkpoint_dir) if checkpoint_dir else None),
+            args=(payload, self._events, self._running, self._stop,
+                  str(log_path) if log_path else None, os.getpid(), checkpoints),
             daemon=True,  # never outlive the dashboard
             name="ddpg-training",
         )
-        self.finished: Finished | None = None
+        self.finished: Finished | None = None  # (a population's: its last member's)
         self._kill_message: str | None = None
-        self._step = self._episode = 0
+        self._open = {k: (0, 0) for k in range(self.members)}  # members not finished: (step, episode)
 
     # -- control ---------------------------------------------------------------------------
     def start(self) -> None:
@@ -225,39 +270,50 @@ class TrainingProcess:
 
         Ends with a synthesized ``Finished`` when the child is gone without having sent one.
         """
+        return [event for _, event in self.poll_members(max_events)]
+
+    def poll_members(self, max_events: int = 10_000) -> list[tuple[int, Event]]:
+        """``poll`` with each event's member (always 0 for a single run)."""
         out = self._drain(max_events)
         if self.finished is None and not self._process.is_alive() and len(out) < max_events:
             out += self._drain(max_events - len(out))  # what it flushed just before exiting
             if self.finished is None:
                 self._process.join(1.0)
                 if self._kill_message is not None:
-                    self.finished = Finished("interrupted", self._step, self._episode, self._kill_message)
+                    status, message = "interrupted", self._kill_message
                 else:
                     reason = _exit_reason(self._process.exitcode)
                     tail = _log_tail(self.log_path)
-                    self.finished = Finished("failed", self._step, self._episode,
-                                             f"{reason}: {tail}" if tail else reason)
-                out.append(self.finished)
+                    status, message = "failed", f"{reason}: {tail}" if tail else reason
+                for k, (step, episode) in list(self._open.items()):
+                    out.append((k, self._finish(k, Finished(status, step, episode, message))))
         if self.finished is not None and self._process.exitcode is None:
             self._process.join(0)  # reap the child once it is done, without waiting for it
         return out
 
-    def _drain(self, limit: int) -> list[Event]:
-        out: list[Event] = []
+    def _finish(self, k: int, event: Finished) -> Finished:
+        del self._open[k]
+        if not self._open:
+            self.finished = event
+        return event
+
+    def _drain(self, limit: int) -> list[tuple[int, Event]]:
+        out: list[tuple[int, Event]] = []
         while len(out) < limit and self.finished is None:
             try:
-                event = self._events.get_nowait()
+                item = self._events.get_nowait()
             except queue.Empty:
                 break
             except (EOFError, OSError):  # the pipe broke with the child
                 break
-            if isinstance(event, (Episode, Eval)):
-                self._step, self._episode = event.step, event.episode
-            elif isinstance(event, Update):
-                self._step = event.step
-            elif isinstance(event, Finished):
-                self.finished = event
-            out.append(event)
+            k, event = item if self.members > 1 else (0, item)
+            if k not in self._open:
+                continue
+            if isinstance(event, Finished):
+                self._finish(k, event)
+            else:
+                self._open[k] = position(event, *self._open[k])
+            out.append((k, event))
         return out
 
     def reap(self, timeout: float = 1.0) -> None:
@@ -273,6 +329,16 @@ class TrainingProcess:
         self.reap(timeout)
         self._events.close()
         self._events.cancel_join_thread()
+
+
+class PopulationProcess(TrainingProcess):
+    """Fresh runs trained as one population in a spawned child (``child_population_main``);
+    ``poll_members`` says whose each event is. The child's output goes to ``log_path``."""
+
+    def __init__(self, configs: list[RunConfig], checkpoint_dirs: list[Path], *, log_path: Path | None = None):
+        self.members, self.configs = len(configs), configs
+        self._spawn(child_population_main, json.dumps([c.model_dump_json() for c in configs]), log_path,
+                    json.dumps([str(d) for d in checkpoint_dirs]))
 
 
 class RecordedRun:

@@ -37,19 +37,29 @@ class MemberAgent(FusedAgent):
         self.population.load_member_state_dict(self.k, state)
 
 
+# What members stack or step together, so must share.
+_SHARED = {
+    "env.id": lambda c: c.env.id,
+    "agent.hidden": lambda c: tuple(c.agent.hidden),
+    "agent.batch_size": lambda c: c.agent.batch_size,
+    "agent.target_networks": lambda c: c.agent.target_networks,
+    "agent.matmul": lambda c: c.agent.matmul,
+    "agent.device": lambda c: c.agent.device,
+    "train.warmup_steps": lambda c: c.train.warmup_steps,
+    "train.steps": lambda c: c.train.steps,
+}
+
+
+def population_key(config: RunConfig) -> tuple | None:
+    """Runs with equal keys can train as one population; None: this one cannot join any."""
+    if config.train.steps is None or config.agent.resolved_implementation != "fused":
+        return None
+    return tuple(get(config) for get in _SHARED.values())
+
+
 def check_population(configs: list[RunConfig]) -> None:
-    """Members must share what is stacked or stepped together."""
     first = configs[0]
-    same = {
-        "env.id": lambda c: c.env.id,
-        "agent.hidden": lambda c: c.agent.hidden,
-        "agent.batch_size": lambda c: c.agent.batch_size,
-        "agent.target_networks": lambda c: c.agent.target_networks,
-        "agent.matmul": lambda c: c.agent.matmul,
-        "train.warmup_steps": lambda c: c.train.warmup_steps,
-        "train.steps": lambda c: c.train.steps,
-    }
-    for name, get in same.items():
+    for name, get in _SHARED.items():
         if any(get(c) != get(first) for c in configs):
             raise ValueError(f"population members must share {name}")
     if first.train.steps is None:

@@ -126,6 +126,8 @@ def test_local_sweep_stores_every_trial_and_compares(runs_dir, grid_file, tmp_pa
     (["seed-figure1", "--set", "agent.gama=0.9"], "gama"),
     (["seed-figure1", "--workers", "0"], "--workers"),
     (["--resume", "sweep-x", "--seeds", "3"], "keeps its trials' configs"),
+    (["seed-figure1", "--backend", "ray", "--population", "2"], "--population: packs trials on the local backend only"),
+    (["seed-figure1", "--population", "0"], "--population"),
 ])
 def test_bad_sweep_input_exits_2_and_writes_nothing(runs_dir, args, message):
     done = run_cli("sweep", *args, runs_dir=runs_dir)
@@ -196,3 +198,54 @@ def test_a_checkpoint_ahead_of_the_stored_episodes_makes_its_trial_start_over(ru
     assert f"{first['run_id']}: its checkpoint is ahead of the stored episodes; the trial starts over" in done.stderr
     for r in _trials(runs_dir):
         assert _episode_numbers(runs_dir, r["run_id"]) == list(range(1, 16))
+
+
+def test_population_packs_fresh_trials_and_a_stopped_pack_resumes_trial_by_trial(runs_dir, grid_file):
+    """--population 2: seed-major, the packs are (uniform 0, softmax 0) and (uniform 1,
+    softmax 1), each one process (whose output goes to its first trial's train.log). Ctrl-C
+    stops a pack at an episode end of both; the resumed trials continue alone."""
+    env = {**os.environ, "DDPG_TUI_RUNS_DIR": str(runs_dir), "COLUMNS": "120"}
+    args = [CLI, "sweep", str(grid_file), "--steps", "3000", "--workers", "1", "--population", "2", *TINY]
+    driver = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:
+            time.sleep(0.3)
+            if (runs_dir / "runs.sqlite").exists() and any(r["episodes"] >= 3 for r in _trials(runs_dir)):
+                break
+        driver.send_signal(signal.SIGINT)
+        assert driver.wait(60) == 130
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+    stopped = _trials(runs_dir)
+    assert [r["status"] for r in stopped] == ["interrupted", "pending", "interrupted", "pending"]
+    assert stopped[0]["episodes"] == stopped[2]["episodes"] >= 3  # one pack: stepped together
+    logs = [(runs_dir / r["run_id"] / "train.log").exists() for r in stopped]
+    assert logs == [True, False, False, False]
+
+    done = run_cli("sweep", "--resume", stopped[0]["sweep_id"], "--workers", "2", "--population", "2",
+                   runs_dir=runs_dir)
+    assert done.returncode == 0, done.stderr
+    for r in _trials(runs_dir):
+        assert r["status"] == "finished"
+        assert _episode_numbers(runs_dir, r["run_id"]) == list(range(1, 16))
+    logs = [(runs_dir / r["run_id"] / "train.log").exists() for r in _trials(runs_dir)]
+    assert logs == [True, True, True, False]  # trials 0 and 2 resumed alone; 1 and 3 a fresh pack
+
+
+def test_trials_pack_by_what_a_population_shares_up_to_its_size():
+    from app.sweeps.local import pack_trials
+    from app.sweeps.records import TrialRow
+
+    def trial(index: int, **sets) -> TrialRow:
+        config = build_config("pendulum-uniform", {"train": {"steps": 4000, "episodes": None}, **sets})
+        return TrialRow(index, "c", 0, f"run-{index}", "pending", 0, 0, None, None, config.model_dump_json())
+
+    trials = [trial(0), trial(1, agent={"hidden": [64, 64]}), trial(2), trial(3), trial(4, buffer={"size": 9000}),
+              trial(5, train={"steps": None, "episodes": 5}), trial(6, agent={"hidden": [64, 64]}), trial(7)]
+    packs = pack_trials(trials, 3, resumes=lambda t: t.trial == 7)
+    # Same env, network shape and steps budget pack together whatever their buffers;
+    # an episodes budget or a checkpoint to resume from trains alone.
+    assert [[t.trial for t in pack] for pack in packs] == [[0, 2, 3], [1, 6], [4], [5], [7]]
+    assert [[t.trial for t in pack] for pack in pack_trials(trials, 1, lambda t: False)] == [[i] for i in range(8)]

@@ -155,7 +155,7 @@ def drive_sweep(store: RunStore, sweep_id: str, backend: Backend, *, json_out: b
         return counts
 
 
-def local_backend(workers: int) -> Backend:
+def local_backend(workers: int, population: int = 1) -> Backend:
     from app.sweeps.local import LocalPool
 
-    return lambda store, trials, stop: LocalPool(store, trials, workers).run(stop)
+    return lambda store, trials, stop: LocalPool(store, trials, workers, population).run(stop)
