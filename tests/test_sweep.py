@@ -99,6 +99,24 @@ def check_small_sweep(runs_dir: Path, done: subprocess.CompletedProcess) -> list
     return rows
 
 
+def interrupt_sweep(runs_dir: Path, args: list[str], episodes: int) -> None:
+    """Start `sweep ARGS`, Ctrl-C it once a trial has stored ``episodes`` episodes (graceful:
+    the trials checkpoint at their episode end), and check it exits 130."""
+    env = {**os.environ, "DDPG_TUI_RUNS_DIR": str(runs_dir), "COLUMNS": "120"}
+    driver = subprocess.Popen([CLI, "sweep", *args], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline:
+            time.sleep(0.3)
+            if (runs_dir / "runs.sqlite").exists() and any(r["episodes"] >= episodes for r in _trials(runs_dir)):
+                break
+        driver.send_signal(signal.SIGINT)
+        assert driver.wait(60) == 130
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+
+
 def test_local_sweep_stores_every_trial_and_compares(runs_dir, grid_file, tmp_path):
     done = run_cli("sweep", str(grid_file), "--steps", "2000", "--workers", "2", "--json", *TINY, runs_dir=runs_dir)
     rows = check_small_sweep(runs_dir, done)
@@ -175,20 +193,7 @@ def test_a_killed_driver_resumes_with_each_trial_exactly_once(runs_dir, grid_fil
 def test_a_checkpoint_ahead_of_the_stored_episodes_makes_its_trial_start_over(runs_dir, grid_file):
     """A killed driver's child may checkpoint episodes the driver never recorded; resuming
     from that checkpoint would leave them missing."""
-    env = {**os.environ, "DDPG_TUI_RUNS_DIR": str(runs_dir), "COLUMNS": "120"}
-    args = [CLI, "sweep", str(grid_file), "--seeds", "1", "--steps", "3000", "--workers", "1", *TINY]
-    driver = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline:
-            time.sleep(0.3)
-            if (runs_dir / "runs.sqlite").exists() and any(r["episodes"] >= 4 for r in _trials(runs_dir)):
-                break
-        driver.send_signal(signal.SIGINT)  # graceful: the trial checkpoints at its episode end
-        assert driver.wait(60) == 130
-    finally:
-        if driver.poll() is None:
-            driver.kill()
+    interrupt_sweep(runs_dir, [str(grid_file), "--seeds", "1", "--steps", "3000", "--workers", "1", *TINY], 4)
     (first, *_) = [r for r in _trials(runs_dir) if r["status"] == "interrupted"]
     with _store(runs_dir) as db:  # the driver "never saw" the last two episodes
         last = db.execute("SELECT max(episode) FROM episodes WHERE run_id = ?", (first["run_id"],)).fetchone()[0]
@@ -204,20 +209,7 @@ def test_population_packs_fresh_trials_and_a_stopped_pack_resumes_trial_by_trial
     """--population 2: seed-major, the packs are (uniform 0, softmax 0) and (uniform 1,
     softmax 1), each one process (whose output goes to its first trial's train.log). Ctrl-C
     stops a pack at an episode end of both; the resumed trials continue alone."""
-    env = {**os.environ, "DDPG_TUI_RUNS_DIR": str(runs_dir), "COLUMNS": "120"}
-    args = [CLI, "sweep", str(grid_file), "--steps", "3000", "--workers", "1", "--population", "2", *TINY]
-    driver = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline:
-            time.sleep(0.3)
-            if (runs_dir / "runs.sqlite").exists() and any(r["episodes"] >= 3 for r in _trials(runs_dir)):
-                break
-        driver.send_signal(signal.SIGINT)
-        assert driver.wait(60) == 130
-    finally:
-        if driver.poll() is None:
-            driver.kill()
+    interrupt_sweep(runs_dir, [str(grid_file), "--steps", "3000", "--workers", "1", "--population", "2", *TINY], 3)
     stopped = _trials(runs_dir)
     assert [r["status"] for r in stopped] == ["interrupted", "pending", "interrupted", "pending"]
     assert stopped[0]["episodes"] == stopped[2]["episodes"] >= 3  # one pack: stepped together
