@@ -153,12 +153,15 @@ def measure_populations(mode: Mode, threads: int, log) -> list[dict]:
             if device == "cpu":
                 row["separate_sps"] = measure_separate(population_case(row["env"], mode.skip, mode.window),
                                                        members, str(ROOT))["sps"]
+                row.update(run_job({"kind": "batching", "threads": 1, "env": row["env"], "members": members}))
         except (RuntimeError, subprocess.TimeoutExpired, ValueError) as exc:
             row["error"] = str(exc)
         out.append(row)
         log(f"population {members} on {device}: " + (row.get("error") or
             f"{row['population_sps']:.1f} aggregate steps/s" +
-            (f" vs {row['separate_sps']:.1f} as separate processes" if "separate_sps" in row else "")))
+            (f" vs {row['separate_sps']:.1f} as separate processes" if "separate_sps" in row else "") +
+            (f"; update per member {row['alone_ms']:.2f} ms alone, {row['batched_ms']:.2f} ms batched"
+             if "alone_ms" in row else "")))
     return out
 
 

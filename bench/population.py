@@ -12,6 +12,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from dataclasses import asdict
 
 from bench.impls import Case, ddpg_tui_config, rates, stamp
@@ -40,6 +41,39 @@ def measure_population(case: Case, members: int, threads: int, device: str) -> d
     events.close()
     one = rates(case, clock)
     return {"sps": one["sps"] * members, "cpu_sps": one["cpu_sps"] * members}
+
+
+def measure_batching(env: str, members: int, rounds: int = 10, updates: int = 40) -> dict[str, float]:
+    """What batching saves where the time goes: the fused update's wall time per member,
+    alone (K = 1) and in a batch of ``members``, one thread, random batches, the two timed in
+    alternating rounds. Medians, in ms."""
+    import statistics
+
+    import torch
+
+    from ddpg.config import AgentConfig
+    from ddpg.fused import FusedDDPG
+    from ddpg.resources import env_dims
+
+    s, (obs_dim, act_dim) = Settings(), env_dims(env)
+    torch.manual_seed(0)
+    timings: dict[int, list[float]] = {1: [], members: []}
+    agents, batches = {}, {}
+    for k in timings:
+        config = AgentConfig(hidden=list(s.hidden), batch_size=s.batch_size, actor_lr=s.lr, critic_lr=s.lr,
+                             gamma=s.gamma, tau=s.tau)
+        agents[k] = FusedDDPG(obs_dim, act_dim, [config] * k)
+        b = s.batch_size
+        batches[k] = (torch.randn(k, b, obs_dim), torch.rand(k, b, act_dim) * 2 - 1, -10 * torch.rand(k, b),
+                      torch.randn(k, b, obs_dim), torch.zeros(k, b))
+    for r in range(rounds + 1):  # round 0 warms up
+        for k in timings:
+            start = time.perf_counter()
+            for _ in range(updates):
+                agents[k].update(*batches[k])
+            if r:
+                timings[k].append((time.perf_counter() - start) / updates / k * 1e3)
+    return {"alone_ms": statistics.median(timings[1]), "batched_ms": statistics.median(timings[members])}
 
 
 def measure_separate(case: Case, members: int, root: str) -> dict[str, float]:

@@ -86,6 +86,22 @@ class Report:
         a, b = self._sps(*num, key="cpu_sps"), self._sps(*den, key="cpu_sps")
         return f", {a / b:.2f}x in CPU time" if a and b else ""
 
+    def _batching_lines(self) -> list[str]:
+        lines = []
+        for p in self.populations or []:
+            if "alone_ms" not in p:
+                continue
+            change = p["batched_ms"] / p["alone_ms"] - 1
+            lines.append(
+                f"Where the time goes, {p['members']} agents: one update per member takes {p['alone_ms']:.2f} ms alone "
+                f"and {p['batched_ms']:.2f} ms in a batch of {p['members']} (one thread, the fused update on random "
+                f"batches, alternating rounds): {change:+.0%} work per member in the batch. Separate processes "
+                f"already keep every core busy, so a population gains on them only what batching saves; 2x would "
+                f"need each member's update at half its cost alone.")
+        if lines:
+            lines.insert(0, "")
+        return lines
+
     def ratio_lines(self) -> list[str]:
         lines = []
         pairs = sorted({(r.env, r.buffer) for r in self.rows}, key=lambda p: (p[0] != TARGET_ENV, p))
@@ -198,5 +214,6 @@ class Report:
                 ratio = f"{p['population_sps'] / sep:.2f}" if sep else "-"
                 out.append(f"| {p['members']} | {p['device']} | {p['population_sps']:.1f} | "
                            f"{f'{sep:.1f}' if sep else '-'} | {ratio} |")
+            out += self._batching_lines()
         out += ["", "## Ratios against the targets", "", *[f"- {line}" for line in self.ratio_lines()], ""]
         return "\n".join(out)

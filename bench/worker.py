@@ -20,6 +20,10 @@ def run(job: dict) -> dict:
         from bench import memory
 
         out = memory.measure(job["env"], job["buffer"], job["strategy"], job.get("seed", 0))
+    elif job["kind"] == "batching":
+        from bench.population import measure_batching
+
+        out = measure_batching(job["env"], job["members"])
     elif job["kind"] == "population":
         from bench.population import measure_population, population_case
 

@@ -1,6 +1,7 @@
 """The benchmark harness on tiny settings: row schema, the report, the ratio marks."""
 
 import json
+import re
 import sys
 
 import pytest
@@ -40,6 +41,8 @@ def test_bench_command_prints_rows_and_writes_the_report(tmp_path):
     assert "steps/s ddpg-tui / cleanrl, Pendulum-v1, uniform, buffer 1,000" in text
     assert "## Populations" in text and "| 2 | cpu |" in text
     assert "population / separate processes, 2 agents, Pendulum-v1" in text
+    saved = re.search(r"one update per member takes ([\d.]+) ms alone and ([\d.]+) ms in a batch of 2", text)
+    assert saved and float(saved[1]) > 0 and float(saved[2]) > 0
 
 
 def test_sb3_row_in_process():
