@@ -81,8 +81,9 @@ def test_a_killed_child_is_shown_and_the_app_lives_on(runs_dir):
             os.kill(live.run.process.pid, signal.SIGKILL)
             await wait_for(pilot, lambda: not live.history.active, timeout=10, what="the crash to be noticed")
             assert live.history.status == "failed"
-            error = str(live.query_one("#error").render())
-            assert "killed by SIGKILL" in error
+            # The screen shows the error when it handles RunEnded, a message after the history's update.
+            await wait_for(pilot, lambda: "killed by SIGKILL" in str(live.query_one("#error").render()),
+                           timeout=5, what="the error line")
             await wait_for(pilot, lambda: "failed" in status_text(app), timeout=5, what="the status line")
             await pilot.press("question_mark")  # still answering keys
             assert isinstance(app.screen, HelpScreen)
