@@ -20,7 +20,7 @@ import queue
 import signal
 import sys
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from app.tensorboard import TensorBoardWriter
@@ -58,62 +58,67 @@ def child_resume_main(config_json: str, events, running, stop, log_path: str | N
 
 def _child(config_json: str, events, running, stop, log_path: str | None, parent_pid: int,
            checkpoint_dir: str | None, resume: bool) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C belongs to the dashboard, which stops us
-    _redirect_output(log_path)
-    step = episode = 0
-    try:
+    def stream() -> Iterator[tuple[int, Event]]:
         from ddpg.checkpoint import LATEST
-        from ddpg.trainer import flush_denormals, resume as resume_run, train  # torch: only in the child
-
-        flush_denormals()
+        from ddpg.trainer import resume as resume_run, train
 
         config = RunConfig.model_validate_json(config_json)
         checkpoints = Path(checkpoint_dir) if checkpoint_dir else None
         if checkpoints is not None:  # an orphan of a killed driver may still be finishing here
             _hold_run_lock(checkpoints)
         if resume and checkpoints is not None and (checkpoints / LATEST).exists():
-            stream = resume_run(checkpoints / LATEST, should_stop=stop.is_set, checkpoint_dir=checkpoints)
+            run = resume_run(checkpoints / LATEST, should_stop=stop.is_set, checkpoint_dir=checkpoints)
         else:
-            stream = train(config, should_stop=stop.is_set, checkpoint_dir=checkpoints)
-        for event in stream:
-            step, episode = position(event, step, episode)
-            events.put(event)
-            if isinstance(event, Finished) or not _go_on(running, parent_pid):
-                return
-    except BaseException as exc:  # the trainer reports its own errors; this is start-up and transport
-        traceback.print_exc()
-        events.put(Finished("failed", step, episode, f"{type(exc).__name__}: {exc}"))
+            run = train(config, should_stop=stop.is_set, checkpoint_dir=checkpoints)
+        return ((0, event) for event in run)
+
+    _serve(stream, 1, events, running, log_path, parent_pid, tagged=False)
 
 
 def child_population_main(configs_json: str, events, running, stop, log_path: str | None, parent_pid: int,
                           checkpoint_dirs_json: str) -> None:
     """Fresh runs trained as one population (a sweep's pack of trials): puts (member, event)
     pairs on ``events``; every member ends with its own Finished."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    _redirect_output(log_path)
-    configs_json, checkpoint_dirs = json.loads(configs_json), [Path(d) for d in json.loads(checkpoint_dirs_json)]
-    where = {k: (0, 0) for k in range(len(configs_json))}  # members not finished: (step, episode)
-    try:
-        from ddpg.population import train_population
-        from ddpg.trainer import flush_denormals
+    configs_json = json.loads(configs_json)
 
-        flush_denormals()
+    def stream() -> Iterator[tuple[int, Event]]:
+        from ddpg.population import train_population
+
         configs = [RunConfig.model_validate_json(c) for c in configs_json]
+        checkpoint_dirs = [Path(d) for d in json.loads(checkpoint_dirs_json)]
         for run_dir in checkpoint_dirs:
             _hold_run_lock(run_dir)
-        for k, event in train_population(configs, should_stop=stop.is_set, checkpoint_dirs=checkpoint_dirs):
+        return train_population(configs, should_stop=stop.is_set, checkpoint_dirs=checkpoint_dirs)
+
+    _serve(stream, len(configs_json), events, running, log_path, parent_pid, tagged=True)
+
+
+def _serve(stream: Callable[[], Iterator[tuple[int, Event]]], members: int, events, running,
+           log_path: str | None, parent_pid: int, tagged: bool) -> None:
+    """The child's side: put every (member, event) of ``stream()`` on ``events`` (bare events
+    unless ``tagged``), waiting out pauses, until every member has finished or the parent is
+    gone. A failure outside the trainer (start-up, transport) ends each open member as failed."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C belongs to the dashboard, which stops us
+    _redirect_output(log_path)
+    put = (lambda k, event: events.put((k, event))) if tagged else (lambda k, event: events.put(event))
+    where = {k: (0, 0) for k in range(members)}  # members not finished: (step, episode)
+    try:
+        from ddpg.trainer import flush_denormals  # torch: only in the child
+
+        flush_denormals()
+        for k, event in stream():
             where[k] = position(event, *where[k])
-            events.put((k, event))
+            put(k, event)
             if isinstance(event, Finished):
                 del where[k]
                 if not where:
                     return
             if not _go_on(running, parent_pid):
                 return
-    except BaseException as exc:
+    except BaseException as exc:  # the trainer reports its own errors; this is start-up and transport
         traceback.print_exc()
         for k, (step, episode) in where.items():
-            events.put((k, Finished("failed", step, episode, f"{type(exc).__name__}: {exc}")))
+            put(k, Finished("failed", step, episode, f"{type(exc).__name__}: {exc}"))
 
 
 def position(event: Event, step: int, episode: int) -> tuple[int, int]:
