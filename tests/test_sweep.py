@@ -77,6 +77,16 @@ def _trials(runs_dir: Path) -> list[sqlite3.Row]:
                           " ORDER BY trial").fetchall()
 
 
+def _trials_so_far(runs_dir: Path) -> list[sqlite3.Row]:
+    """``_trials`` while a driver starts up: none before its store has its tables."""
+    if not (runs_dir / "runs.sqlite").exists():
+        return []
+    try:
+        return _trials(runs_dir)
+    except sqlite3.OperationalError:  # the file exists, the schema is not written yet
+        return []
+
+
 def _episode_numbers(runs_dir: Path, run_id: str) -> list[int]:
     with _store(runs_dir) as db:
         return [r[0] for r in db.execute("SELECT episode FROM episodes WHERE run_id = ? ORDER BY episode", (run_id,))]
@@ -108,7 +118,7 @@ def interrupt_sweep(runs_dir: Path, args: list[str], episodes: int) -> None:
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline:
             time.sleep(0.3)
-            if (runs_dir / "runs.sqlite").exists() and any(r["episodes"] >= episodes for r in _trials(runs_dir)):
+            if any(r["episodes"] >= episodes for r in _trials_so_far(runs_dir)):
                 break
         driver.send_signal(signal.SIGINT)
         assert driver.wait(60) == 130
@@ -163,9 +173,7 @@ def test_a_killed_driver_resumes_with_each_trial_exactly_once(runs_dir, grid_fil
         deadline = time.monotonic() + 240
         while time.monotonic() < deadline:  # kill it once a trial has finished and the next is under way
             time.sleep(0.3)
-            if not (runs_dir / "runs.sqlite").exists():
-                continue
-            rows = _trials(runs_dir)
+            rows = _trials_so_far(runs_dir)
             if any(r["status"] == "finished" for r in rows) and any(
                     r["status"] == "running" and r["episodes"] >= 3 for r in rows):
                 break
