@@ -119,14 +119,32 @@ class RunStore:
             raise StoreError(f"no run store at {self.path}")
         try:
             self.runs_dir.mkdir(parents=True, exist_ok=True)
-            self.db = sqlite3.connect(self.path, timeout=60.0, isolation_level=None)
-            self.db.execute("PRAGMA busy_timeout = 60000")
-            self.db.execute("PRAGMA journal_mode = WAL")
-            self.db.execute("PRAGMA synchronous = NORMAL")
-            self.db.executescript(_SCHEMA)
+            self.db = self._open()
         except (OSError, sqlite3.Error) as exc:
             raise StoreError(f"cannot use runs dir {self.runs_dir}: {exc}") from None
         self.db.row_factory = sqlite3.Row
+
+    def _open(self, patience_s: float = 60.0) -> sqlite3.Connection:
+        """Connect and set up. Switching a new file to WAL can fail at once with 'database
+        is locked' while another process sets it up too (SQLite does not wait on the busy
+        timeout there), so set-up is retried until ``patience_s`` runs out."""
+        deadline = time.monotonic() + patience_s
+        while True:
+            db = sqlite3.connect(self.path, timeout=patience_s, isolation_level=None)
+            try:
+                db.execute(f"PRAGMA busy_timeout = {int(patience_s * 1000)}")
+                db.execute("PRAGMA journal_mode = WAL")
+                db.execute("PRAGMA synchronous = NORMAL")
+                db.executescript(_SCHEMA)
+                return db
+            except sqlite3.OperationalError as exc:
+                db.close()
+                if "locked" not in str(exc) or time.monotonic() > deadline:
+                    raise
+                time.sleep(0.05)
+            except BaseException:
+                db.close()
+                raise
 
     def close(self) -> None:
         self.db.close()
