@@ -69,15 +69,25 @@ def available(impl: str) -> bool:
     return module is None or importlib.util.find_spec(module) is not None
 
 
+def _neighbour_order(row: Row) -> int:
+    """Within one env and buffer: softmax, stratified, ddpg-tui uniform, the peers, then the rest,
+    so every row a target compares runs next to (or one row from) its reference."""
+    if row.impl != "ddpg-tui":
+        return 3
+    return {"softmax": 0, "stratified": 1, "uniform": 2}.get(row.strategy, 4)
+
+
 def plan(mode: Mode, impls: list[str], strategies: list[str]) -> list[Row]:
     rows = []
     for env in mode.envs:
         for buffer in mode.buffers:
+            group = []
             for impl in impls:
                 for strategy in strategies:
                     wanted = strategy == "uniform" or buffer in mode.strategy_buffers
                     if wanted and strategy in IMPLS[impl].strategies:
-                        rows.append(Row(env, strategy, buffer, impl))
+                        group.append(Row(env, strategy, buffer, impl))
+            rows += sorted(group, key=_neighbour_order)  # stable: impls keep their order
     return rows
 
 

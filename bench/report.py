@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import platform
+import statistics
 import time
 from dataclasses import dataclass
 
@@ -76,15 +77,24 @@ class Report:
     skipped: list[str]
     populations: list[dict] = None
 
-    def _sps(self, env: str, strategy: str, buffer: int, impl: str, key: str = "sps") -> float | None:
+    def _row(self, env: str, strategy: str, buffer: int, impl: str):
         for row in self.rows:
             if (row.env, row.strategy, row.buffer, row.impl) == (env, strategy, buffer, impl):
-                return row.record()[key]
+                return row if row.record()["sps"] else None
         return None
 
-    def _cpu(self, num: tuple, den: tuple) -> str:
-        a, b = self._sps(*num, key="cpu_sps"), self._sps(*den, key="cpu_sps")
-        return f", {a / b:.2f}x in CPU time" if a and b else ""
+    def _ratio(self, num: tuple, den: tuple) -> tuple[float, str] | None:
+        """``num`` over ``den`` (row keys) as the median of the repeats' own ratios: the two rows
+        of one repeat ran next to each other, so a drift of the machine's speed between repeats
+        cancels out. The medians' ratio and the CPU-time ratio follow in the text."""
+        a, b = self._row(*num), self._row(*den)
+        if a is None or b is None or len(a.sps) != len(b.sps):
+            return None
+        ratios = sorted(x / y for x, y in zip(a.sps, b.sps))
+        medians = a.record()["sps"] / b.record()["sps"]
+        cpu = a.record()["cpu_sps"] / b.record()["cpu_sps"]
+        return statistics.median(ratios), (f"repeats {ratios[0]:.2f}-{ratios[-1]:.2f}, medians' ratio "
+                                           f"{medians:.2f}x, {cpu:.2f}x in CPU time")
 
     def _batching_lines(self) -> list[str]:
         lines = []
@@ -107,22 +117,22 @@ class Report:
         pairs = sorted({(r.env, r.buffer) for r in self.rows}, key=lambda p: (p[0] != TARGET_ENV, p))
         for num, den, limit in SPEED_TARGETS:
             for env, buffer in pairs:
-                a, b = self._sps(env, "uniform", buffer, num), self._sps(env, "uniform", buffer, den)
-                if a and b:
-                    target = (f"target >= {limit}x: {_mark(a / b, limit, True)}" if env == TARGET_ENV
+                ratio = self._ratio((env, "uniform", buffer, num), (env, "uniform", buffer, den))
+                if ratio:
+                    value, detail = ratio
+                    target = (f"target >= {limit}x: {_mark(value, limit, True)}" if env == TARGET_ENV
                               else "no target")
-                    cpu = self._cpu((env, "uniform", buffer, num), (env, "uniform", buffer, den))
                     lines.append(f"steps/s {num} / {den}, {env}, uniform, buffer {buffer:,}: "
-                                 f"{a / b:.2f}x ({target}{cpu})")
+                                 f"{value:.2f}x ({target}; {detail})")
         for strategy in [s for s in dict.fromkeys(r.strategy for r in self.rows) if s != "uniform"]:
             for env, buffer in pairs:
-                s, u = self._sps(env, strategy, buffer, "ddpg-tui"), self._sps(env, "uniform", buffer, "ddpg-tui")
-                if s and u:
+                ratio = self._ratio((env, "uniform", buffer, "ddpg-tui"), (env, strategy, buffer, "ddpg-tui"))
+                if ratio:
+                    value, detail = ratio
                     limit = STEP_TIME_TARGETS.get(strategy) if buffer == STRATEGY_BUFFER else None
-                    target = f"target <= {limit}x: {_mark(u / s, limit, False)}" if limit else "no target"
-                    cpu = self._cpu((env, "uniform", buffer, "ddpg-tui"), (env, strategy, buffer, "ddpg-tui"))
+                    target = f"target <= {limit}x: {_mark(value, limit, False)}" if limit else "no target"
                     lines.append(f"step time {strategy} / uniform, ddpg-tui, {env}, buffer {buffer:,}: "
-                                 f"{u / s:.3f}x ({target}{cpu})")
+                                 f"{value:.3f}x ({target}; {detail})")
         from bench.population import TARGET as POPULATION_TARGET
 
         for p in self.populations or []:
@@ -160,6 +170,9 @@ class Report:
             f"- Timed: {m.window:,} steps (env step and update), starting {m.skip:,} updated steps after the "
             f"warm-up. Median of {m.repeats} repeat(s), each row in a fresh process, rows interleaved "
             "(order reversed every other repeat); min-max is the spread over the repeats.",
+            "- Ratios: the median over the repeats of each repeat's own ratio. The rows a ratio compares "
+            "run next to each other in every repeat, so the machine's speed, which drifts over minutes, "
+            "weighs on both alike; the ratio of the medians follows in brackets.",
             "- Steps per CPU s: the same window over the process's own CPU time, which other processes "
             "on a shared machine disturb less (with one torch thread it equals steps/s on an idle "
             "machine). The targets are judged on steps/s.",

@@ -67,8 +67,30 @@ def test_full_plan_measures_every_strategy_for_ddpg_tui_and_uniform_for_the_othe
     assert {r.strategy for r in rows if r.impl != "ddpg-tui"} == {"uniform"}
 
 
+def test_rows_a_target_compares_run_next_to_each_other():
+    rows = plan(FULL, ["ddpg-tui", "sb3", "cleanrl"], ["uniform", "softmax", "stratified", "per"])
+    keys = [(r.env, r.buffer, r.strategy, r.impl) for r in rows]
+    for env in FULL.envs:
+        for buffer in FULL.buffers:
+            at = keys.index((env, buffer, "uniform", "ddpg-tui"))
+            assert keys[at + 1] == (env, buffer, "uniform", "sb3")
+            assert keys[at - 1] == (env, buffer, "stratified", "ddpg-tui")
+            assert abs(keys.index((env, buffer, "uniform", "cleanrl")) - at) <= 2
+            assert abs(keys.index((env, buffer, "softmax", "ddpg-tui")) - at) <= 2
+
+
 def _row(strategy, impl, sps, buffer=1_000_000):
-    return Row("Pendulum-v1", strategy, buffer, impl, sps=[sps], cpu_sps=[sps], peak_mb=[300.0])
+    sps = sps if isinstance(sps, list) else [sps]
+    return Row("Pendulum-v1", strategy, buffer, impl, sps=sps, cpu_sps=sps, peak_mb=[300.0] * len(sps))
+
+
+def test_a_ratio_is_the_median_of_each_repeats_own_ratio():
+    # The machine is slower in repeat 2 for both impls; the ratio of the medians (330 / 150)
+    # would mix repeat 2's ddpg-tui row with repeat 3's SB3 row.
+    rows = [_row("uniform", "ddpg-tui", [440.0, 330.0, 300.0]), _row("uniform", "sb3", [160.0, 120.0, 150.0])]
+    (line,) = Report(rows, [], FULL, Settings(), {}, "x", 0.0, 1.0, []).ratio_lines()
+    assert "ddpg-tui / sb3, Pendulum-v1, uniform, buffer 1,000,000: 2.75x (target >= 2.5x: PASS" in line
+    assert "repeats 2.00-2.75" in line and "medians' ratio 2.20x" in line
 
 
 def test_ratio_lines_mark_each_target():
