@@ -150,9 +150,9 @@ def drive(store: "RunStore", run_ids: list[str], events, *, json_out: bool,
     views and, given ``tensorboard``, an event file per run; Ctrl-C as app.signals says.
     ``events(stop)`` yields (member index, event). Returns the worst member status and the
     lowest final evaluation's mean return."""
-    from ddpg.trainer import flush_denormals
+    from ddpg.process import prepare_training_process
 
-    flush_denormals()  # this process only trains
+    prepare_training_process()  # this process only trains
     err = Console(stderr=True)
     summaries = [RunSummary() for _ in run_ids]
     members = []

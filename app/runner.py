@@ -103,9 +103,9 @@ def _serve(stream: Callable[[], Iterator[tuple[int, Event]]], members: int, even
     put = (lambda k, event: events.put((k, event))) if tagged else (lambda k, event: events.put(event))
     where = {k: (0, 0) for k in range(members)}  # members not finished: (step, episode)
     try:
-        from ddpg.trainer import flush_denormals  # torch: only in the child
+        from ddpg.process import prepare_training_process  # torch: only in the child
 
-        flush_denormals()
+        prepare_training_process()
         for k, event in stream():
             where[k] = position(event, *where[k])
             put(k, event)

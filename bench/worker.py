@@ -14,8 +14,10 @@ import sys
 def run(job: dict) -> dict:
     import torch
 
+    from ddpg.process import prepare_training_process
+
     torch.set_num_threads(job["threads"])
-    torch.set_flush_denormal(True)  # for every impl alike, as ddpg-tui's own processes do
+    prepare_training_process()  # for every impl alike, as ddpg-tui's own processes do
     if job["kind"] == "memory":
         from bench import memory
 

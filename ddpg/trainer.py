@@ -267,14 +267,6 @@ class Trainer:
         return event
 
 
-def flush_denormals() -> None:
-    """For a process that trains: Adam's second moments of tiny gradients sink into denormal
-    floats, which the CPU computes ~5x slower; flushing them to zero changes nothing a
-    float32 run can see. Process-wide (it also affects numpy), so the library never sets it
-    on its own: the CLI, the dashboard's training child and the benchmark workers call it."""
-    torch.set_flush_denormal(True)
-
-
 def train(
     config: RunConfig,
     *,

@@ -36,7 +36,7 @@ def runs_dir(tmp_path: Path) -> Path:
 
 @pytest.fixture(autouse=True)
 def _keep_subnormal_floats():
-    """Training entry points flush denormals process-wide (ddpg.trainer.flush_denormals);
+    """Training entry points flush denormals process-wide (ddpg.process.flush_denormals);
     in-process tests of them must not leave that on for the tests after them."""
     yield
     import torch

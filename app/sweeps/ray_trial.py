@@ -54,7 +54,8 @@ def report_to_tune(event: Event) -> None:
 def train_trial(params: dict, *, channel, trials: dict[int, tuple[str, str]]) -> None:
     """``params["trial"]``: the trial's index; ``trials``: index -> (run folder, config JSON)."""
     from ddpg.checkpoint import LATEST
-    from ddpg.trainer import flush_denormals, resume, train
+    from ddpg.process import prepare_training_process
+    from ddpg.trainer import resume, train
 
     trial = params["trial"]
     run_dir, config_json = Path(trials[trial][0]), trials[trial][1]
@@ -64,7 +65,7 @@ def train_trial(params: dict, *, channel, trials: dict[int, tuple[str, str]]) ->
     _hold_run_lock(run_dir)  # until this worker exits: Tune gives every trial its own
     _redirect_output(str(run_dir / LOG_NAME))
     logging.getLogger("ray").setLevel(logging.WARNING)  # not a line per checkpoint in the log
-    flush_denormals()
+    prepare_training_process()
     if tune.get_checkpoint() is not None and not (run_dir / LATEST).exists():
         raise RuntimeError(f"Ray retried this trial from a checkpoint, but {run_dir / LATEST} is not on "
                            "this node: the runs folder must be on storage that every Ray node shares")
