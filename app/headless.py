@@ -152,7 +152,7 @@ def drive(store: "RunStore", run_ids: list[str], events, *, json_out: bool,
     lowest final evaluation's mean return."""
     from ddpg.process import prepare_training_process
 
-    prepare_training_process()  # this process only trains
+    prepare_training_process(len(run_ids))  # this process only trains
     err = Console(stderr=True)
     summaries = [RunSummary() for _ in run_ids]
     members = []

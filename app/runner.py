@@ -105,7 +105,7 @@ def _serve(stream: Callable[[], Iterator[tuple[int, Event]]], members: int, even
     try:
         from ddpg.process import prepare_training_process  # torch: only in the child
 
-        prepare_training_process()
+        prepare_training_process(members)
         for k, event in stream():
             where[k] = position(event, *where[k])
             put(k, event)

@@ -17,7 +17,7 @@ def run(job: dict) -> dict:
     from ddpg.process import prepare_training_process
 
     torch.set_num_threads(job["threads"])
-    prepare_training_process()  # for every impl alike, as ddpg-tui's own processes do
+    prepare_training_process(job.get("members", 1))  # for every impl alike, as ddpg-tui's own processes do
     if job["kind"] == "memory":
         from bench import memory
 

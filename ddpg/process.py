@@ -15,7 +15,10 @@ import torch
 # glibc's mallopt parameters (malloc.h).
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 _MMAP_THRESHOLD = 32 * 2**20  # glibc's largest on 64-bit
-_TRIM_THRESHOLD = 512 * 2**20
+# Free heap kept per population member: an update's temporaries fit (0.6 faults an update
+# for one member, 20 for 32 at 4 MiB each), and a buffer's one-off temporaries of 10^6
+# entries (8 MiB each) still go back: a 10^6 softmax buffer's resident memory is unchanged.
+_TRIM_PER_MEMBER = 16 * 2**20
 
 
 def flush_denormals() -> None:
@@ -24,22 +27,23 @@ def flush_denormals() -> None:
     torch.set_flush_denormal(True)
 
 
-def keep_freed_memory() -> bool:
+def keep_freed_memory(members: int = 1) -> bool:
     """Keep freed blocks in the heap instead of handing them back to the kernel.
 
     An update allocates and frees tens of (batch x hidden) temporaries. By default glibc
     returns the heap's free top to the kernel (and serves some sizes by mmap), so the next
-    update faults the same pages in again, zeroed: 40-100 page faults a training step, 3-6%
-    of its time in the kernel. The process's peak memory is unchanged; its resident memory
-    just stays at the peak. False where the C library is not glibc (nothing changes there)."""
+    update faults the same pages in again, zeroed: 30-400 page faults an update, 3-6% of a
+    step's time in the kernel. ``members``: the agents this process trains at once (their
+    temporaries grow with it). False where the C library is not glibc (nothing changes there)."""
     try:
         mallopt = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").mallopt
     except (OSError, AttributeError):
         return False
     mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
-    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD)) and bool(mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD))
+    trim = min(_TRIM_PER_MEMBER * max(members, 1), 2**31 - 1)
+    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD)) and bool(mallopt(_M_TRIM_THRESHOLD, trim))
 
 
-def prepare_training_process() -> None:
+def prepare_training_process(members: int = 1) -> None:
     flush_denormals()
-    keep_freed_memory()
+    keep_freed_memory(members)

@@ -9,19 +9,20 @@ import pytest
 from conftest import ROOT
 
 # Fused updates in a fresh process; prints page faults per update. Without keep_freed_memory
-# glibc hands the temporaries' pages back to the kernel and faults them in again: 30-380 per
-# update measured here.
+# glibc hands the temporaries' pages back to the kernel and faults them in again: 30-400 per
+# update for one agent measured here.
 _FAULTS = """
 import resource, sys, torch
 from ddpg.config import AgentConfig
 from ddpg.fused import FusedDDPG
 from ddpg.process import keep_freed_memory
+k = int(sys.argv[2])
 if sys.argv[1] == "keep":
-    assert keep_freed_memory()
+    assert keep_freed_memory(k)
 torch.set_num_threads(1)
-agent = FusedDDPG(3, 1, [AgentConfig(hidden=[256, 256], batch_size=256)])
-batch = (torch.randn(1, 256, 3), torch.rand(1, 256, 1) * 2 - 1, torch.randn(1, 256), torch.randn(1, 256, 3),
-         torch.zeros(1, 256))
+agent = FusedDDPG(3, 1, [AgentConfig(hidden=[256, 256], batch_size=256)] * k)
+batch = (torch.randn(k, 256, 3), torch.rand(k, 256, 1) * 2 - 1, torch.randn(k, 256), torch.randn(k, 256, 3),
+         torch.zeros(k, 256))
 for _ in range(20):
     agent.update(*batch)
 before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
@@ -31,13 +32,14 @@ print((resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 200)
 """
 
 
-def _faults_per_update(mode: str) -> float:
-    proc = subprocess.run([sys.executable, "-c", _FAULTS, mode], cwd=ROOT, capture_output=True, text=True,
+def _faults_per_update(mode: str, members: int) -> float:
+    proc = subprocess.run([sys.executable, "-c", _FAULTS, mode, str(members)], cwd=ROOT, capture_output=True, text=True,
                           timeout=120)
     assert proc.returncode == 0, proc.stderr
     return float(proc.stdout.strip().splitlines()[-1])
 
 
 @pytest.mark.skipif(platform.libc_ver()[0] != "glibc", reason="mallopt is glibc's")
-def test_updates_stop_faulting_pages_in_once_freed_memory_is_kept():
-    assert _faults_per_update("keep") < 2
+@pytest.mark.parametrize("members", [1, 4])
+def test_updates_stop_faulting_pages_in_once_freed_memory_is_kept(members):
+    assert _faults_per_update("keep", members) < 2 * members
