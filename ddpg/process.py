@@ -15,9 +15,10 @@ import torch
 # glibc's mallopt parameters (malloc.h).
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 _MMAP_THRESHOLD = 32 * 2**20  # glibc's largest on 64-bit
-# Free heap kept per population member: an update's temporaries fit (0.6 faults an update
-# for one member, 20 for 32 at 4 MiB each), and a buffer's one-off temporaries of 10^6
-# entries (8 MiB each) still go back: a 10^6 softmax buffer's resident memory is unchanged.
+# Free heap kept per population member: an update's temporaries fit (0.6 page faults an
+# update for one member; 32 members need about 4 MiB each), while a buffer's one-off
+# temporaries of 10^6 entries (8 MiB each) still go back: a 10^6 softmax buffer's resident
+# memory is unchanged.
 _TRIM_PER_MEMBER = 16 * 2**20
 
 
