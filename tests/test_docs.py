@@ -1,0 +1,46 @@
+"""The docs stay true: the configuration page matches the models, and every link resolves."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from typing import get_args
+
+from ddpg.config import RunConfig
+from ddpg.reference import COMMAND, configuration_markdown
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
+
+
+def test_configuration_page_is_up_to_date():
+    page = (ROOT / "docs" / "configuration.md").read_text(encoding="utf-8")
+    assert page == configuration_markdown(), f"docs/configuration.md is stale: run `{COMMAND}`"
+
+
+def _stratified_ratio():
+    strategies = get_args(RunConfig.model_fields["buffer"].annotation.model_fields["strategy"].annotation)
+    return next(m.model_fields["ratio"] for m in strategies if "ratio" in m.model_fields)
+
+
+def test_generator_reflects_a_field():
+    rows = [line for line in configuration_markdown().splitlines() if line.startswith("| `buffer.strategy.ratio` |")]
+    assert len(rows) == 1
+    assert "≥ 0" in rows[0] and "≤ 1" in rows[0]
+    description = _stratified_ratio().description
+    assert description and description in rows[0]
+
+
+def test_relative_links_resolve():
+    broken = []
+    for page in PAGES:
+        text = re.sub(r"```.*?```", "", page.read_text(encoding="utf-8"), flags=re.S)
+        for target in LINK.findall(text):
+            if re.match(r"[a-z][a-z0-9+.-]*:", target) or target.startswith("#"):
+                continue
+            path = target.split("#", 1)[0]
+            if not (page.parent / path).exists():
+                broken.append(f"{page.relative_to(ROOT)}: {target}")
+    assert not broken, broken
