@@ -5,8 +5,6 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from typing import get_args
-
 from ddpg.config import RunConfig
 from ddpg.reference import COMMAND, configuration_markdown
 
@@ -20,17 +18,17 @@ def test_configuration_page_is_up_to_date():
     assert page == configuration_markdown(), f"docs/configuration.md is stale: run `{COMMAND}`"
 
 
-def _stratified_ratio():
-    strategies = get_args(RunConfig.model_fields["buffer"].annotation.model_fields["strategy"].annotation)
-    return next(m.model_fields["ratio"] for m in strategies if "ratio" in m.model_fields)
+def _ratio_description() -> str:
+    """The stratified ratio's description, as pydantic's JSON schema of the config gives it."""
+    models = RunConfig.model_json_schema()["$defs"].values()
+    return next(m["properties"]["ratio"]["description"] for m in models if "ratio" in m.get("properties", {}))
 
 
 def test_generator_reflects_a_field():
     rows = [line for line in configuration_markdown().splitlines() if line.startswith("| `buffer.strategy.ratio` |")]
     assert len(rows) == 1
     assert "≥ 0" in rows[0] and "≤ 1" in rows[0]
-    description = _stratified_ratio().description
-    assert description and description in rows[0]
+    assert _ratio_description() in rows[0]
 
 
 def _anchors(page: Path) -> set[str]:
