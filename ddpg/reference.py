@@ -152,8 +152,11 @@ def _schema_model(schema: dict, refs: dict[str, dict]) -> type[BaseModel] | None
 
 def _common_tag(members: list[type[BaseModel]]) -> str:
     """The first field every member declares as a Literal: the union's tag."""
+    def is_literal(model: type[BaseModel], name: str) -> bool:
+        return name in model.model_fields and get_origin(_unwrap(model.model_fields[name].annotation)) is Literal
+
     for name in members[0].model_fields:
-        if all(name in m.model_fields and get_origin(_unwrap(m.model_fields[name].annotation)) is Literal for m in members):
+        if all(is_literal(m, name) for m in members):
             return name
     raise ValueError(f"no tag field common to {[m.__name__ for m in members]}")
 
