@@ -416,7 +416,8 @@ def sweep(
 ) -> None:
     """Run a grid of configurations x seeds as trials on a process pool or a Ray cluster."""
     from app.store import StoreError
-    from app.sweeps.start import SweepError, make_backend, plan, resume_sweep, start_sweep
+    from app.sweeps.errors import SweepError
+    from app.sweeps.start import make_backend, plan, resume_sweep, start_sweep
 
     if (grid is None) == (resume_id is None):
         fail("invalid sweep", ["give a GRID to start a sweep, or --resume SWEEP_ID to continue one (not both)"])

@@ -17,8 +17,8 @@ from collections.abc import Callable, Iterator
 
 from app.store import RunStore
 from app.sweeps.driver import Backend
+from app.sweeps.errors import SweepError
 from app.sweeps.records import TrialRow
-from app.sweeps.start import SweepError
 from ddpg.config import RunConfig
 from ddpg.events import Episode, Eval, Event, Finished, RunStarted, Update
 

@@ -8,7 +8,8 @@ import socket
 
 import ray
 
-from app.sweeps.start import SweepError, default_workers
+from app.sweeps.cores import default_workers
+from app.sweeps.errors import SweepError
 
 _PROBE_S = 5.0
 _START_HINT = "start one with `ray start --head`, or leave out --address for a local Ray"

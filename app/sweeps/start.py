@@ -2,26 +2,15 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
 from app.store import RunStore, StoreError
+from app.sweeps.cores import default_workers
 from app.sweeps.driver import Backend, drive_sweep, local_backend
+from app.sweeps.errors import SweepError
 from app.sweeps.records import SweepRecords
 from ddpg.grids import GridError, Trial, grid_to_json, load_grid, trials
-
-
-class SweepError(ValueError):
-    """Bad sweep input; ``lines`` name the option or field and the rule."""
-
-    def __init__(self, *lines: str):
-        super().__init__(lines[0] if lines else "")
-        self.lines = list(lines)
-
-
-def default_workers() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def plan(grid: str, overrides: list[dict[str, Any]], seeds: int | None) -> list[Trial]:
