@@ -23,7 +23,6 @@ from app.store import RunStore, StoreError, check_run_id
 from ddpg.config import RunConfig
 
 FINAL_EPISODES = 10  # the final return is the mean of the last 10 episode returns
-ROLLING_WINDOW = 10  # the plot's rolling mean, as in the report's Figure 1
 PLOTS_EXTRA = "pip install 'ddpg-tui[plots]'"
 
 # Fields that cannot change an episode's return: runs differing only in these are repetitions

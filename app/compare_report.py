@@ -16,7 +16,7 @@ from rich.table import Table
 from rich.text import Text
 
 from app import stats
-from app.compare import FINAL_EPISODES, ROLLING_WINDOW, Comparison, require_matplotlib
+from app.compare import FINAL_EPISODES, Comparison, require_matplotlib
 from ddpg.atomic import atomic_write
 
 
@@ -144,8 +144,9 @@ def png_bytes(
     intervals: dict[str, tuple[float, float, float]] | None = None,
 ) -> bytes:
     """Figure 1 of the report: per configuration, the mean over runs of each run's rolling mean
-    (window 10) of episode returns, with a 95% Student-t band over runs. With ``intervals``
-    (name -> (IQM, low, high) of the final return), a second panel draws those."""
+    (``stats.ROLLING_WINDOW`` episodes) of episode returns, with a 95% Student-t band over
+    runs. With ``intervals`` (name -> (IQM, low, high) of the final return), a second panel
+    draws those."""
     require_matplotlib()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -163,11 +164,11 @@ def png_bytes(
     for i, name in enumerate(names):
         episodes = curves_by_config[name].shape[1]
         x = np.arange(1, episodes + 1)
-        centre, low, high = stats.t_interval(stats.rolling_mean(curves_by_config[name], ROLLING_WINDOW).T)
+        centre, low, high = stats.t_interval(stats.rolling_mean(curves_by_config[name], stats.ROLLING_WINDOW).T)
         ax.plot(x, centre, color=colors(i), label=name, linewidth=1.4)
         if not np.isnan(low).all():
             ax.fill_between(x, low, high, color=colors(i), alpha=0.18, linewidth=0)
-    ax.set_title(f"Average reward ({runs}, rolling average with window size {ROLLING_WINDOW}){env}, "
+    ax.set_title(f"Average reward ({runs}, rolling average with window size {stats.ROLLING_WINDOW}){env}, "
                  f"{len(names)} configurations", fontsize=10)
     ax.set_xlabel("episode")
     ax.set_ylabel("average return")
@@ -191,12 +192,6 @@ def png_bytes(
     out = io.BytesIO()
     figure.savefig(out, format="png")
     return out.getvalue()
-
-
-def plot_png(curves_by_config: dict[str, np.ndarray], path: Path, **options) -> None:
-    data = png_bytes(curves_by_config, **options)
-    with atomic_write(path, "wb") as out:
-        out.write(data)
 
 
 def comparison_png(comparison: Comparison) -> bytes:

@@ -18,10 +18,11 @@ from scipy.special import stdtr, stdtrit
 
 DEFAULT_RESAMPLES = 10_000
 CONFIDENCE = 0.95
+ROLLING_WINDOW = 10  # episodes in a curve's rolling mean, as the report's Figure 1 smooths them
 
 
 # -- per-run metrics ---------------------------------------------------------------------------
-def rolling_mean(x, window: int = 10) -> np.ndarray:
+def rolling_mean(x, window: int = ROLLING_WINDOW) -> np.ndarray:
     """Trailing rolling mean along the last axis: ``out[i] = mean(x[max(0, i-window+1) : i+1])``.
 
     The first ``window - 1`` points average the points that exist so far (1, 2, ...,

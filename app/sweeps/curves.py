@@ -1,5 +1,6 @@
 """A configuration's return curve over its seeds, as the report's Figure 1 draws it: the mean
-over trials of each trial's rolling mean (window 10), with a 95% Student-t band.
+over trials of each trial's rolling mean (``stats.ROLLING_WINDOW`` episodes), with a 95%
+Student-t band.
 
 While a sweep runs its trials have different lengths, so each episode is averaged over the
 trials that have reached it; ``seeds`` says how many that is.
@@ -13,7 +14,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from app import stats
-from app.compare import ROLLING_WINDOW
 
 
 @dataclass(frozen=True, eq=False)
@@ -31,7 +31,7 @@ class SeedBand:
         return len(self.episode)
 
 
-def seed_band(curves: Sequence[Sequence[float]], window: int = ROLLING_WINDOW) -> SeedBand:
+def seed_band(curves: Sequence[Sequence[float]], window: int = stats.ROLLING_WINDOW) -> SeedBand:
     """The band of the trials' episode-return curves (empty curves are trials not started)."""
     ordered = sorted((np.asarray(c, dtype=float) for c in curves if len(c)), key=len, reverse=True)
     n = len(ordered[0]) if ordered else 0

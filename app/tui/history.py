@@ -12,10 +12,10 @@ import time
 from collections import deque
 from dataclasses import dataclass, field
 
+from app.stats import ROLLING_WINDOW
 from ddpg.config import RunConfig, StratifiedStrategy
 from ddpg.events import Episode, Eval, Event, Finished, RunStarted, Update
 
-ROLLING_WINDOW = 10  # the report's Figure 1 smoothing
 RATE_WINDOW_S = 30.0  # steps/s is measured over the last half minute of arrivals
 
 

@@ -1,9 +1,9 @@
-"""Several runs' returns on one chart: each run's rolling mean (window 10)."""
+"""Several runs' returns on one chart: each run's rolling mean (``ROLLING_WINDOW`` episodes)."""
 
 from __future__ import annotations
 
+from app.stats import ROLLING_WINDOW
 from app.tui.downsample import means
-from app.tui.history import ROLLING_WINDOW
 from app.tui.widgets.chart import Chart
 
 

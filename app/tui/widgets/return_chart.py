@@ -1,9 +1,9 @@
-"""Episode returns, their rolling mean (window 10, as the report plots it) and the evaluations."""
+"""Episode returns, their rolling mean (as the report plots it) and the evaluations."""
 
 from __future__ import annotations
 
+from app.stats import ROLLING_WINDOW
 from app.tui.downsample import envelope, means
-from app.tui.history import ROLLING_WINDOW
 from app.tui.widgets.chart import Chart
 
 EVAL_MARKER = "◆"

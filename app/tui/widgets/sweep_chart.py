@@ -1,13 +1,14 @@
 """A sweep's return curves: per configuration, the mean over seeds of each trial's rolling
-mean (window 10) as a line, and its 95% Student-t band as two dim lines of the same colour.
+mean (``ROLLING_WINDOW`` episodes) as a line, and its 95% Student-t band as two dim lines
+of the same colour.
 
 Two dotted lines read better in a terminal than a filled region: with several
 configurations a fill hides the curves beneath it, and dots tell the band from the solid
 mean even without colour. The legend is a widget of its own (``SweepLegend``): inside the
 plot, a dozen configurations would cover the curves.
 
-A dozen configurations are 36 series, which plotext takes 50-100 ms to draw; a chart that
-slow redraws less often (``DRAW_SHARE``), so the table and the keys stay quick.
+A dozen configurations are 36 series, slow for plotext to draw; a slow chart redraws less
+often (``DRAW_SHARE``), so the table and the keys stay quick.
 """
 
 from __future__ import annotations
@@ -16,14 +17,14 @@ import time
 
 import numpy as np
 
-from app.compare import ROLLING_WINDOW
+from app.stats import ROLLING_WINDOW
 from app.sweeps.feed import SweepFeed
 from app.tui.downsample import means
 from app.tui.widgets.chart import Chart
 
 BAND_MARKER = "·"
 BAND_SHADE = 0.35  # the band's colour: a third of the way from the line's colour to the background
-DRAW_SHARE = 0.05  # new data is drawn at most this share of the time: after a 100 ms draw, 2 s later
+DRAW_SHARE = 0.05  # new data is drawn at most this share of the time (a draw of d waits d / DRAW_SHARE)
 
 
 def shade(colour: tuple[int, int, int], dark: bool) -> tuple[int, int, int]:
