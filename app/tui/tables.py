@@ -1,8 +1,10 @@
-"""Small helpers for the dashboard's DataTables."""
+"""What the dashboard's DataTables share: the styles of run statuses, the row under the cursor."""
 
 from __future__ import annotations
 
 from textual.widgets import DataTable
+
+STATUS_STYLES = {"running": "bold", "finished": "", "interrupted": "italic", "failed": "bold reverse"}
 
 
 def cursor_key(table: DataTable) -> str | None:

@@ -7,9 +7,9 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Static
-from app.tui.tables import cursor_key
 
-STATUS_STYLES = {"running": "bold", "finished": "", "interrupted": "italic", "failed": "bold reverse"}
+from app.tui.tables import STATUS_STYLES, cursor_key
+
 REFRESH_S = 2.0
 # The most telling columns first: at 80 columns the table scrolls sideways after the strategy.
 COLUMNS = ("", "run", "status", "episodes", "best eval", "strategy", "env", "steps", "last return")
@@ -64,9 +64,7 @@ class RunsScreen(Screen):
             return
         self._rows_key = key
         table = self.query_one(DataTable)
-        cursor_key = None
-        if table.row_count:
-            cursor_key = table.coordinate_to_cell_key(table.cursor_coordinate).row_key.value
+        current = cursor_key(table)
         table.clear()
         for r in reversed(rows):  # newest first
             table.add_row(
@@ -75,8 +73,8 @@ class RunsScreen(Screen):
                 _number(r.best_eval), short_strategy(r.strategy), r.env_id, Text(f"{r.steps:,}", justify="right"),
                 _number(r.last_return), key=r.run_id,
             )
-        if cursor_key is not None and cursor_key in table.rows:
-            table.move_cursor(row=table.get_row_index(cursor_key))
+        if current is not None and current in table.rows:
+            table.move_cursor(row=table.get_row_index(current))
         self.query_one("#runs-title", Static).update(
             Text(f"runs in {self.app.store.runs_dir} · {len(rows)} runs · {len(self.marked)} marked")
         )

@@ -11,7 +11,7 @@ from textual.widgets import DataTable
 
 from app.sweeps.feed import SweepFeed
 from app.sweeps.listing import fmt_progress, fmt_return
-from app.tui.screens.runs import STATUS_STYLES
+from app.tui.tables import STATUS_STYLES, cursor_key
 
 COLUMNS = ("trial", "configuration", "seed", "status", "progress", "last return", "final eval")
 STYLES = {**STATUS_STYLES, "pending": "dim"}
@@ -46,6 +46,5 @@ class TrialsTable(DataTable):
                 Text(fmt_return(state.final_eval), justify="right"))
 
     def current_trial(self) -> int | None:
-        if not self.row_count:
-            return None
-        return int(self.coordinate_to_cell_key(self.cursor_coordinate).row_key.value)
+        key = cursor_key(self)
+        return None if key is None else int(key)
