@@ -21,7 +21,7 @@ from app.tui.history import RunHistory
 from app.tui.messages import RunEnded, RunUpdated
 from app.tui.screens.configure import ConfigureScreen
 from app.tui.screens.confirm import ConfirmScreen
-from app.tui.screens.help import HelpScreen
+from app.tui.screens.help import HelpScreen, Sections
 from app.tui.screens.live import LiveScreen
 from app.tui.screens.overlay import OverlayScreen
 from app.tui.screens.runs import RunsScreen
@@ -196,7 +196,7 @@ class DashboardApp(App, inherit_bindings=False):
     def action_help(self) -> None:
         if not isinstance(self.screen, HelpScreen):
             if not self.is_screen_installed("help"):
-                self.install_screen(HelpScreen(), "help")  # composed once: later openings are quick
+                self.install_screen(HelpScreen(help_sections()), "help")  # composed once: later openings are quick
             self.push_screen("help")
 
     def action_toggle_theme(self) -> None:
@@ -229,8 +229,15 @@ class DashboardApp(App, inherit_bindings=False):
     def on_unmount(self) -> None:
         self.abandon_runs()  # however the app ends, no child is left training unrecorded
 
-    def run_status(self, run_id: str) -> str:
-        return self.store.get_run(run_id).status
+
+def help_sections() -> Sections:
+    """The help's key sections, read from the app and its screens."""
+    from app.tui.screens.sweep import SweepScreen
+
+    palette = Binding("ctrl+p", "command_palette", "commands: themes, screenshots, keys")
+    return [("everywhere", [*DashboardApp.BINDINGS, palette]), ("configure", ConfigureScreen.BINDINGS),
+            ("live view", LiveScreen.BINDINGS), ("runs", RunsScreen.BINDINGS),
+            ("sweeps", SweepsScreen.BINDINGS), ("sweep", SweepScreen.BINDINGS)]
 
 
 def make_app(runs_dir: Path | str, *, start: RunConfig | None = None, preset: str | None = None,

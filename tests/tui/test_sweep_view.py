@@ -14,7 +14,7 @@ from textual.widgets import DataTable
 from tui_helpers import run_async, wait_for
 
 from app.store import RunStore
-from app.tui.app import make_app
+from app.tui.app import help_sections, make_app
 from app.tui.screens.help import help_text
 from app.tui.screens.live import LiveScreen
 from app.tui.screens.runs import RunsScreen
@@ -177,7 +177,7 @@ def test_keys_reach_the_sweep_from_the_runs_list(sweep_dir):
 
 
 def test_help_and_footer_name_the_keys(sweep_dir):
-    lines = help_text().plain.splitlines()
+    lines = help_text(help_sections()).plain.splitlines()
     assert any(re.match(r"\s+w\s+the sweeps in the store", line) for line in lines)  # in the runs section
     assert any(re.match(r"\s+b\s+show or hide the 95% bands", line) for line in lines)  # in the sweep section
     assert any(line.startswith("sweep    per configuration, the mean over its seeds") for line in lines)

@@ -1,5 +1,5 @@
-"""The help screen (``?``): every key binding, read from the screens themselves, and what
-the charts show."""
+"""The help screen (``?``): every key binding, in the sections the app gives it (read from
+the screens themselves), and what the charts show."""
 
 from __future__ import annotations
 
@@ -10,15 +10,20 @@ from textual.containers import VerticalScroll
 from textual.screen import Screen
 from textual.widgets import Static
 
-CHARTS = """\
-return   every episode's return (dots), their rolling mean over 10 episodes (line) and the
+from app.stats import ROLLING_WINDOW
+
+# A section: its title and the bindings it lists (Bindings or Textual's tuples).
+Sections = list[tuple[str, list]]
+
+CHARTS = f"""\
+return   every episode's return (dots), their rolling mean over {ROLLING_WINDOW} episodes (line) and the
          noise-free evaluations (◆)
 buffer   stratified: good and bad fill, and the threshold t on the right axis;
          other strategies: the transitions stored
 losses   critic loss (left axis) and actor loss (right axis), means over each loss report
 Q        mean Q of the training batches; at each evaluation the critic's estimate Q(s, μ(s))
          (◆) against the discounted return actually observed from those states (+)
-sweep    per configuration, the mean over its seeds of each trial's rolling mean over 10
+sweep    per configuration, the mean over its seeds of each trial's rolling mean over {ROLLING_WINDOW}
          episodes (line) and the 95% Student-t interval of that mean (dotted); each
          episode averages the trials that have reached it (the legend says how many)
 Long runs are drawn with about one point per column (min and max of each column)."""
@@ -36,25 +41,12 @@ def binding_rows(bindings) -> list[tuple[str, str]]:
     return [(" / ".join(keys), what) for what, keys in rows.items()]
 
 
-def help_sections():
-    from app.tui.app import DashboardApp
-    from app.tui.screens.configure import ConfigureScreen
-    from app.tui.screens.live import LiveScreen
-    from app.tui.screens.runs import RunsScreen
-    from app.tui.screens.sweep import SweepScreen
-    from app.tui.screens.sweeps import SweepsScreen
-
-    return [("everywhere", [*DashboardApp.BINDINGS, Binding("ctrl+p", "command_palette", "commands: themes, screenshots, keys")]), ("configure", ConfigureScreen.BINDINGS),
-            ("live view", LiveScreen.BINDINGS), ("runs", RunsScreen.BINDINGS),
-            ("sweeps", SweepsScreen.BINDINGS), ("sweep", SweepScreen.BINDINGS)]
-
-
-def help_text() -> Text:
+def help_text(sections: Sections) -> Text:
     """Keys and charts as one Text, laid out by hand: a Rich table is measured and drawn
     several times per opening, which made the help the slowest key in the app."""
     text = Text()
     text.append("Keys\n", style="bold")
-    for section, bindings in help_sections():
+    for section, bindings in sections:
         for i, (key, what) in enumerate(binding_rows(bindings)):
             text.append(f"{section if i == 0 else '':<12}", style="bold")
             text.append(f"{key:<14}", style="bold")
@@ -66,14 +58,18 @@ def help_text() -> Text:
 
 
 class HelpScreen(Screen[None]):
-    """A full screen, not a modal: blending a modal's backdrop over four charts costs
-    about 150 ms per opening, far too slow for a key press."""
+    """A full screen, not a modal: blending a modal's backdrop over four charts made each
+    opening far too slow for a key press."""
 
     BINDINGS = [Binding("escape,q,question_mark,f1", "close", "Close")]
 
+    def __init__(self, sections: Sections):
+        super().__init__()
+        self.sections = sections
+
     def compose(self) -> ComposeResult:
         with VerticalScroll(id="help"):
-            yield Static(help_text())
+            yield Static(help_text(self.sections))
 
     def action_close(self) -> None:
         self.dismiss(None)
