@@ -1,5 +1,7 @@
 """The fused update path computes the reference (autograd) DDPG update."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -53,10 +55,7 @@ def test_importance_weights_scale_the_critic_loss():
     reference, fused = twins(AgentConfig(hidden=[32]))
     batch = random_batch(n=32)
     weights = torch.linspace(0.1, 1.0, 32)
-    weighted = type(batch)(*[getattr(batch, f) for f in ("obs", "action", "reward", "next_obs", "terminated", "indices")],
-                           **({"weights": weights} if "weights" in type(batch).__dataclass_fields__ else {}))
-    if getattr(weighted, "weights", None) is None:
-        pytest.skip("Batch has no weights field yet")
+    weighted = dataclasses.replace(batch, weights=weights)
     a, b = reference.update(weighted), fused.update(weighted)
     torch.testing.assert_close(b.critic_loss, a.critic_loss, atol=1e-5, rtol=1e-4)
     assert_same_networks(reference, fused)
