@@ -17,6 +17,7 @@ run: $(STAMP)
 	$(BIN)/ddpg-tui $(RUN_ARGS)
 
 test: $(STAMP)
+	$(BIN)/lint-imports --no-cache --no-logo
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 clean:
