@@ -2,38 +2,23 @@
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from collections import deque
 from pathlib import Path
-from typing import IO
 
 from rich.console import Console
 from rich.progress import BarColumn, Progress, ProgressColumn, Task, TextColumn, TimeRemainingColumn
 from rich.table import Table
 from rich.text import Text
 
+from app.recording import RunRecorder, checkpoint_ahead_of_the_store, starting_over
 from app.signals import graceful_stop
 from app.store import RunStore, StoreError
-from app.tensorboard import TensorBoardWriter
 from ddpg.config import RunConfig
 from ddpg.events import Episode, Eval, Event, Finished, RunStarted
 
 ROLLING_WINDOW = 10  # the report's Figure 1 smoothing
-
-
-class JsonLines:
-    """One JSON object per event on ``out``, each tagged with the run id."""
-
-    def __init__(self, run_id: str, out: IO[str]):
-        self.run_id, self.out = run_id, out
-
-    def __call__(self, event: Event) -> None:
-        record = event.to_dict()
-        record = {"event": record.pop("event"), "run_id": self.run_id, **record}
-        self.out.write(json.dumps(record) + "\n")
-        self.out.flush()
 
 
 class _StepsPerSecond(ProgressColumn):
@@ -155,16 +140,9 @@ def drive(store: "RunStore", run_ids: list[str], events, *, json_out: bool,
     prepare_training_process(len(run_ids))  # this process only trains
     err = Console(stderr=True)
     summaries = [RunSummary() for _ in run_ids]
-    members = []
-    writers: list[TensorBoardWriter] = []
-    for run_id, summary in zip(run_ids, summaries):
-        sinks = [lambda e, r=run_id: store.record(r, e), summary]
-        if json_out:
-            sinks.append(JsonLines(run_id, sys.stdout))
-        if tensorboard is not None:
-            writers.append(TensorBoardWriter(tensorboard, run_id))
-            sinks.append(writers[-1])
-        members.append(sinks)
+    recorders = [RunRecorder(store, run_id, tensorboard=tensorboard, json_out=sys.stdout if json_out else None)
+                 for run_id in run_ids]
+    members = [[recorder, summary] for recorder, summary in zip(recorders, summaries)]
     members[0].append(ProgressBar(err, summaries[0]))
 
     def finish_unfinished(status: str, message: str) -> None:
@@ -183,8 +161,8 @@ def drive(store: "RunStore", run_ids: list[str], events, *, json_out: bool,
         except Exception as exc:  # the trainer could not even start (env, memory, disk)
             finish_unfinished("failed", f"{type(exc).__name__}: {exc}")
         finally:
-            for writer in writers:
-                writer.close()
+            for recorder in recorders:
+                recorder.close()
     out = err if json_out else Console()
     for run_id, summary in zip(run_ids, summaries):
         out.print(summary_table(run_id, summary))
@@ -227,17 +205,13 @@ def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool,
         latest = checkpoints / LATEST
         if latest.exists():
             config, meta, tensors = load_checkpoint(latest)
-            if int(meta["episode"]) > store.recorded_episodes(run_id):
-                # A training child that outlived its dashboard checkpointed episodes nobody
-                # recorded: resuming there would lose them, so the run starts over.
-                Console(stderr=True).print(f"{run_id}: its checkpoint is ahead of the stored episodes; "
-                                           "the run starts over", markup=False)
+            if checkpoint_ahead_of_the_store(store, run_id, int(meta["episode"])):
+                Console(stderr=True).print(starting_over(run_id), markup=False)
                 trainer = Trainer(config, checkpoints)
             else:
                 trainer = Trainer.restored(config, meta, tensors, checkpoints)
         else:
             trainer = Trainer(RunConfig.model_validate_json(run.config_json), checkpoints)
-        store.rewind(run_id, trainer.step, trainer.episode)
         return drive(store, [run_id], _single(trainer.run), json_out=json_out, tensorboard=tensorboard)
 
 

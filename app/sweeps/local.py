@@ -13,9 +13,10 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator
 
-from app.runner import LOG_NAME, PopulationProcess, TrainingProcess, child_resume_main
+from app.runner import PopulationProcess, TrainingProcess
 from app.store import RunStore
 from app.sweeps.records import TrialRow
+from app.training_child import LOG_NAME, child_resume_main
 from ddpg.checkpoint import LATEST
 from ddpg.config import RunConfig
 from ddpg.events import Event

@@ -20,7 +20,7 @@ from app.sweeps.driver import Backend
 from app.sweeps.records import TrialRow
 from app.sweeps.start import SweepError
 from ddpg.config import RunConfig
-from ddpg.events import Episode, Eval, Event, Finished, RunStarted, Update
+from ddpg.events import Event, Finished, RunStarted
 
 try:
     import ray
@@ -31,6 +31,7 @@ except ImportError as exc:
 
 from app.sweeps.ray_cluster import connect
 from app.sweeps.ray_trial import train_trial
+from app.training_child import position
 
 _IDLE_S = 0.1
 _MAX_FAILURES = 2  # Ray retries a trial whose worker died, from its last checkpoint
@@ -156,16 +157,12 @@ class TuneSweep:
                 ended = not fit.is_alive()  # before draining: a trial's last events precede fit's end
                 items = ray.get(channel.drain.remote())
                 for trial, event in items:
-                    step, episode = progress.get(trial, (0, 0))
                     if isinstance(event, RunStarted):
-                        step, episode = event.start_step, event.start_episode
-                    elif isinstance(event, (Episode, Eval)):
-                        step, episode = event.step, event.episode
-                    elif isinstance(event, Update):
-                        step = event.step
-                    elif isinstance(event, Finished):
+                        progress[trial] = (event.start_step, event.start_episode)
+                    else:
+                        progress[trial] = position(event, *progress.get(trial, (0, 0)))
+                    if isinstance(event, Finished):
                         finished.add(trial)
-                    progress[trial] = (step, episode)
                     yield trial, event
                 if ended and not items:
                     break

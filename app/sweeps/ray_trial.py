@@ -1,9 +1,9 @@
 """One sweep trial as a Ray Tune function trainable, run in a Ray worker.
 
-It trains like the local backend's child (``app.runner``): continues from ``latest.pt`` in
-the run folder when there is one, holds the run's lock, writes its output to the run's
-log. It never opens the run store: every event goes over the channel actor to the driver,
-whose answer says whether the driver has asked the trials to stop.
+It trains like the local backend's child (``app.training_child``): continues from
+``latest.pt`` in the run folder when there is one, holds the run's lock, writes its output
+to the run's log. It never opens the run store: every event goes over the channel actor to
+the driver, whose answer says whether the driver has asked the trials to stop.
 """
 
 from __future__ import annotations
@@ -16,7 +16,8 @@ from pathlib import Path
 import ray
 from ray import tune
 
-from app.runner import LOG_NAME, _hold_run_lock, _redirect_output
+from app.run_lock import hold_run_lock
+from app.training_child import LOG_NAME, redirect_output
 from ddpg.config import RunConfig
 from ddpg.events import Checkpoint, Episode, Event, Finished
 
@@ -62,8 +63,8 @@ def train_trial(params: dict, *, channel, trials: dict[int, tuple[str, str]]) ->
     link = DriverLink(channel, trial)
     if link.stopping:  # the sweep was stopped before this trial began: it stays pending
         return
-    _hold_run_lock(run_dir)  # until this worker exits: Tune gives every trial its own
-    _redirect_output(str(run_dir / LOG_NAME))
+    hold_run_lock(run_dir)  # until this worker exits: Tune gives every trial its own
+    redirect_output(str(run_dir / LOG_NAME))
     logging.getLogger("ray").setLevel(logging.WARNING)  # not a line per checkpoint in the log
     prepare_training_process()
     if tune.get_checkpoint() is not None and not (run_dir / LATEST).exists():

@@ -8,18 +8,19 @@ import time
 
 from tui_helpers import tiny_config
 
-from app.runner import RecordedRun, TrainingProcess, _redirect_output
+from app.runner import RecordedRun, TrainingProcess
 from app.store import RunStore
+from app.training_child import redirect_output
 from ddpg.events import Finished
 
 
 def raising_child(config_json, events, running, stop, log_path, *rest):
-    _redirect_output(log_path)
+    redirect_output(log_path)
     raise MemoryError("cannot allocate the replay buffer")  # before any event, as at start-up
 
 
 def exiting_child(config_json, events, running, stop, log_path, *rest):
-    _redirect_output(log_path)
+    redirect_output(log_path)
     print("native code aborted", file=sys.stderr, flush=True)
     os._exit(3)
 

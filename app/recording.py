@@ -1,0 +1,99 @@
+"""One recorder: a training run's events into the run store, TensorBoard and JSON lines.
+
+Whoever drives training (headless, the dashboard, a sweep) is the store's only writer and
+writes each run through a ``RunRecorder``. A run's first event, RunStarted, says where it
+(re)starts: the recorder first drops the rows the run wrote after that point (a run
+stopped or killed after its last checkpoint, or a driver that died mid-sweep left them),
+so every episode is stored exactly once.
+
+The converse case, a checkpoint ahead of the store, is decided here too: such a run
+starts over instead of resuming (``checkpoint_ahead_of_the_store``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from pathlib import Path
+from typing import IO
+
+from app.run_lock import wait_until_untrained
+from app.store import RunStore
+from app.tensorboard import TensorBoardWriter
+from ddpg.events import Event, RunStarted
+
+
+class JsonLines:
+    """One JSON object per event on ``out``: the event's name, the run id, ``tags``, then
+    the event's fields."""
+
+    def __init__(self, out: IO[str], run_id: str, tags: Mapping[str, object] | None = None):
+        self.out, self.run_id, self.tags = out, run_id, dict(tags or {})
+
+    def __call__(self, event: Event) -> None:
+        record = event.to_dict()
+        record = {"event": record.pop("event"), "run_id": self.run_id, **self.tags, **record}
+        self.out.write(json.dumps(record) + "\n")
+        self.out.flush()
+
+
+class RunRecorder:
+    """Called with each event of run ``run_id``: stores it and, given ``tensorboard``,
+    writes it to ``tensorboard/RUN_ID/``, and given ``json_out``, as a JSON line there
+    (carrying ``json_tags`` after the run id). ``close()`` once the events stop."""
+
+    def __init__(self, store: RunStore, run_id: str, *, tensorboard: Path | None = None,
+                 json_out: IO[str] | None = None, json_tags: Mapping[str, object] | None = None):
+        self.store, self.run_id = store, run_id
+        self.tensorboard = TensorBoardWriter(tensorboard, run_id) if tensorboard is not None else None
+        self.json = JsonLines(json_out, run_id, json_tags) if json_out is not None else None
+
+    def __call__(self, event: Event) -> None:
+        if isinstance(event, RunStarted):
+            self.store.rewind(self.run_id, event.start_step, event.start_episode)
+        self.store.record(self.run_id, event)
+        if self.tensorboard is not None:
+            self.tensorboard(event)
+        if self.json is not None:
+            self.json(event)
+
+    def close(self) -> None:
+        if self.tensorboard is not None:
+            self.tensorboard.close()
+
+
+def checkpoint_ahead_of_the_store(store: RunStore, run_id: str, episode: int) -> bool:
+    """Whether a checkpoint at ``episode`` holds episodes whose rows the store lacks.
+
+    A training process can outlive its driver (a killed dashboard or sweep) long enough to
+    checkpoint episodes nobody recorded. Resuming there would leave those episodes missing
+    for good, so such a run starts over instead."""
+    return episode > store.recorded_episodes(run_id)
+
+
+def set_aside_checkpoints_ahead_of_the_store(store: RunStore, run_ids: list[str]) -> list[str]:
+    """Rename (not delete) the checkpoint of each run that is ahead of the store, or that
+    cannot be read, so the run starts over; returns those run ids. Waits first for any
+    process that still trains one of the runs."""
+    from ddpg.checkpoint import LATEST, CheckpointError, checkpoint_position
+
+    restarted = []
+    for run_id in run_ids:
+        wait_until_untrained(store.run_dir(run_id))  # an orphan may still be writing its checkpoint
+        path = store.run_dir(run_id) / LATEST
+        if not path.exists():
+            continue
+        try:
+            _, episode = checkpoint_position(path)
+            ahead = checkpoint_ahead_of_the_store(store, run_id, episode)
+        except CheckpointError:
+            ahead = True  # unreadable: start over as well
+        if ahead:
+            path.replace(path.with_name(LATEST + ".ahead-of-store"))
+            restarted.append(run_id)
+    return restarted
+
+
+def starting_over(run_id: str, what: str = "run") -> str:
+    """What to tell the user about a run (or a sweep's trial) whose checkpoint is ahead of the store."""
+    return f"{run_id}: its checkpoint is ahead of the stored episodes; the {what} starts over"
