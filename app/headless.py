@@ -1,4 +1,5 @@
-"""Consumers of the event stream for ``--no-ui``: JSON lines, a Rich progress bar, a summary."""
+"""Training in this process for ``--no-ui``: each run recorded (``app.recording``: the store,
+JSON lines, TensorBoard), with a Rich progress bar and a summary on the terminal."""
 
 from __future__ import annotations
 
@@ -131,8 +132,9 @@ def summary_table(run_id: str, summary: RunSummary) -> Table:
 
 def drive(store: "RunStore", run_ids: list[str], events, *, json_out: bool,
           tensorboard: Path | None = None) -> tuple[str, float | None]:
-    """Feed the events of one run, or of a population's runs, to the store, the terminal
-    views and, given ``tensorboard``, an event file per run; Ctrl-C as app.signals says.
+    """Feed the events of one run, or of a population's runs, to a recorder per run (the
+    store, JSON lines on stdout given ``json_out``, TensorBoard given ``tensorboard``) and to
+    the terminal views; Ctrl-C as app.signals says.
     ``events(stop)`` yields (member index, event). Returns the worst member status and the
     lowest final evaluation's mean return."""
     from ddpg.process import prepare_training_process
