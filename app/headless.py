@@ -15,11 +15,10 @@ from rich.text import Text
 
 from app.recording import RunRecorder, checkpoint_ahead_of_the_store, starting_over
 from app.signals import graceful_stop
+from app.stats import ROLLING_WINDOW
 from app.store import RunStore, StoreError
 from ddpg.config import RunConfig
 from ddpg.events import Episode, Eval, Event, Finished, RunStarted
-
-ROLLING_WINDOW = 10  # the report's Figure 1 smoothing
 
 
 class _StepsPerSecond(ProgressColumn):

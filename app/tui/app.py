@@ -15,7 +15,8 @@ from textual.binding import Binding
 
 from ddpg.config import RunConfig
 from ddpg.events import Finished
-from app.runner import RecordedRun, child_main
+from app.runner import RecordedRun
+from app.training_child import child_main
 from app.store import RunStore, StoreError
 from app.tui.history import RunHistory
 from app.tui.messages import RunEnded, RunUpdated
