@@ -1,75 +1,44 @@
 """Run configuration: pydantic models shared by the CLI, the TUI and the trainer.
 
-Every model forbids unknown keys, so a typo in a preset or a ``--set`` fails loudly
-instead of being ignored.
+Every model forbids unknown keys (``ConfigModel``). The strategies are declared in
+``ddpg.strategies``; their models are re-exported here.
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import Field, GetCoreSchemaHandler, field_validator, model_validator
 
+from ddpg import strategies
 from ddpg.envs import check_continuous_env
+from ddpg.model import ConfigModel as _Model
+from ddpg.strategies.base import StrategyModel
+from ddpg.strategies.per import DEFAULT_BETA_STEPS, PerStrategy
+from ddpg.strategies.softmax import SoftmaxStrategy
+from ddpg.strategies.stratified import StratifiedStrategy
+from ddpg.strategies.uniform import UniformStrategy
 
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, validate_assignment=True)
-
-
-class UniformStrategy(_Model):
-    """The paper's baseline: i.i.d. uniform over the stored transitions."""
-
-    kind: Literal["uniform"] = "uniform"
-
-
-class SoftmaxStrategy(_Model):
-    """p_i = softmax(|r_i - mean(r)| / beta) over every stored transition (eqs. 4-5)."""
-
-    kind: Literal["softmax"] = "softmax"
-    beta: float = Field(1.0, gt=0, description="temperature; larger is closer to uniform")
-
-
-class StratifiedStrategy(_Model):
-    """Episodes go to a good or a bad part by their return against mean + x*std (eq. 6)."""
-
-    kind: Literal["stratified"] = "stratified"
-    x: float = Field(0.5, ge=-10, le=10, description="threshold offset in rolling std units")
-    ratio: float = Field(0.7, ge=0, le=1, description="share of each batch taken from the good part")
-    window: int = Field(50, ge=2, le=100_000, description="episodes in the rolling threshold")
-
-
-DEFAULT_BETA_STEPS = 100_000  # per's annealing horizon when neither it nor the budget gives one
-
-
-class PerStrategy(_Model):
-    """Proportional prioritized replay (Schaul et al. 2015): P(i) = p_i^alpha / sum_j p_j^alpha
-    with p_i = |TD error_i| + eps, new transitions at the largest priority seen so far, and
-    importance weights (N P(i))^-beta / max_j (N P(j))^-beta on the critic loss.
-
-    beta anneals linearly with the transitions added (env steps): beta0 at the start, 1 after
-    ``beta_steps``. ``beta_steps`` None means the run's budget: ``train.steps``, or with an
-    ``episodes`` budget ``episodes`` times the env's time limit, or DEFAULT_BETA_STEPS when
-    that is unknown (``RunConfig.step_budget``)."""
-
-    kind: Literal["per"] = "per"
-    alpha: float = Field(0.6, ge=0, le=1, description="priority exponent; 0 is uniform")
-    beta0: float = Field(0.4, ge=0, le=1, description="initial importance-sampling exponent")
-    beta_steps: int | None = Field(
-        None, ge=1, le=1_000_000_000, description="env steps over which beta anneals to 1 (None: the run's budget)"
-    )
-    eps: float = Field(1e-6, gt=0, le=1, description="added to |TD error|, so no priority is 0")
-
-
-Strategy = Annotated[
-    Union[UniformStrategy, SoftmaxStrategy, StratifiedStrategy, PerStrategy],
-    Field(discriminator="kind"),
+__all__ = [
+    "DEFAULT_BETA_STEPS", "AgentConfig", "BufferConfig", "EnvConfig", "NoiseConfig", "PerStrategy", "RunConfig",
+    "SoftmaxStrategy", "Strategy", "StratifiedStrategy", "TrainConfig", "UniformStrategy",
 ]
-STRATEGY_KINDS = ("uniform", "softmax", "stratified", "per")
+
+
+class _RegisteredStrategies:
+    """Validates as the union of the registered strategies (``ddpg.strategies``), read when the
+    schema is built: the models using it are rebuilt when the registry changes."""
+
+    def __get_pydantic_core_schema__(self, source, handler: GetCoreSchemaHandler):
+        return handler.generate_schema(strategies.union())
+
+
+Strategy = Annotated[StrategyModel, _RegisteredStrategies()]
 
 
 class EnvConfig(_Model):
-    id: str = Field("Pendulum-v1", min_length=1, max_length=200)
+    id: str = Field("Pendulum-v1", min_length=1, max_length=200,
+                    description="gymnasium environment id, with a bounded continuous action space")
 
     @field_validator("id")
     @classmethod
@@ -81,24 +50,25 @@ class EnvConfig(_Model):
 class NoiseConfig(_Model):
     """Exploration noise, in the actor's [-1, 1] action scale."""
 
-    kind: Literal["gaussian", "ou"] = "gaussian"
-    sigma: float = Field(0.1, ge=0, le=10)
+    kind: Literal["gaussian", "ou"] = Field("gaussian", description="gaussian, or Ornstein-Uhlenbeck (the paper's)")
+    sigma: float = Field(0.1, ge=0, le=10, description="noise scale")
     theta: float = Field(0.15, ge=0, le=10, description="OU mean reversion")
     dt: float = Field(1e-2, gt=0, le=1, description="OU time step")
 
 
 class AgentConfig(_Model):
     hidden: list[Annotated[int, Field(ge=1, le=4096)]] = Field(
-        default_factory=lambda: [256, 256], min_length=1, max_length=8
+        default_factory=lambda: [256, 256], min_length=1, max_length=8,
+        description="hidden layer widths of actor and critic",
     )
-    actor_lr: float = Field(1e-3, gt=0, le=1)
-    critic_lr: float = Field(1e-3, gt=0, le=1)
-    gamma: float = Field(0.98, ge=0, le=1)
+    actor_lr: float = Field(1e-3, gt=0, le=1, description="actor Adam learning rate")
+    critic_lr: float = Field(1e-3, gt=0, le=1, description="critic Adam learning rate")
+    gamma: float = Field(0.98, ge=0, le=1, description="discount factor")
     tau: float = Field(0.005, gt=0, le=1, description="soft target update rate")
-    batch_size: int = Field(256, ge=1, le=65_536)
+    batch_size: int = Field(256, ge=1, le=65_536, description="transitions per update")
     target_networks: bool = Field(True, description="off: bootstrap from the online networks")
     batch_norm: bool = Field(False, description="batch normalization in actor and critic")
-    noise: NoiseConfig = Field(default_factory=NoiseConfig)
+    noise: NoiseConfig = Field(default_factory=NoiseConfig, description="exploration noise")
     implementation: Literal["fused", "autograd"] | None = Field(
         None, description="update path; none: fused, or autograd where batch_norm needs it"
     )
@@ -124,23 +94,23 @@ class AgentConfig(_Model):
 
 
 class BufferConfig(_Model):
-    size: int = Field(1_000_000, ge=1, le=100_000_000)
-    strategy: Strategy = Field(default_factory=UniformStrategy)
+    size: int = Field(1_000_000, ge=1, le=100_000_000, description="replay capacity in transitions (FIFO)")
+    strategy: Strategy = Field(default_factory=UniformStrategy, description="sampling strategy, chosen by its kind")
 
 
 class TrainConfig(_Model):
     """The budget is either ``steps`` or ``episodes``; giving ``episodes`` drops the default ``steps``."""
 
-    steps: int | None = Field(20_000, ge=1, le=1_000_000_000)
-    episodes: int | None = Field(None, ge=1, le=100_000_000)
+    steps: int | None = Field(20_000, ge=1, le=1_000_000_000, description="budget in env steps")
+    episodes: int | None = Field(None, ge=1, le=100_000_000, description="budget in episodes")
     warmup_steps: int = Field(1_000, ge=0, description="random actions before learning starts")
     eval_every: int = Field(2_000, ge=1, description="env steps between noise-free evaluations")
-    eval_episodes: int = Field(5, ge=1, le=1_000)
+    eval_episodes: int = Field(5, ge=1, le=1_000, description="episodes per evaluation")
     log_every: int = Field(250, ge=1, description="env steps between loss reports")
     checkpoint_every: int = Field(10, ge=1, description="episodes between checkpoints (and one at the end)")
-    seed: int = Field(0, ge=0, le=2**31 - 1)
-    # One thread by default: two processes each spinning torch's default of one thread per
-    # core on a shared 2-core machine slowed both by 50-100x; one thread costs ~25% alone.
+    seed: int = Field(0, ge=0, le=2**31 - 1, description="seeds networks, noise, env and buffer")
+    # One thread by default: processes that each spin torch's default of one thread per core
+    # on a shared machine slow each other down far more than one thread costs a run alone.
     threads: int = Field(1, ge=1, le=256, description="torch intra-op threads")
 
     @model_validator(mode="before")
@@ -158,22 +128,15 @@ class TrainConfig(_Model):
 
 
 class RunConfig(_Model):
-    description: str = Field("", max_length=2_000)
-    env: EnvConfig = Field(default_factory=EnvConfig)
-    agent: AgentConfig = Field(default_factory=AgentConfig)
-    buffer: BufferConfig = Field(default_factory=BufferConfig)
-    train: TrainConfig = Field(default_factory=TrainConfig)
+    description: str = Field("", max_length=2_000, description="free text shown with the run")
+    env: EnvConfig = Field(default_factory=EnvConfig, description="the environment")
+    agent: AgentConfig = Field(default_factory=AgentConfig, description="networks and the DDPG update")
+    buffer: BufferConfig = Field(default_factory=BufferConfig, description="the replay buffer")
+    train: TrainConfig = Field(default_factory=TrainConfig, description="budget, evaluation, checkpoints, seed")
 
     def strategy_summary(self) -> str:
         """Short human label, e.g. ``stratified x=-0.5 ratio=0.7``."""
-        s = self.buffer.strategy
-        if isinstance(s, SoftmaxStrategy):
-            return f"softmax beta={s.beta:g}"
-        if isinstance(s, StratifiedStrategy):
-            return f"stratified x={s.x:g} ratio={s.ratio:g}"
-        if isinstance(s, PerStrategy):
-            return f"per alpha={s.alpha:g} beta0={s.beta0:g}"
-        return "uniform"
+        return self.buffer.strategy.summary()
 
     def step_budget(self, max_episode_steps: int | None = None) -> int | None:
         """The run's length in env steps: ``train.steps``, or ``train.episodes`` times the env's
@@ -185,3 +148,11 @@ class RunConfig(_Model):
         if max_episode_steps is not None and max_episode_steps >= 1:
             return t.episodes * max_episode_steps
         return None
+
+
+def _rebuild_on_new_strategies() -> None:
+    BufferConfig.model_rebuild(force=True)
+    RunConfig.model_rebuild(force=True)
+
+
+strategies.on_change(_rebuild_on_new_strategies)

@@ -17,7 +17,8 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from ddpg.config import PerStrategy, RunConfig, SoftmaxStrategy, StratifiedStrategy, UniformStrategy
+from ddpg import strategies
+from ddpg.config import RunConfig
 
 MAX_PRESET_BYTES = 256 * 1024
 
@@ -86,24 +87,37 @@ def parse_set(assignment: str) -> dict[str, Any]:
     keys = [k.strip() for k in path.split(".")]
     if not sep or not all(keys):
         raise PresetError(f"--set {assignment!r}: expected dotted.field=value, e.g. agent.tau=0.01")
-    try:
-        value: Any = tomllib.loads(f"v = {raw.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw.strip()
+    value: Any = parse_value(raw)
     for key in reversed(keys):
         value = {key: value}
     return value
 
 
-def build_config(
-    preset: str | None = None, *overrides: dict[str, Any], strategy_kind: str | None = None
-) -> RunConfig:
-    """Defaults <- preset <- each override in turn, then validation (raises ValidationError).
+def parse_value(raw: str) -> Any:
+    """``1_000``, ``0.5``, ``true``, ``[64, 64]`` as TOML reads them; anything else as the text
+    itself, so the model's message names what was typed."""
+    try:
+        return tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        return raw.strip()
 
-    A ``strategy_kind`` other than the preset's starts that strategy from its own defaults,
-    so the preset's parameters of another kind (``x`` for a softmax run) do not leak in.
+
+def build_config(
+    preset: str | dict[str, Any] | None = None, *overrides: dict[str, Any], strategy_kind: str | None = None
+) -> RunConfig:
+    """The one way to a RunConfig, for the CLI's flags and ``--set`` pairs, the dashboard's
+    form and sweep grids alike: defaults <- preset <- each override in turn, then validation
+    (raises ValidationError; PresetError for a preset that cannot be read).
+
+    ``preset``: a preset's name or path, or data read already (the form's base: a preset's
+    TOML, or the config of the run it was opened from). A ``strategy_kind`` other than the
+    preset's starts that strategy from its own defaults, so the preset's parameters of
+    another kind (``x`` for a softmax run) do not leak in.
     """
-    data: dict[str, Any] = load_preset(preset) if preset else {}
+    if isinstance(preset, dict):
+        data = preset
+    else:
+        data = load_preset(preset) if preset else {}
     if strategy_kind is not None:
         buffer = dict(data.get("buffer") or {})
         current = buffer.get("strategy") if isinstance(buffer.get("strategy"), dict) else {}
@@ -134,22 +148,17 @@ def list_presets() -> list[PresetInfo]:
     return infos
 
 
-_STRATEGY_MODELS = {
-    "uniform": UniformStrategy, "softmax": SoftmaxStrategy, "stratified": StratifiedStrategy, "per": PerStrategy,
-}
-
-
 def _clean_loc(loc: tuple) -> tuple:
     """Drop the tag pydantic inserts after a discriminated union, as in strategy.softmax.beta."""
-    return tuple(p for i, p in enumerate(loc) if not (i and loc[i - 1] == "strategy" and p in _STRATEGY_MODELS))
+    return tuple(p for i, p in enumerate(loc) if not (i and loc[i - 1] == "strategy" and p in strategies.kinds()))
 
 
 def _field_names(loc: tuple) -> list[str]:
     """The valid field names of the model that holds the field at ``loc`` (for 'did you mean')."""
     model: type[BaseModel] | None = RunConfig
     for i, key in enumerate(loc[:-1]):
-        if key == "strategy" and i + 1 < len(loc) - 1 and loc[i + 1] in _STRATEGY_MODELS:
-            model = _STRATEGY_MODELS[loc[i + 1]]
+        if key == "strategy" and i + 1 < len(loc) - 1 and loc[i + 1] in strategies.kinds():
+            model = strategies.get(loc[i + 1])
             break
         field = model.model_fields.get(str(key))
         annotation = field.annotation if field else None
@@ -169,7 +178,7 @@ def describe_errors(exc: ValidationError) -> list[str]:
             names = _field_names(loc)
             close = difflib.get_close_matches(str(loc[-1]), names, n=1)
             tag = next((loc[i + 1] for i, p in enumerate(loc[:-2]) if p == "strategy"), None)
-            message = "unknown field" + (f" for strategy {tag!r}" if tag in _STRATEGY_MODELS else "")
+            message = "unknown field" + (f" for strategy {tag!r}" if tag in strategies.kinds() else "")
             message += f"; did you mean {close[0]!r}?" if close else ""
             if names:
                 message += f" (valid: {', '.join(names)})"

@@ -7,13 +7,7 @@ import os
 import gymnasium as gym
 import numpy as np
 
-from ddpg.config import PerStrategy, RunConfig, SoftmaxStrategy, StratifiedStrategy
-
-# Bookkeeping bytes per slot beside the transition itself: softmax keeps a float64 reward
-# and a two-channel float64 sum tree (up to 4 nodes per slot); stratified a label, two
-# index pools and a position map; prioritized replay a float32 leaf, and the internal nodes
-# of a float64 sum tree and a float32 min tree (up to 2 nodes each per slot).
-_SAMPLER_BYTES = {SoftmaxStrategy: 8 + 4 * 8, StratifiedStrategy: 1 + 3 * 8, PerStrategy: 4 + 2 * 8 + 2 * 4}
+from ddpg.config import RunConfig
 
 
 class InsufficientMemory(ValueError):
@@ -30,7 +24,7 @@ def env_dims(env_id: str) -> tuple[int, int]:
 
 def buffer_bytes(config: RunConfig) -> int:
     obs_dim, act_dim = env_dims(config.env.id)
-    per_slot = 4 * (2 * obs_dim + act_dim + 2) + _SAMPLER_BYTES.get(type(config.buffer.strategy), 0)
+    per_slot = 4 * (2 * obs_dim + act_dim + 2) + config.buffer.strategy.bytes_per_slot
     return config.buffer.size * per_slot
 
 

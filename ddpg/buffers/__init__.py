@@ -1,4 +1,4 @@
-"""Replay buffers with pluggable sampling strategies (uniform, softmax, stratified, per)."""
+"""Replay buffers: ring storage plus one sampler per strategy (declared in ddpg.strategies)."""
 
 from ddpg.buffers.base import Batch, ReplayBuffer, Sampler
 from ddpg.buffers.factory import make_buffer

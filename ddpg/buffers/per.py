@@ -29,7 +29,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from ddpg.buffers.state_checks import array, check, check_keys, integer, number
+from ddpg.buffers.state_checks import array, check, check_keys, integer, number, same_params
 from ddpg.buffers.sumtree import SumTree
 
 _INF = float("inf")
@@ -93,14 +93,6 @@ class PerSampler:
     threshold = None
 
     def __init__(self, capacity: int, alpha: float, beta0: float, beta_steps: int, eps: float) -> None:
-        if not 0.0 <= alpha <= 1.0:
-            raise ValueError(f"alpha must be in [0, 1], got {alpha}")
-        if not 0.0 <= beta0 <= 1.0:
-            raise ValueError(f"beta0 must be in [0, 1], got {beta0}")
-        if isinstance(beta_steps, bool) or not isinstance(beta_steps, int) or beta_steps < 1:
-            raise ValueError(f"beta_steps must be a positive int, got {beta_steps!r}")
-        if not 0.0 < eps < _INF:
-            raise ValueError(f"eps must be finite and > 0, got {eps}")
         self._capacity = capacity
         self._alpha, self._beta0, self._beta_steps, self._eps = float(alpha), float(beta0), beta_steps, float(eps)
         # p_i^alpha per slot, rounded to float32 (0 for slots never written): the only copy
@@ -214,11 +206,8 @@ class PerSampler:
         stored = storage.size
         where = "buffer state['sampler']"
         check_keys(state, self.state_dict().keys(), where)
-        config = (number(state, "alpha", where), number(state, "beta0", where),
-                  integer(state, "beta_steps", where, 1, 2**62), number(state, "eps", where))
-        mine = (self._alpha, self._beta0, self._beta_steps, self._eps)
-        check(config == mine, where,
-              f"saved with (alpha, beta0, beta_steps, eps)={config}, this one has {mine}")
+        same_params(state, {"alpha": self._alpha, "beta0": self._beta0, "beta_steps": self._beta_steps,
+                            "eps": self._eps}, where)
         leaves = array(state, "leaves", where, torch.float64, (stored,))
         max_priority = number(state, "max_priority", where)
         check(max_priority >= 1.0, where, f"max_priority {max_priority} is below its start (1)")

@@ -31,7 +31,7 @@ import math
 import numpy as np
 import torch
 
-from ddpg.buffers.state_checks import array, check, check_keys, flag, integer, number
+from ddpg.buffers.state_checks import array, check, check_keys, flag, integer, number, same_params
 from ddpg.buffers.storage import RingStorage
 from ddpg.buffers.sumtree import SumTree
 
@@ -52,8 +52,6 @@ class SoftmaxSampler:
     threshold = None
 
     def __init__(self, storage: RingStorage, beta: float) -> None:
-        if not beta > 0:
-            raise ValueError(f"beta must be > 0, got {beta}")
         self._storage = storage
         self._capacity = capacity = storage.capacity
         self._beta = float(beta)
@@ -192,8 +190,8 @@ class SoftmaxSampler:
     def load_state_dict(self, state: dict, storage: RingStorage) -> None:
         where = "buffer state['sampler']"
         check_keys(state, self.state_dict().keys(), where)
-        beta = number(state, "beta", where)
-        check(beta == self._beta, where, f"saved with beta={beta}, this buffer has {self._beta}")
+        same_params(state, {"beta": self._beta}, where)
+        beta = self._beta
         stored = storage.size
         rewards = storage.reward[:stored].astype(np.float64)
         reward_sum = number(state, "reward_sum", where)

@@ -67,6 +67,14 @@ def array(state: dict, key: str, where: str, dtype: torch.dtype, shape: tuple) -
     return value.numpy(force=True)
 
 
+def same_params(state: dict, params: dict, where: str) -> None:
+    """The hyperparameters a state was saved with are ``params``, this sampler's (the
+    checkpoint's config built both): a state from another configuration does not load."""
+    for key, mine in params.items():
+        saved = number(state, key, where) if isinstance(mine, float) else integer(state, key, where, 0, 2**62)
+        check(saved == mine, where, f"saved with {key}={saved!r}, this buffer has {mine!r}")
+
+
 def check(ok: bool, where: str, message: str) -> None:
     if not ok:
         raise ValueError(f"{where}: {message}")

@@ -19,7 +19,7 @@ from collections import deque
 import numpy as np
 import torch
 
-from ddpg.buffers.state_checks import array, check, check_keys, integer, number
+from ddpg.buffers.state_checks import array, check, check_keys, integer, number, same_params
 
 GOOD, BAD, STAGED, EMPTY = 0, 1, 2, -1
 
@@ -28,10 +28,6 @@ class StratifiedSampler:
     kind = "stratified"
 
     def __init__(self, capacity: int, x: float, ratio: float, window: int) -> None:
-        if not 0.0 <= ratio <= 1.0:
-            raise ValueError(f"ratio must be in [0, 1], got {ratio}")
-        if window < 2:
-            raise ValueError(f"window must be >= 2, got {window}")
         self._capacity = capacity
         self._x = float(x)
         self._ratio = float(ratio)
@@ -126,10 +122,8 @@ class StratifiedSampler:
         stored = storage.size
         where = "buffer state['sampler']"
         check_keys(state, self.state_dict().keys(), where)
-        config = (number(state, "x", where), number(state, "ratio", where),
-                  integer(state, "window", where, 2, 2**62))
-        mine = (self._x, self._ratio, self._returns.maxlen)
-        check(config == mine, where, f"saved with (x, ratio, window)={config}, this one has {mine}")
+        window = self._returns.maxlen
+        same_params(state, {"x": self._x, "ratio": self._ratio, "window": window}, where)
         part = np.full(self._capacity, EMPTY, dtype=np.int8)
         part[:stored] = array(state, "part", where, torch.int8, (stored,))
         check(bool(np.isin(part[:stored], (GOOD, BAD, STAGED)).all()), where, "bad part labels")
@@ -138,7 +132,7 @@ class StratifiedSampler:
             check(np.array_equal(np.sort(pool), np.flatnonzero(part == label)), where,
                   f"the {('good', 'bad')[label]} pool does not match the part labels")
         returns = array(state, "returns", where, torch.float64, (None,))
-        check(returns.size <= config[2] and bool(np.isfinite(returns).all()), where,
+        check(returns.size <= window and bool(np.isfinite(returns).all()), where,
               "returns: at most window finite values")
         episode_return = number(state, "episode_return", where)
         length = integer(state, "episode_length", where, 0, 2**62)
@@ -156,7 +150,7 @@ class StratifiedSampler:
             self._pools[label][: pool.size] = pool
             self._position[pool] = np.arange(pool.size)
         self._pool_sizes = [pools[GOOD].size, pools[BAD].size]
-        self._returns = deque(returns.tolist(), maxlen=config[2])
+        self._returns = deque(returns.tolist(), maxlen=window)
         self._episode_return, self._episode_length = episode_return, length
         self._last_slot = last_slot
         self.threshold = threshold

@@ -1,6 +1,6 @@
 """Sum tree: prefix-sum sampling over non-negative leaf weights, vectorized with numpy.
 
-Generic on purpose (softmax replay uses it now, prioritized replay can later). One
+Generic on purpose: softmax replay and prioritized replay both use it. One
 ``SumTree`` holds ``channels`` independent trees over the same slots in a single heap
 array: channel ``c``'s root is node ``channels + c`` and its leaves follow each other at
 the bottom. So one vectorized descent can serve queries aimed at different channels, and

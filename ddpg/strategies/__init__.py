@@ -1,0 +1,95 @@
+"""The replay sampling strategies: one module each, listed once here.
+
+Each module names its ``StrategyModel`` subclass ``STRATEGY`` (see ``base``); the config's
+strategy union, the kinds the CLI and the form offer, preset error messages, ``make_buffer``,
+the memory check, run summaries and the benchmark's strategies all come from this registry.
+A new strategy is a new module and its line in ``BUILTIN``; one kept outside this package is
+named in the ``DDPG_TUI_STRATEGIES`` environment variable instead (comma-separated module
+names, imported with the built-in ones; child processes inherit it), or passed to
+``register()``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from importlib import import_module
+from typing import Annotated, Union
+
+from pydantic import Field
+
+from ddpg.strategies.base import StrategyModel
+
+BUILTIN = (
+    "ddpg.strategies.uniform",
+    "ddpg.strategies.softmax",
+    "ddpg.strategies.stratified",
+    "ddpg.strategies.per",
+)
+PLUGINS_ENV = "DDPG_TUI_STRATEGIES"
+
+_MODELS: dict[str, type[StrategyModel]] = {}
+_LISTENERS: list[Callable[[], None]] = []
+
+
+def register(model: type[StrategyModel]) -> None:
+    """Add a strategy (after the ones already known); models built on the union are rebuilt."""
+    kind = model.model_fields["kind"].default if "kind" in model.model_fields else None
+    if not (isinstance(model, type) and issubclass(model, StrategyModel) and isinstance(kind, str)):
+        raise TypeError(f"{model!r} is not a StrategyModel with a default kind")
+    if _MODELS.get(kind, model) is not model:
+        raise ValueError(f"a strategy {kind!r} is registered already")
+    _MODELS[kind] = model
+    _changed()
+
+
+def unregister(kind: str) -> None:
+    del _MODELS[kind]
+    _changed()
+
+
+def on_change(listener: Callable[[], None]) -> None:
+    """Call ``listener`` whenever a strategy is registered or removed."""
+    _LISTENERS.append(listener)
+
+
+def _changed() -> None:
+    for listener in _LISTENERS:
+        listener()
+
+
+def get(kind: str) -> type[StrategyModel]:
+    """The model of ``kind``; KeyError if there is none."""
+    return _MODELS[kind]
+
+
+def kinds() -> tuple[str, ...]:
+    return tuple(_MODELS)
+
+
+def models() -> tuple[type[StrategyModel], ...]:
+    return tuple(_MODELS.values())
+
+
+def union():
+    """The registered models as a pydantic union discriminated by ``kind``."""
+    found = models()
+    return found[0] if len(found) == 1 else Annotated[Union[found], Field(discriminator="kind")]
+
+
+def _plugin_modules() -> list[str]:
+    return [name.strip() for name in os.environ.get(PLUGINS_ENV, "").split(",") if name.strip()]
+
+
+def _load() -> None:
+    for name in BUILTIN:
+        register(import_module(name).STRATEGY)
+    for name in _plugin_modules():
+        try:
+            module = import_module(name)
+        except ImportError as exc:
+            raise ImportError(f"{PLUGINS_ENV}: cannot import strategy module {name!r}: {exc}") from exc
+        register(module.STRATEGY)
+
+
+_load()

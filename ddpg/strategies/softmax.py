@@ -1,0 +1,30 @@
+"""Softmax sampling by reward deviation (the report's eqs. 4-5)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from ddpg.strategies.base import StrategyModel
+
+
+class SoftmaxStrategy(StrategyModel):
+    """p_i = softmax(|r_i - mean(r)| / beta) over every stored transition (eqs. 4-5)."""
+
+    kind: Literal["softmax"] = Field("softmax", description="sampling strategy")
+    beta: float = Field(1.0, gt=0, description="temperature; larger is closer to uniform")
+
+    # The rewards are the storage's own column; the sampler adds a two-channel float64 sum
+    # tree of internal nodes only: 2 x 8 bytes a slot at a power-of-two capacity, up to twice
+    # that when the capacity rounds up to the next power of two.
+    bytes_per_slot = 2 * 2 * 8
+    form_fields = {"beta": "β"}
+
+    def make_sampler(self, storage, run_steps):
+        from ddpg.buffers.softmax import SoftmaxSampler
+
+        return SoftmaxSampler(storage, self.beta)
+
+
+STRATEGY = SoftmaxStrategy
