@@ -18,8 +18,8 @@ from pydantic import ValidationError
 from rich.console import Console
 from rich.table import Table
 
-from ddpg import __version__
-from ddpg.config import STRATEGY_KINDS, RunConfig
+from ddpg import __version__, strategies
+from ddpg.config import RunConfig
 from ddpg.presets import PresetError, build_config, describe_errors, list_presets, parse_set
 
 EXIT_FAILED, EXIT_INVALID, EXIT_BELOW, EXIT_INTERRUPTED = 1, 2, 3, 130
@@ -36,7 +36,7 @@ app = typer.Typer(
 err = Console(stderr=True, highlight=False)
 
 
-StrategyKind = enum.Enum("StrategyKind", {kind: kind for kind in STRATEGY_KINDS}, type=str)
+StrategyKind = enum.Enum("StrategyKind", {kind: kind for kind in strategies.kinds()}, type=str)
 
 
 def fail(title: str, lines: list[str] = (), code: int = EXIT_INVALID) -> NoReturn:
@@ -140,21 +140,14 @@ def resolve_config(preset, strategy, flags: dict, sets: list[str]) -> RunConfig:
         fail("invalid configuration", describe_errors(exc))
 
 
-def check_device(config: RunConfig) -> None:
-    if config.agent.device == "cuda":
-        import torch
-
-        if not torch.cuda.is_available():
-            fail("invalid configuration", ["agent.device: 'cuda', but torch sees no CUDA GPU on this machine"])
-
-
-def check_memory(config: RunConfig) -> None:
-    from ddpg.resources import InsufficientMemory, check_buffer_fits
+def check_preflight(config: RunConfig) -> None:
+    """Device, env and memory, as the dashboard checks them before Start; exits 2."""
+    from ddpg.preflight import PreflightError, preflight
 
     try:
-        check_buffer_fits(config)
-    except InsufficientMemory as exc:
-        fail("invalid configuration", [str(exc)])
+        preflight(config)
+    except PreflightError as exc:
+        fail("invalid configuration", exc.lines)
 
 
 @app.command()
@@ -188,8 +181,7 @@ def run(
     if device is not None:
         flags["agent"] = {"device": device}
     config = resolve_config(preset, strategy, flags, set_)
-    check_device(config)
-    check_memory(config)
+    check_preflight(config)
     tensorboard = tensorboard_option(tensorboard)
     if population > 1:
         _exit_for(*_population(config, population, runs_dir_option(runs_dir), json_out, tensorboard), fail_below)
@@ -433,8 +425,7 @@ def sweep(
             flags = _flag_overrides(None, None, None, None, None, episodes, steps, None)
             planned = plan(grid, [flags, *(parse_set(s) for s in set_)], seeds)
             for config in {t.configuration: t.config for t in planned}.values():
-                check_device(config)
-                check_memory(config)
+                check_preflight(config)
             runner = make_backend(backend.value, workers, address, population)
             sweep_id, counts = start_sweep(runs_dir_option(runs_dir), grid, planned, runner, json_out=json_out,
                                            tensorboard=tensorboard)

@@ -13,14 +13,15 @@ import time
 
 import numpy as np
 
+from ddpg import strategies
 from ddpg.buffers import make_buffer
 
-CASES = [  # label, strategy, whether rewards include -100 falls
-    ("uniform", {"kind": "uniform"}, True),
-    ("softmax b=1", {"kind": "softmax", "beta": 1.0}, True),
-    ("softmax b=1 no falls", {"kind": "softmax", "beta": 1.0}, False),
-    ("softmax b=0.01", {"kind": "softmax", "beta": 0.01}, True),
-    ("stratified", {"kind": "stratified", "x": 0.5, "ratio": 0.7}, True),
+# label, strategy, whether rewards include -100 falls: every registered strategy at its defaults,
+# then softmax where its rejection sampling works hardest.
+CASES = [
+    *((strategies.get(kind)().summary(), {"kind": kind}, True) for kind in strategies.kinds()),
+    ("softmax beta=1 no falls", {"kind": "softmax", "beta": 1.0}, False),
+    ("softmax beta=0.01", {"kind": "softmax", "beta": 0.01}, True),
 ]
 
 

@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ddpg.config import STRATEGY_KINDS
+from ddpg import strategies
 
 
 @dataclass(frozen=True)
@@ -26,14 +26,13 @@ class Settings:
         return asdict(self)
 
 
-# Strategies ddpg-tui is measured with, those this checkout of ddpg knows; a new one is one entry.
-_CANDIDATES: dict[str, dict] = {
-    "uniform": {"kind": "uniform"},
-    "softmax": {"kind": "softmax", "beta": 1.0},
-    "stratified": {"kind": "stratified", "x": -0.5, "ratio": 0.5},
-    "per": {"kind": "per"},  # prioritized replay, its own defaults
+# ddpg-tui is measured with every registered strategy (ddpg.strategies), with these parameters
+# where the report's choice is not the strategy's default.
+_PARAMETERS: dict[str, dict] = {
+    "softmax": {"beta": 1.0},
+    "stratified": {"x": -0.5, "ratio": 0.5},
 }
-STRATEGIES: dict[str, dict] = {k: v for k, v in _CANDIDATES.items() if k in STRATEGY_KINDS}
+STRATEGIES: dict[str, dict] = {kind: {"kind": kind, **_PARAMETERS.get(kind, {})} for kind in strategies.kinds()}
 
 # Synthetic pre-fill data: episodes of this many steps, rewards in the env's usual range.
 EPISODE = 200

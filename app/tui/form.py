@@ -1,33 +1,32 @@
-"""The configure form's values, validated by the same pydantic model the CLI uses.
+"""The configure form's values, made into a RunConfig by the CLI's own ``build_config``.
 
 The form edits a *base* (a preset's TOML data, or the config of the run it was opened
 from); every field the user sets is an override on top of it, as a flag is on the CLI.
+A strategy's parameter fields are the ones it declares (``StrategyModel.form_fields``).
 Errors come back per form field, worded by ``describe_errors``.
 """
 
 from __future__ import annotations
 
 import re
-import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
-from ddpg.config import RunConfig, SoftmaxStrategy, StratifiedStrategy
+from ddpg import strategies
 from ddpg.atomic import atomic_write
-from ddpg.presets import PresetError, config_to_toml, deep_merge, describe_errors, parse_set
+from ddpg.config import RunConfig
+from ddpg.presets import PresetError, build_config, config_to_toml, describe_errors, parse_set, parse_value
 
-# Form fields per strategy; the rest (window, per's alpha and beta0) go through "More" (--set).
-STRATEGY_PARAMS = {"uniform": (), "softmax": ("beta",), "stratified": ("x", "ratio"), "per": ()}
 BUDGET_KINDS = ("steps", "episodes")
 
-# Which form field shows an error at a config path (longest prefix wins); the rest go to "extra".
+# Which form field shows an error at a config path (longest prefix wins; a strategy parameter's
+# field shows buffer.strategy.<name>); the rest go to "extra".
 _ERROR_FIELDS = {
     "env": "env", "env.id": "env",
     "buffer.strategy": "strategy", "buffer.strategy.kind": "strategy",
-    "buffer.strategy.beta": "beta", "buffer.strategy.x": "x", "buffer.strategy.ratio": "ratio",
     "buffer.size": "buffer_size",
     "train": "budget", "train.steps": "budget", "train.episodes": "budget",
     "train.seed": "seed",
@@ -37,14 +36,43 @@ _ASSIGNMENT_START = re.compile(r"\s+(?=[A-Za-z_][\w.]*\s*=)")
 
 
 @dataclass(frozen=True)
+class ParamField:
+    """A strategy parameter as the form shows it: from the strategy's model."""
+
+    name: str
+    label: str
+    hint: str
+    default: str
+
+
+def strategy_fields(kind: str) -> list[ParamField]:
+    """The form fields of strategy ``kind`` (none for an unknown kind)."""
+    if kind not in strategies.kinds():
+        return []
+    model = strategies.get(kind)
+    return [ParamField(name, label, model.model_fields[name].description or "", _text(model.model_fields[name].default))
+            for name, label in model.form_fields.items()]
+
+
+def param_names() -> list[str]:
+    """Every registered strategy's form fields, each name once, in registry order."""
+    return list(dict.fromkeys(f.name for kind in strategies.kinds() for f in strategy_fields(kind)))
+
+
+def _text(value: Any) -> str:
+    if value is None:
+        return ""
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+@dataclass(frozen=True)
 class FormValues:
-    """What the form's inputs hold, as the user typed it (strings; empty means unset)."""
+    """What the form's inputs hold, as the user typed it (strings; empty means unset).
+    ``params``: the selected strategy's parameter fields, by name."""
 
     env: str = ""
     strategy: str = "uniform"
-    beta: str = ""
-    x: str = ""
-    ratio: str = ""
+    params: dict[str, str] = field(default_factory=dict)
     buffer_size: str = ""
     budget_kind: str = "steps"
     budget: str = ""
@@ -52,7 +80,10 @@ class FormValues:
     extra: str = ""
 
     def with_(self, **changes: str) -> "FormValues":
-        return replace(self, **changes)
+        """Change fields by name; a name that is no plain field is a strategy parameter."""
+        plain = {f.name for f in fields(self)} - {"params"}
+        params = {**self.params, **{k: v for k, v in changes.items() if k not in plain}}
+        return replace(self, params=params, **{k: v for k, v in changes.items() if k in plain})
 
 
 @dataclass
@@ -63,15 +94,6 @@ class FormResult:
     @property
     def valid(self) -> bool:
         return self.config is not None and not self.errors
-
-
-def _literal(raw: str) -> Any:
-    """``1_000``, ``0.5``, ``1e6``, ``nan`` as TOML reads them; anything else as the text itself,
-    so the model's message names what was typed."""
-    try:
-        return tomllib.loads(f"v = {raw.strip()}")["v"]
-    except tomllib.TOMLDecodeError:
-        return raw.strip()
 
 
 def split_assignments(text: str) -> list[str]:
@@ -86,9 +108,7 @@ def values_from_config(config: RunConfig) -> FormValues:
     return FormValues(
         env=config.env.id,
         strategy=s.kind,
-        beta=f"{s.beta:g}" if isinstance(s, SoftmaxStrategy) else "",
-        x=f"{s.x:g}" if isinstance(s, StratifiedStrategy) else "",
-        ratio=f"{s.ratio:g}" if isinstance(s, StratifiedStrategy) else "",
+        params={name: _text(getattr(s, name)) for name in s.form_fields},
         buffer_size=str(config.buffer.size),
         budget_kind="steps" if t.steps is not None else "episodes",
         budget=str(t.steps if t.steps is not None else t.episodes),
@@ -96,40 +116,34 @@ def values_from_config(config: RunConfig) -> FormValues:
     )
 
 
-def _with_strategy_kind(base: dict[str, Any], kind: str) -> dict[str, Any]:
-    """A strategy other than the base's starts from its own defaults (as on the CLI)."""
-    buffer = dict(base.get("buffer") or {})
-    current = buffer.get("strategy") if isinstance(buffer.get("strategy"), dict) else {}
-    buffer["strategy"] = {**current, "kind": kind} if current.get("kind", "uniform") == kind else {"kind": kind}
-    return {**base, "buffer": buffer}
-
-
 def _field_for(path: str) -> str:
+    names = {**_ERROR_FIELDS, **{f"buffer.strategy.{name}": name for name in param_names()}}
     parts = path.split(".")
     for end in range(len(parts), 0, -1):
-        name = _ERROR_FIELDS.get(".".join(parts[:end]))
+        name = names.get(".".join(parts[:end]))
         if name:
             return name
     return "extra"
 
 
 def overrides(values: FormValues) -> tuple[list[dict[str, Any]], dict[str, list[str]]]:
-    """The overrides the fields stand for, and the errors of fields that do not even parse."""
+    """The overrides the fields stand for (values read as ``--set`` reads them), and the
+    errors of fields that do not even parse."""
     out: list[dict[str, Any]] = []
     errors: dict[str, list[str]] = {}
     if values.env.strip():
-        out.append({"env": {"id": values.env.strip()}})
-    strategy = {name: _literal(getattr(values, name))
-                for name in STRATEGY_PARAMS.get(values.strategy, ()) if getattr(values, name).strip()}
+        out.append({"env": {"id": values.env.strip()}})  # an id is text, never a literal
+    strategy = {p.name: parse_value(values.params[p.name])
+                for p in strategy_fields(values.strategy) if values.params.get(p.name, "").strip()}
     if strategy:
         out.append({"buffer": {"strategy": strategy}})
     if values.buffer_size.strip():
-        out.append({"buffer": {"size": _literal(values.buffer_size)}})
+        out.append({"buffer": {"size": parse_value(values.buffer_size)}})
     other = "episodes" if values.budget_kind == "steps" else "steps"
-    budget = _literal(values.budget) if values.budget.strip() else None
+    budget = parse_value(values.budget) if values.budget.strip() else None
     out.append({"train": {values.budget_kind: budget, other: None}})
     if values.seed.strip():
-        out.append({"train": {"seed": _literal(values.seed)}})
+        out.append({"train": {"seed": parse_value(values.seed)}})
     for assignment in split_assignments(values.extra):
         try:
             out.append(parse_set(assignment))
@@ -140,14 +154,12 @@ def overrides(values: FormValues) -> tuple[list[dict[str, Any]], dict[str, list[
 
 def validate(base: dict[str, Any], values: FormValues) -> FormResult:
     """The config the form describes, or the model's messages keyed by form field."""
-    data = _with_strategy_kind(base, values.strategy) if values.strategy in STRATEGY_PARAMS else dict(base)
     items, errors = overrides(values)
-    if values.strategy not in STRATEGY_PARAMS:
+    known = values.strategy in strategies.kinds()
+    if not known:
         errors.setdefault("strategy", []).append(f"unknown strategy {values.strategy!r}")
-    for item in items:
-        data = deep_merge(data, item)
     try:
-        config = RunConfig.model_validate(data)
+        config = build_config(base, *items, strategy_kind=values.strategy if known else None)
     except ValidationError as exc:
         for line in describe_errors(exc):
             path, _, _message = line.partition(": ")

@@ -130,3 +130,25 @@ def _idle_child(config_json, events, running, stop, *rest):
     import time
 
     time.sleep(30)
+
+
+def test_start_runs_the_clis_preflight_and_shows_why_it_cannot_start(runs_dir, monkeypatch):
+    monkeypatch.setattr("ddpg.resources.available_bytes", lambda: 2**30)
+
+    async def scenario():
+        app = make_app(runs_dir, target=_idle_child)
+        async with app.run_test(size=(100, 40)) as pilot:
+            form = app.screen
+            form.query_one("#buffer_size", Input).value = "100000000"
+            await pilot.pause()
+            assert form.result.valid
+            await pilot.press("ctrl+s")
+            await pilot.pause()
+            assert app.screen is form and not app.live_runs
+            message = field_error(form, "preflight")
+            assert message.startswith("cannot start: buffer.size: 100,000,000 transitions of Pendulum-v1 need")
+            form.query_one("#buffer_size", Input).value = "1000"  # editing the form clears it
+            await pilot.pause()
+            assert field_error(form, "preflight") == ""
+
+    run_async(scenario())

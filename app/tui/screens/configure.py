@@ -14,17 +14,24 @@ from textual.screen import Screen
 from textual.suggester import SuggestFromList
 from textual.widgets import Button, Footer, Input, Label, Select, Static
 
+from ddpg import strategies
 from ddpg.config import RunConfig
 from ddpg.envs import continuous_env_ids
+from ddpg.preflight import PreflightError, preflight
 from ddpg.presets import PresetError, build_config, describe_errors, load_preset, preset_names
-from app.tui.form import BUDGET_KINDS, STRATEGY_PARAMS, FormResult, FormValues, validate, values_from_config
+from app.tui.form import (
+    BUDGET_KINDS,
+    FormResult,
+    FormValues,
+    param_names,
+    strategy_fields,
+    validate,
+    values_from_config,
+)
 
-# form field -> (label, placeholder)
+# form field -> (label, placeholder); a strategy's parameter fields come from its model
 TEXT_FIELDS = {
     "env": ("Environment", "any continuous-action gymnasium id"),
-    "beta": ("β", "temperature > 0"),
-    "x": ("x", "threshold offset, in std units"),
-    "ratio": ("ratio", "share of good samples, 0..1"),
     "buffer_size": ("Buffer size", "transitions"),
     "budget": ("Budget", "how many"),
     "seed": ("Seed", "0"),
@@ -34,6 +41,13 @@ NO_PRESET = "(defaults)"
 
 
 class ConfigureScreen(Screen):
+    DEFAULT_CSS = """
+    ConfigureScreen .field-default {
+        width: auto;
+        padding-left: 1;
+        color: $text-muted;
+    }
+    """
     BINDINGS = [
         Binding("ctrl+s", "start", "Start"),
         Binding("ctrl+e", "save_preset", "Save preset"),
@@ -70,11 +84,13 @@ class ConfigureScreen(Screen):
             yield self._row("env", self._input("env", suggester=SuggestFromList(env_ids, case_sensitive=False)),
                             Select([(e, e) for e in env_ids], id="env-list", prompt="list", compact=True))
             yield Static(id="env-error", classes="field-error")
-            yield self._row("strategy", Select([(k, k) for k in STRATEGY_PARAMS], id="strategy",
+            yield self._row("strategy", Select([(k, k) for k in strategies.kinds()], id="strategy",
                                                allow_blank=False, value="uniform", compact=True))
-            for name in ("beta", "x", "ratio", "buffer_size"):
-                yield self._row(name, self._input(name))
+            for name in param_names():  # labels, hints and defaults: the selected strategy's
+                yield self._row(name, Input(id=name, compact=True), Static(id=f"{name}-default", classes="field-default"))
                 yield Static(id=f"{name}-error", classes="field-error")
+            yield self._row("buffer_size", self._input("buffer_size"))
+            yield Static(id="buffer_size-error", classes="field-error")
             yield self._row("budget", Select([(k, k) for k in BUDGET_KINDS], id="budget_kind",
                                              allow_blank=False, value="steps", compact=True),
                             self._input("budget"))
@@ -86,6 +102,7 @@ class ConfigureScreen(Screen):
                 yield Button("Start", id="start", variant="success", compact=True, disabled=True)
                 yield Button("Save as preset", id="save", compact=True, disabled=True)
                 yield Static(id="form-state")
+            yield Static(id="preflight-error", classes="field-error")
         yield Footer(show_command_palette=False)
 
     def on_mount(self) -> None:
@@ -101,10 +118,10 @@ class ConfigureScreen(Screen):
     # -- the form's values ---------------------------------------------------------------------
     def values(self) -> FormValues:
         get = lambda name: self.query_one(f"#{name}", Input).value  # noqa: E731
-        strategy = self.query_one("#strategy", Select).value
+        strategy = str(self.query_one("#strategy", Select).value)
         budget_kind = self.query_one("#budget_kind", Select).value
         return FormValues(
-            env=get("env"), strategy=str(strategy), beta=get("beta"), x=get("x"), ratio=get("ratio"),
+            env=get("env"), strategy=strategy, params={p.name: get(p.name) for p in strategy_fields(strategy)},
             buffer_size=get("buffer_size"), budget_kind=str(budget_kind), budget=get("budget"),
             seed=get("seed"), extra=get("extra"),
         )
@@ -114,6 +131,8 @@ class ConfigureScreen(Screen):
         try:
             for name in TEXT_FIELDS:
                 self.query_one(f"#{name}", Input).value = getattr(values, name)
+            for name in param_names():
+                self.query_one(f"#{name}", Input).value = values.params.get(name, "")
             self.query_one("#strategy", Select).value = values.strategy
             self.query_one("#budget_kind", Select).value = values.budget_kind
         finally:
@@ -123,9 +142,9 @@ class ConfigureScreen(Screen):
     def revalidate(self) -> None:
         values = self.values()
         self.result = validate(self.base, values)
-        for name in STRATEGY_PARAMS["softmax"] + STRATEGY_PARAMS["stratified"]:
-            self.query_one(f"#row-{name}").display = name in STRATEGY_PARAMS.get(values.strategy, ())
-        for name in ("env", "beta", "x", "ratio", "buffer_size", "budget", "seed", "extra"):
+        self._show_strategy_fields(values.strategy)
+        self.query_one("#preflight-error", Static).display = False  # until the next Start
+        for name in (*TEXT_FIELDS, *param_names()):
             messages = self.result.errors.get(name, [])
             widget = self.query_one(f"#{name}", Input)
             widget.set_class(bool(messages), "-invalid")
@@ -144,6 +163,18 @@ class ConfigureScreen(Screen):
         state.update("ready" if valid else f"{count} problem{'s' * (count != 1)} to fix")
         state.set_class(not valid, "-invalid")
         self.refresh_bindings()
+
+    def _show_strategy_fields(self, kind: str) -> None:
+        """The selected strategy's parameter rows, with its labels, hints and defaults."""
+        shown = {p.name: p for p in strategy_fields(kind)}
+        for name in param_names():
+            row = self.query_one(f"#row-{name}")
+            row.display = name in shown
+            if name in shown:
+                param = shown[name]
+                row.query_one(Label).update(param.label)
+                self.query_one(f"#{name}", Input).placeholder = param.hint
+                self.query_one(f"#{name}-default", Static).update(f"default {param.default}" if param.default else "")
 
     # -- events --------------------------------------------------------------------------------
     @on(Input.Changed)
@@ -201,8 +232,16 @@ class ConfigureScreen(Screen):
         return True
 
     def action_start(self) -> None:
-        if self.result.valid:
-            self.app.start_run(self.result.config, replace_screen=self)
+        if not self.result.valid:
+            return
+        try:
+            preflight(self.result.config)
+        except PreflightError as exc:  # the CLI refuses the same config with these lines
+            error = self.query_one("#preflight-error", Static)
+            error.update(Text("cannot start: " + "\n".join(exc.lines)))
+            error.display = True
+            return
+        self.app.start_run(self.result.config, replace_screen=self)
 
     def action_save_preset(self) -> None:
         if not self.result.valid:
