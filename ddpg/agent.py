@@ -5,24 +5,15 @@ from __future__ import annotations
 
 import copy
 from contextlib import contextmanager
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from ddpg.buffers import Batch
 from ddpg.config import AgentConfig
+from ddpg.fused import FusedAgent
 from ddpg.networks import Actor, Critic
-
-
-@dataclass
-class UpdateStats:
-    """Losses of one update, kept as 0-d tensors so the hot loop never waits on ``.item()``."""
-
-    critic_loss: torch.Tensor
-    actor_loss: torch.Tensor
-    mean_q: torch.Tensor
-    td_errors: torch.Tensor  # Q(s, a) - y per sample: prioritized replay's new priorities
+from ddpg.update_stats import UpdateStats
 
 
 def _adam(params, lr: float) -> torch.optim.Adam:
@@ -35,8 +26,6 @@ def _adam(params, lr: float) -> torch.optim.Adam:
 def make_agent(obs_dim: int, act_dim: int, config: AgentConfig):
     """The fused path (``ddpg.fused``) unless the config asks for autograd or batch norm."""
     if config.resolved_implementation == "fused":
-        from ddpg.fused import FusedAgent
-
         return FusedAgent(obs_dim, act_dim, config)
     return DDPGAgent(obs_dim, act_dim, config)
 

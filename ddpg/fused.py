@@ -11,51 +11,14 @@ against the autograd reference update step for step.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
 
-from ddpg.agent import UpdateStats
 from ddpg.config import AgentConfig
+from ddpg.device import resolve_bf16, resolve_device
 from ddpg.networks import Actor, Critic
-from ddpg.stacked import StackedAdam, StackedMLP, bf16_products_available
-
-@dataclass
-class FusedStats:
-    """Per member: losses and mean Q (K,), TD errors (K, B)."""
-
-    critic_loss: torch.Tensor
-    actor_loss: torch.Tensor
-    mean_q: torch.Tensor
-    td_errors: torch.Tensor
-
-
-def resolve_device(configs: list[AgentConfig]) -> torch.device:
-    devices = {c.device for c in configs}
-    if len(devices) > 1:
-        raise ValueError("fused agents need one agent.device for all members")
-    device = devices.pop()
-    if device == "cuda" and not torch.cuda.is_available():
-        raise ValueError("agent.device 'cuda': torch sees no CUDA GPU on this machine")
-    return torch.device(device)
-
-
-def resolve_bf16(configs: list[AgentConfig]) -> bool:
-    """Whether the hidden layers multiply in bfloat16 (``agent.matmul``; one value for all);
-    a CPU-only setting: on a GPU the products stay float32."""
-    settings = {c.matmul for c in configs}
-    if len(settings) > 1:
-        raise ValueError("fused agents need one agent.matmul for all members")
-    setting = settings.pop()
-    if any(c.device != "cpu" for c in configs):
-        if setting == "bfloat16":
-            raise ValueError("agent.matmul 'bfloat16' is for CPUs; use 'auto' or 'float32' with agent.device 'cuda'")
-        return False
-    if setting == "bfloat16" and not bf16_products_available():
-        raise ValueError("agent.matmul 'bfloat16' needs a CPU with native bfloat16 products "
-                         "(AMX or AVX512-BF16); use 'auto' or 'float32'")
-    return setting == "bfloat16" or (setting == "auto" and bf16_products_available())
+from ddpg.stacked import StackedAdam, StackedMLP
+from ddpg.update_stats import UpdateStats
 
 
 class StackedPolicy:
@@ -135,10 +98,10 @@ class FusedDDPG(StackedPolicy):
         return reward + self.gamma * (1.0 - terminated) * next_q.squeeze(-1)
 
     @torch.no_grad()
-    def update(self, obs, action, reward, next_obs, terminated, weights=None) -> FusedStats:
+    def update(self, obs, action, reward, next_obs, terminated, weights=None) -> UpdateStats:
         """One update of every member from stacked batches: obs (K, B, obs_dim), reward (K, B).
         ``weights`` (K, B): importance weights on the critic loss (prioritized replay).
-        Batches may come from the CPU; the returned stats stay on the agent's device."""
+        Batches may come from the CPU; the returned stats, per member, stay on the agent's device."""
         if obs.device != self.device:
             obs, action, reward, next_obs, terminated = (
                 t.to(self.device, non_blocking=True) for t in (obs, action, reward, next_obs, terminated))
@@ -163,7 +126,7 @@ class FusedDDPG(StackedPolicy):
         if self.target_networks:
             self.actor_target.flat.lerp_(self.actor.flat, self.actor_tau)
             self.critic_target.flat.lerp_(self.critic.flat, self.critic_tau)
-        return FusedStats(critic_loss, -q_pi.mean(dim=(1, 2)), q.mean(dim=(1, 2)), td)
+        return UpdateStats(critic_loss, -q_pi.mean(dim=(1, 2)), q.mean(dim=(1, 2)), td)
 
     # -- one member in the layout of ddpg.agent.DDPGAgent.state_dict ----------------------
     def member_state_dict(self, k: int) -> dict:
@@ -185,35 +148,44 @@ class FusedDDPG(StackedPolicy):
             self.critic_target.load_member_state_dict(k, state["critic_target"])
 
 
-class FusedAgent:
-    """One agent on the fused path, with ``ddpg.agent.DDPGAgent``'s interface."""
+class MemberAgent:
+    """Member k of a ``FusedDDPG``, with the single agent's interface for acting, evaluating
+    and checkpoints; whoever owns the ``FusedDDPG`` updates it (``ddpg.population``)."""
 
-    def __init__(self, obs_dim: int, act_dim: int, config: AgentConfig):
-        self.config = config
-        self.fused = FusedDDPG(obs_dim, act_dim, [config])
+    def __init__(self, fused: FusedDDPG, k: int = 0):
+        self.fused, self.k = fused, k
+        self.policy = fused if fused.members == 1 else fused.member(k)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        return self.fused.act(obs[None])[0]
+        return self.policy.act(obs[None])[0]
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
-        return self.fused.q_values(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
+        return self.policy.q_values(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
+
+    def is_finite(self) -> bool:
+        return self.policy.is_finite()
+
+    def state_dict(self) -> dict:
+        return self.fused.member_state_dict(self.k)
+
+    def load_state_dict(self, state: dict) -> None:
+        self.fused.load_member_state_dict(self.k, state)
+
+
+class FusedAgent(MemberAgent):
+    """One agent on the fused path, with ``ddpg.agent.DDPGAgent``'s interface: the only
+    member of its own ``FusedDDPG``, which it updates itself."""
+
+    def __init__(self, obs_dim: int, act_dim: int, config: AgentConfig):
+        super().__init__(FusedDDPG(obs_dim, act_dim, [config]))
+        self.config = config
 
     def td_target(self, batch) -> torch.Tensor:
         return self.fused.td_target(batch.next_obs[None], batch.reward[None], batch.terminated[None])[0]
 
     def update(self, batch) -> UpdateStats:
         weights = getattr(batch, "weights", None)
-        stats = self.fused.update(
+        return self.fused.update(
             batch.obs[None], batch.action[None], batch.reward[None], batch.next_obs[None],
             batch.terminated[None], None if weights is None else weights[None],
-        )
-        return UpdateStats(stats.critic_loss[0], stats.actor_loss[0], stats.mean_q[0], stats.td_errors[0])
-
-    def is_finite(self) -> bool:
-        return self.fused.is_finite()
-
-    def state_dict(self) -> dict:
-        return self.fused.member_state_dict(0)
-
-    def load_state_dict(self, state: dict) -> None:
-        self.fused.load_member_state_dict(0, state)
+        ).member(0)

@@ -13,28 +13,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ddpg.agent import UpdateStats
 from ddpg.config import RunConfig
-from ddpg.events import Event, Finished
-from ddpg.fused import FusedAgent, FusedDDPG
-from ddpg.trainer import Trainer
-
-
-class MemberAgent(FusedAgent):
-    """Member k of a population, with the single agent's interface (act, save, load)."""
-
-    def __init__(self, population: FusedDDPG, k: int):
-        self.config, self.population, self.k = population.configs[k], population, k
-        self.fused = population.member(k)  # acts and evaluates; updates come from Population
-
-    def update(self, batch):
-        raise RuntimeError("population members are updated together by Population")
-
-    def state_dict(self) -> dict:
-        return self.population.member_state_dict(self.k)
-
-    def load_state_dict(self, state: dict) -> None:
-        self.population.load_member_state_dict(self.k, state)
+from ddpg.events import Event
+from ddpg.fused import FusedDDPG, MemberAgent
+from ddpg.trainer import Trainer, run_loop
 
 
 # What members stack or step together, so must share.
@@ -69,6 +51,8 @@ def check_population(configs: list[RunConfig]) -> None:
 
 
 class Population:
+    """K trainers stepped together by ``run_loop``, with one batched update: their ``Learner``."""
+
     def __init__(self, configs: list[RunConfig], checkpoint_dirs: list[Path | None] | None = None):
         check_population(configs)
         dirs = checkpoint_dirs or [None] * len(configs)
@@ -81,40 +65,13 @@ class Population:
 
     def run(self, should_stop: Callable[[], bool] | None = None) -> Iterator[tuple[int, Event]]:
         """Yields (member index, event) pairs; every member ends with its own Finished."""
-        stop = should_stop or (lambda: False)
-        for k, member in enumerate(self.members):
-            for event in member.run_started():
-                yield k, event
-        try:
-            yield from self._loop(stop)
-        except Exception as exc:  # one broken member fails them all: they share an update
-            for k, member in enumerate(self.members):
-                yield k, Finished("failed", member.step, member.episode, f"{type(exc).__name__}: {exc}")
+        return run_loop(self.members, self, should_stop)
 
-    def _loop(self, stop: Callable[[], bool]) -> Iterator[tuple[int, Event]]:
-        members = self.members
-        for m in members:
-            m.begin_episode()
-        while not members[0]._done():
-            policy = None if all(m.warming_up for m in members) else self.fused.act(np.stack([m.obs for m in members]))
-            for k, m in enumerate(members):
-                m.collect(m.explore_from(None if policy is None or m.warming_up else policy[k]))
-            if all(m.wants_update() for m in members):
-                self._update()
-            # Stop only where every member is between episodes (always so for fixed-length
-            # episodes such as Pendulum's), so each member's checkpoint is a clean boundary.
-            stopping = all(m.episode_over for m in members) and stop()
-            for k, m in enumerate(members):
-                for event in m.after_step(lambda: stopping):
-                    yield k, event
-            if any(m.stopped for m in members):
-                return
-        for k, m in enumerate(members):
-            for event in m.finish():
-                yield k, event
+    def policy(self) -> np.ndarray:
+        return self.fused.act(np.stack([m.obs for m in self.members]))
 
-    def _update(self) -> None:
-        batches = [m.buffer.sample(m.config.agent.batch_size) for m in self.members]
+    def learn(self) -> None:
+        batches = [m.buffer.sample(m.batch_size) for m in self.members]
         stack = lambda name: torch.stack([getattr(b, name) for b in batches])  # noqa: E731
         weights = None
         if any(b.weights is not None for b in batches):
@@ -123,8 +80,7 @@ class Population:
         stats = self.fused.update(stack("obs"), stack("action"), stack("reward"), stack("next_obs"),
                                   stack("terminated"), weights)
         for k, (m, batch) in enumerate(zip(self.members, batches)):
-            m.record_update(batch, UpdateStats(stats.critic_loss[k], stats.actor_loss[k],
-                                               stats.mean_q[k], stats.td_errors[k]))
+            m.record_update(batch, stats.member(k))
 
 
 def train_population(

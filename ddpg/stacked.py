@@ -14,24 +14,16 @@ from contextlib import nullcontext
 import torch
 
 # The out= overload, given its own input: the ReLU's backward overwrites the gradient in
-# place instead of allocating a fresh (K, B, hidden) tensor (measured ~4% of an update).
+# place instead of allocating a fresh (K, B, hidden) tensor each layer.
 _relu_backward_ = torch.ops.aten.threshold_backward.grad_input
 _MKLDNN_MATMUL = getattr(torch.backends.mkldnn, "matmul", None)
 _FUSED_ADAM = getattr(torch, "_fused_adam_", None)
 
 
-def bf16_products_available() -> bool:
-    """True where oneDNN runs float32 matrix products in bfloat16 natively (AMX, AVX512-BF16)."""
-    try:
-        return (_MKLDNN_MATMUL is not None and hasattr(_MKLDNN_MATMUL, "fp32_precision")
-                and torch.backends.mkldnn.is_available() and bool(torch.ops.mkldnn._is_mkldnn_bf16_supported()))
-    except (AttributeError, RuntimeError):
-        return False
-
-
 class _Bf16Products:
-    """float32 in and out, bfloat16 multiplies with float32 accumulation (oneDNN). A plain
-    class, not @contextmanager: it is entered ~20 times per update."""
+    """float32 in and out, bfloat16 multiplies with float32 accumulation (oneDNN; only where
+    ``ddpg.device.bf16_products_available``). A plain class, not @contextmanager: it is
+    entered for every hidden-layer product of an update."""
 
     def __enter__(self):
         self.previous = _MKLDNN_MATMUL.fp32_precision
@@ -111,7 +103,7 @@ class StackedMLP:
             precision = self._precision(i, x.shape[1])
             with precision:
                 # oneDNN's bfloat16 product adds a broadcast bias slower than a separate add
-                # does (82 against 73 us at 256x256x256); float32 products take it as it is.
+                # does; float32 products take it as it is.
                 x = torch.bmm(x, w).add_(b) if precision is _BF16 else torch.baddbmm(b, x, w)
             if i < last:
                 x.relu_()

@@ -8,22 +8,23 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
-from ddpg.agent import UpdateStats, make_agent
+from ddpg import rng
+from ddpg.agent import make_agent
 from ddpg.buffers import make_buffer
+from ddpg.checkpoint import LATEST, CheckpointError, load_checkpoint, save_checkpoint
 from ddpg.config import RunConfig
 from ddpg.envs import make_env
-from ddpg.rng import env_streams
-from ddpg import rng
-from ddpg.checkpoint import LATEST, CheckpointError, load_checkpoint, save_checkpoint
 from ddpg.events import Checkpoint, Episode, Eval, Event, Finished, RunStarted, Update
 from ddpg.noise import make_noise
+from ddpg.rng import env_streams
+from ddpg.update_stats import UpdateStats
 
 # Offsets keep the env, the evaluation env and the buffer on independent random streams.
 _EVAL_SEED_OFFSET = 1_000_003
@@ -34,7 +35,67 @@ class TrainingDiverged(RuntimeError):
     """A loss became NaN or infinite."""
 
 
+class Learner(Protocol):
+    """What updates the networks of the trainers that step together: a single run's own
+    agent (``Trainer``) or a population's batched update (``ddpg.population``)."""
+
+    def policy(self) -> Sequence[np.ndarray]:
+        """mu(s) of each member's current state, in [-1, 1]."""
+
+    def learn(self) -> None:
+        """One update of every member, each from a batch of its own buffer."""
+
+
+def run_loop(members: list["Trainer"], learner: Learner,
+             should_stop: Callable[[], bool] | None = None) -> Iterator[tuple[int, Event]]:
+    """The training loop of Algorithm 1 for K trainers stepping together, as (member index,
+    event) pairs; a single run is K = 1. Members share the schedule (steps budget, warm-up)
+    whenever K > 1, and every member ends with its own Finished."""
+    for k, member in enumerate(members):
+        yield k, member.run_started()
+    try:
+        yield from _steps(members, learner, should_stop or (lambda: False))
+    except Exception as exc:  # reported as events so every consumer marks the run failed
+        # Members share their updates: one broken member fails them all.
+        message = str(exc) if isinstance(exc, TrainingDiverged) else f"{type(exc).__name__}: {exc}"
+        for k, member in enumerate(members):
+            yield k, Finished("failed", member.step, member.episode, message)
+
+
+def _steps(members: list["Trainer"], learner: Learner, should_stop: Callable[[], bool]) -> Iterator[tuple[int, Event]]:
+    first = members[0]
+    for member in members:
+        member.begin_episode()
+    while not first.done:
+        policy = None if first.warming_up else learner.policy()
+        for k, member in enumerate(members):
+            member.collect(member.explore_from(None if policy is None else policy[k]))
+        if all(map(Trainer.wants_update, members)):
+            learner.learn()
+        stop = None
+        for k, member in enumerate(members):
+            for event in member.after_step():
+                yield k, event
+            if member.episode_over:
+                if stop is None:
+                    # Stop only where every member is between episodes (always so for
+                    # fixed-length episodes such as Pendulum's), so each member's
+                    # checkpoint is a clean boundary. Asked after the first member's
+                    # Episode event, so a consumer has seen it.
+                    stop = all(m.episode_over for m in members) and should_stop()
+                for event in member.episode_boundary(stop):
+                    yield k, event
+        if stop:
+            return
+    for k, member in enumerate(members):
+        for event in member.finish():
+            yield k, event
+
+
 class Trainer:
+    """One run's env, buffer, noise and agent, stepped from outside by ``run_loop``; its own
+    ``Learner`` when it trains alone."""
+
     def __init__(self, config: RunConfig, checkpoint_dir: Path | None = None):
         self.config = config
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
@@ -56,12 +117,17 @@ class Trainer:
             run_steps=config.step_budget(spec.max_episode_steps if spec else None),
         )
         self.noise = make_noise(config.agent.noise, self.act_dim, self.rng)
+        self.batch_size = config.agent.batch_size
         self.step = 0
         self.episode = 0
         self.last_eval_step = -1
         self.episode_over = False
-        self.stopped = False
         self._stats: list[UpdateStats] = []
+
+    def run(self, should_stop: Callable[[], bool] | None = None) -> Iterator[Event]:
+        """This run alone: a population of one."""
+        for _, event in run_loop([self], self, should_stop):
+            yield event
 
     # -- action scaling: the actor and the buffer work in [-1, 1] -------------------------
     def _to_env(self, action: np.ndarray) -> np.ndarray:
@@ -70,54 +136,31 @@ class Trainer:
     def _from_env(self, action: np.ndarray) -> np.ndarray:
         return 2.0 * (action - self.low) / (self.high - self.low) - 1.0
 
-    def _explore(self, obs: np.ndarray) -> np.ndarray:
-        return self.explore_from(None if self.warming_up else self.agent.act(obs))
+    # -- the steps run_loop takes, in its order -------------------------------------------
+    def run_started(self) -> RunStarted:
+        c, t = self.config, self.config.train
+        return RunStarted(c.env.id, c.strategy_summary(), self.obs_dim, self.act_dim, t.steps,
+                          t.episodes, t.seed, self.step, self.episode)
+
+    def begin_episode(self) -> None:
+        self.obs, _ = self.env.reset()
+        self._ep_return, self._ep_length, self._ep_started = 0.0, 0, time.perf_counter()
+
+    @property
+    def done(self) -> bool:
+        t = self.config.train
+        return self.step >= t.steps if t.steps is not None else self.episode >= t.episodes
 
     @property
     def warming_up(self) -> bool:
         return self.step < self.config.train.warmup_steps
 
     def explore_from(self, policy_action: np.ndarray | None) -> np.ndarray:
-        """A uniform random action during warm-up, else mu(s) plus exploration noise."""
+        """A uniform random action during warm-up (``policy_action`` None), else mu(s) plus
+        exploration noise."""
         if policy_action is None:
             return self._from_env(self.env.action_space.sample())
         return np.clip(policy_action + self.noise(), -1.0, 1.0)
-
-    def _done(self) -> bool:
-        t = self.config.train
-        return self.step >= t.steps if t.steps is not None else self.episode >= t.episodes
-
-    def run_started(self) -> list[RunStarted]:
-        c, t = self.config, self.config.train
-        return [RunStarted(c.env.id, c.strategy_summary(), self.obs_dim, self.act_dim, t.steps,
-                           t.episodes, t.seed, self.step, self.episode)]
-
-    def run(self, should_stop: Callable[[], bool] | None = None) -> Iterator[Event]:
-        yield from self.run_started()
-        try:
-            yield from self._loop(should_stop or (lambda: False))
-        except TrainingDiverged as exc:
-            yield Finished("failed", self.step, self.episode, str(exc))
-        except Exception as exc:  # reported as an event so every consumer marks the run failed
-            yield Finished("failed", self.step, self.episode, f"{type(exc).__name__}: {exc}")
-
-    def _loop(self, should_stop: Callable[[], bool]) -> Iterator[Event]:
-        batch_size = self.config.agent.batch_size
-        self.begin_episode()
-        while not self._done():
-            self.collect(self._explore(self.obs))
-            if self.wants_update():
-                batch = self.buffer.sample(batch_size)
-                self.record_update(batch, self.agent.update(batch))
-            yield from self.after_step(should_stop)
-            if self.stopped:
-                return
-        yield from self.finish()
-
-    # The loop's pieces, also driven step by step by ddpg.population for K members at once.
-    def begin_episode(self) -> None:
-        self.obs, _ = self.env.reset()
-        self._ep_return, self._ep_length, self._ep_started = 0.0, 0, time.perf_counter()
 
     def collect(self, action: np.ndarray) -> None:
         """One env step with ``action`` (in [-1, 1]), stored in the buffer."""
@@ -130,14 +173,14 @@ class Trainer:
         self.episode_over = bool(terminated or truncated)
 
     def wants_update(self) -> bool:
-        return self.step > self.config.train.warmup_steps and len(self.buffer) >= self.config.agent.batch_size
+        return self.step > self.config.train.warmup_steps and len(self.buffer) >= self.batch_size
 
     def record_update(self, batch, stats: UpdateStats) -> None:
         self._stats.append(stats)
         if self.buffer.prioritized:
             self.buffer.update_priorities(batch.indices, stats.td_errors)
 
-    def after_step(self, should_stop: Callable[[], bool]) -> Iterator[Event]:
+    def after_step(self) -> Iterator[Event]:
         """Loss reports, evaluations and the episode's end, in that order. A generator, so
         each event reaches the consumers before a later step (a checkpoint) can fail."""
         t = self.config.train
@@ -155,14 +198,16 @@ class Trainer:
             self.buffer.threshold, self._ep_length / elapsed,
         )
         self.noise.reset()
-        # Checkpoints are taken here, between episodes and before the env's reset: a resumed
-        # run restores the env's random stream and resets to the same state.
-        if should_stop():
+
+    def episode_boundary(self, stop: bool) -> Iterator[Event]:
+        """After an episode's end: checkpoint and stop, or checkpoint when due and go on.
+        Checkpoints are taken here, between episodes and before the env's reset: a resumed
+        run restores the env's random stream and resets to the same state."""
+        if stop:
             yield from self._checkpoint()
-            self.stopped = True
             yield Finished("interrupted", self.step, self.episode)
             return
-        if self.episode % t.checkpoint_every == 0:
+        if self.episode % self.config.train.checkpoint_every == 0:
             yield from self._checkpoint()
         self.begin_episode()
 
@@ -173,6 +218,14 @@ class Trainer:
             yield self.evaluate()
         yield from self._checkpoint()
         yield Finished("finished", self.step, self.episode)
+
+    # -- Learner, for a run that trains alone ------------------------------------------
+    def policy(self) -> tuple[np.ndarray]:
+        return (self.agent.act(self.obs),)
+
+    def learn(self) -> None:
+        batch = self.buffer.sample(self.batch_size)
+        self.record_update(batch, self.agent.update(batch))
 
     # -- checkpoints -----------------------------------------------------------------------
     @classmethod

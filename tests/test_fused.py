@@ -7,7 +7,7 @@ import torch
 from ddpg.agent import DDPGAgent
 from ddpg.config import AgentConfig
 from ddpg.fused import FusedAgent, FusedDDPG
-from ddpg.stacked import bf16_products_available
+from ddpg.device import bf16_products_available
 from test_agent import random_batch
 
 
@@ -114,9 +114,9 @@ def test_bfloat16_hidden_products_stay_close_to_float32():
 
 
 def test_bfloat16_without_hardware_support_is_refused(monkeypatch):
-    import ddpg.fused
+    import ddpg.device
 
-    monkeypatch.setattr(ddpg.fused, "bf16_products_available", lambda: False)
+    monkeypatch.setattr(ddpg.device, "bf16_products_available", lambda: False)
     with pytest.raises(ValueError, match="agent.matmul 'bfloat16' needs a CPU"):
         FusedAgent(3, 1, AgentConfig(hidden=[16], matmul="bfloat16"))
     assert not FusedAgent(3, 1, AgentConfig(hidden=[16, 16], matmul="auto")).fused.actor.bf16_hidden
