@@ -44,7 +44,7 @@ def check_continuous_env(env_id: str) -> None:
 
 def continuous_env_ids() -> list[str]:
     """Featured ids first, then every other registered id this machine can create with a
-    bounded Box action space (each is created once: ~50 ms for the whole registry, cached)."""
+    bounded Box action space (each is created once, then cached)."""
     usable = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # gymnasium's deprecation notices for old versions

@@ -15,16 +15,15 @@ import torch
 # glibc's mallopt parameters (malloc.h).
 _M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
 _MMAP_THRESHOLD = 32 * 2**20  # glibc's largest on 64-bit
-# Free heap kept per population member: an update's temporaries fit (0.6 page faults an
-# update for one member; 32 members need about 4 MiB each), while a buffer's one-off
-# temporaries of 10^6 entries (8 MiB each) still go back: a 10^6 softmax buffer's resident
-# memory is unchanged.
+# Free heap kept per population member: an update's temporaries fit with room to spare,
+# while a large buffer's one-off temporaries (8 MiB for 10^6 float64 entries) still go back,
+# so a large softmax buffer's resident memory does not grow.
 _TRIM_PER_MEMBER = 16 * 2**20
 
 
 def flush_denormals() -> None:
     """Adam's second moments of tiny gradients sink into denormal floats, which the CPU
-    computes ~5x slower; flushing them to zero changes nothing a float32 run can see."""
+    computes several times slower; flushing them to zero changes nothing a float32 run can see."""
     torch.set_flush_denormal(True)
 
 
@@ -33,9 +32,9 @@ def keep_freed_memory(members: int = 1) -> bool:
 
     An update allocates and frees tens of (batch x hidden) temporaries. By default glibc
     returns the heap's free top to the kernel (and serves some sizes by mmap), so the next
-    update faults the same pages in again, zeroed: 30-400 page faults an update, 3-6% of a
-    step's time in the kernel. ``members``: the agents this process trains at once (their
-    temporaries grow with it). False where the C library is not glibc (nothing changes there)."""
+    update faults the same pages in again, zeroed, and a step spends part of its time in the
+    kernel. ``members``: the agents this process trains at once (their temporaries grow
+    with it). False where the C library is not glibc (nothing changes there)."""
     try:
         mallopt = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").mallopt
     except (OSError, AttributeError):
