@@ -23,7 +23,6 @@ from ddpg.config import RunConfig
 from ddpg.envs import make_env
 from ddpg.events import Checkpoint, Episode, Eval, Event, Finished, RunStarted, Update
 from ddpg.noise import make_noise
-from ddpg.rng import env_streams
 from ddpg.update_stats import UpdateStats
 
 # Offsets keep the env, the evaluation env and the buffer on independent random streams.
@@ -62,7 +61,8 @@ def run_loop(members: list["Trainer"], learner: Learner,
             yield k, Finished("failed", member.step, member.episode, message)
 
 
-def _steps(members: list["Trainer"], learner: Learner, should_stop: Callable[[], bool]) -> Iterator[tuple[int, Event]]:
+def _steps(members: list["Trainer"], learner: Learner,
+           should_stop: Callable[[], bool]) -> Iterator[tuple[int, Event]]:
     first = members[0]
     for member in members:
         member.begin_episode()
@@ -80,8 +80,8 @@ def _steps(members: list["Trainer"], learner: Learner, should_stop: Callable[[],
                 if stop is None:
                     # Stop only where every member is between episodes (always so for
                     # fixed-length episodes such as Pendulum's), so each member's
-                    # checkpoint is a clean boundary. Asked after the first member's
-                    # Episode event, so a consumer has seen it.
+                    # checkpoint is a clean boundary. Asked once, after the first member's
+                    # Episode event: a consumer that decides on it has seen that episode.
                     stop = all(m.episode_over for m in members) and should_stop()
                 for event in member.episode_boundary(stop):
                     yield k, event
@@ -125,7 +125,7 @@ class Trainer:
         self._stats: list[UpdateStats] = []
 
     def run(self, should_stop: Callable[[], bool] | None = None) -> Iterator[Event]:
-        """This run alone: a population of one."""
+        """This run alone: ``run_loop`` with K = 1, the trainer its own ``Learner``."""
         for _, event in run_loop([self], self, should_stop):
             yield event
 
@@ -243,7 +243,7 @@ class Trainer:
     def _streams(self) -> dict[str, np.random.Generator]:
         streams = {"trainer": self.rng}
         for prefix, env in (("", self.env), ("eval_", self.eval_env)):
-            streams.update({prefix + k: v for k, v in env_streams(env).items()})
+            streams.update({prefix + k: v for k, v in rng.env_streams(env).items()})
         return streams
 
     def state(self) -> tuple[dict[str, Any], dict[str, Any]]:
