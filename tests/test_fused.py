@@ -150,3 +150,17 @@ def test_cuda_without_a_gpu_is_refused():
         pytest.skip("a GPU is present")
     with pytest.raises(ValueError, match="no CUDA GPU"):
         FusedAgent(3, 1, AgentConfig(hidden=[16], device="cuda"))
+
+
+def test_the_machine_check_refuses_what_building_the_networks_would(monkeypatch):
+    import ddpg.device
+    from ddpg.device import check_machine
+
+    monkeypatch.setattr(ddpg.device, "bf16_products_available", lambda: False)
+    with pytest.raises(ValueError, match="agent.matmul 'bfloat16' needs a CPU"):
+        check_machine(AgentConfig(matmul="bfloat16"))
+    check_machine(AgentConfig(matmul="bfloat16", batch_norm=True))  # autograd has no matmul setting
+    check_machine(AgentConfig())
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="agent.device 'cuda': torch sees no CUDA GPU"):
+            check_machine(AgentConfig(device="cuda"))
