@@ -9,7 +9,7 @@ import torch
 from ddpg.agent import DDPGAgent
 from ddpg.config import AgentConfig
 from ddpg.fused import FusedAgent, FusedDDPG
-from ddpg.stacked import bf16_products_available
+from ddpg.device import bf16_products_available
 from test_agent import random_batch
 
 
@@ -113,9 +113,9 @@ def test_bfloat16_hidden_products_stay_close_to_float32():
 
 
 def test_bfloat16_without_hardware_support_is_refused(monkeypatch):
-    import ddpg.fused
+    import ddpg.device
 
-    monkeypatch.setattr(ddpg.fused, "bf16_products_available", lambda: False)
+    monkeypatch.setattr(ddpg.device, "bf16_products_available", lambda: False)
     with pytest.raises(ValueError, match="agent.matmul 'bfloat16' needs a CPU"):
         FusedAgent(3, 1, AgentConfig(hidden=[16], matmul="bfloat16"))
     assert not FusedAgent(3, 1, AgentConfig(hidden=[16, 16], matmul="auto")).fused.actor.bf16_hidden
@@ -149,3 +149,17 @@ def test_cuda_without_a_gpu_is_refused():
         pytest.skip("a GPU is present")
     with pytest.raises(ValueError, match="no CUDA GPU"):
         FusedAgent(3, 1, AgentConfig(hidden=[16], device="cuda"))
+
+
+def test_the_machine_check_refuses_what_building_the_networks_would(monkeypatch):
+    import ddpg.device
+    from ddpg.device import check_machine
+
+    monkeypatch.setattr(ddpg.device, "bf16_products_available", lambda: False)
+    with pytest.raises(ValueError, match="agent.matmul 'bfloat16' needs a CPU"):
+        check_machine(AgentConfig(matmul="bfloat16"))
+    check_machine(AgentConfig(matmul="bfloat16", batch_norm=True))  # autograd has no matmul setting
+    check_machine(AgentConfig())
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="agent.device 'cuda': torch sees no CUDA GPU"):
+            check_machine(AgentConfig(device="cuda"))
