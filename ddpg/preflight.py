@@ -4,6 +4,7 @@ is allocated or spawned. The CLI and the dashboard both call it on the config th
 from __future__ import annotations
 
 from ddpg.config import RunConfig
+from ddpg.device import check_machine
 from ddpg.resources import InsufficientMemory, check_buffer_fits, env_dims
 
 
@@ -16,13 +17,13 @@ class PreflightError(ValueError):
 
 
 def preflight(config: RunConfig) -> None:
-    """The device asked for is there, the env can be made, and a full buffer fits in the
+    """This machine can train the agent as configured (``ddpg.device``: the GPU asked for is there,
+    bfloat16 products where asked for), the env can be made, and a full buffer fits in the
     memory free now; raises PreflightError otherwise."""
-    if config.agent.device == "cuda":
-        import torch  # only where a GPU is asked for: a CPU run's checks stay light
-
-        if not torch.cuda.is_available():
-            raise PreflightError(["agent.device: 'cuda', but torch sees no CUDA GPU on this machine"])
+    try:
+        check_machine(config.agent)
+    except ValueError as exc:
+        raise PreflightError([str(exc)]) from None
     try:
         env_dims(config.env.id)
     except Exception as exc:  # missing extras such as box2d, or a broken env

@@ -17,7 +17,7 @@ import torch
 
 from ddpg import rng
 from ddpg.agent import make_agent
-from ddpg.buffers import make_buffer
+from ddpg.replay import make_buffer
 from ddpg.checkpoint import LATEST, CheckpointError, load_checkpoint, save_checkpoint
 from ddpg.config import RunConfig
 from ddpg.envs import make_env

@@ -107,7 +107,7 @@ def test_ratio_lines_mark_each_target():
 
 
 def test_array_bytes_counts_storage_and_sampler():
-    from ddpg.buffers import make_buffer
+    from ddpg.replay import make_buffer
 
     uniform = make_buffer({"kind": "uniform"}, 1000, 24, 4)
     assert array_bytes(uniform) == raw_bytes(1000, 24, 4)

@@ -11,7 +11,8 @@ import pydantic
 import pytest
 import torch
 
-from ddpg.buffers import Batch, ReplayBuffer, make_buffer
+from ddpg.buffers import Batch, ReplayBuffer
+from ddpg.replay import make_buffer
 from ddpg.config import SoftmaxStrategy, StratifiedStrategy, UniformStrategy
 
 KINDS = {

@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ddpg.buffers import make_buffer
+from ddpg.replay import make_buffer
 from ddpg.buffers.sumtree import SumTree
 
 P_MIN = 1e-3  # a correct sampler's p-value stays above this

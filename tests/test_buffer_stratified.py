@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ddpg.buffers import make_buffer
+from ddpg.replay import make_buffer
 
 
 class Episodes:

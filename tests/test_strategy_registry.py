@@ -15,7 +15,7 @@ from toy_strategy import ToyStrategy
 
 from conftest import ROOT, TINY, run_cli
 from ddpg import strategies
-from ddpg.buffers import make_buffer
+from ddpg.replay import make_buffer
 from ddpg.config import RunConfig
 from ddpg.presets import build_config, describe_errors
 

@@ -1,6 +1,6 @@
-"""Replay buffers: ring storage plus one sampler per strategy (declared in ddpg.strategies)."""
+"""Replay buffers: ring storage plus one sampler per strategy (declared in ddpg.strategies;
+``ddpg.replay.make_buffer`` builds one from a strategy)."""
 
 from ddpg.buffers.base import Batch, ReplayBuffer, Sampler
-from ddpg.buffers.factory import make_buffer
 
-__all__ = ["Batch", "ReplayBuffer", "Sampler", "make_buffer"]
+__all__ = ["Batch", "ReplayBuffer", "Sampler"]

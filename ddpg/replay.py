@@ -1,4 +1,7 @@
-"""make_buffer: a strategy (its validated model, or a dict to validate) to a ready ReplayBuffer."""
+"""make_buffer: a strategy (its validated model, or a dict to validate) to a ready ReplayBuffer.
+
+It sits above ``ddpg.buffers`` and ``ddpg.strategies``: a strategy knows its sampler, the
+buffers know no strategy."""
 
 from __future__ import annotations
 
