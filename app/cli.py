@@ -20,7 +20,7 @@ from rich.table import Table
 
 from ddpg import __version__, strategies
 from ddpg.config import RunConfig
-from ddpg.presets import PresetError, build_config, describe_errors, list_presets, parse_set
+from ddpg.presets import PresetError, build_config, describe_errors, field_overrides, list_presets, parse_set
 
 EXIT_FAILED, EXIT_INVALID, EXIT_BELOW, EXIT_INTERRUPTED = 1, 2, 3, 130
 
@@ -110,23 +110,9 @@ def main(
 def _flag_overrides(env, beta, x, ratio, buffer_size, episodes, steps, seed) -> dict:
     if episodes is not None and steps is not None:
         fail("invalid options", ["--episodes and --steps: give one budget, not both"])
-    strategy = {k: v for k, v in (("beta", beta), ("x", x), ("ratio", ratio)) if v is not None}
-    out: dict = {}
-    if env is not None:
-        out["env"] = {"id": env}
-    if strategy or buffer_size is not None:
-        out["buffer"] = {**({"size": buffer_size} if buffer_size is not None else {}),
-                         **({"strategy": strategy} if strategy else {})}
-    train = {}
-    if episodes is not None:
-        train = {"episodes": episodes, "steps": None}
-    if steps is not None:
-        train = {"steps": steps, "episodes": None}
-    if seed is not None:
-        train["seed"] = seed
-    if train:
-        out["train"] = train
-    return out
+    budget = ("episodes", episodes) if episodes is not None else ("steps", steps) if steps is not None else None
+    params = {k: v for k, v in (("beta", beta), ("x", x), ("ratio", ratio)) if v is not None}
+    return field_overrides(env=env, strategy_params=params, buffer_size=buffer_size, budget=budget, seed=seed)
 
 
 def resolve_config(preset, strategy, flags: dict, sets: list[str]) -> RunConfig:

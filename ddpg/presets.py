@@ -81,6 +81,33 @@ def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]
     return out
 
 
+def field_overrides(*, env: str | None = None, strategy_params: dict[str, Any] | None = None,
+                    buffer_size: Any = None, budget: tuple[str, Any] | None = None,
+                    seed: Any = None) -> dict[str, Any]:
+    """The override that the CLI's flags and the dashboard form's fields stand for; a None
+    leaves that field as the preset has it. ``budget``: ("steps" or "episodes", its value),
+    which drops the other budget."""
+    out: dict[str, Any] = {}
+    if env is not None:
+        out["env"] = {"id": env}
+    buffer: dict[str, Any] = {}
+    if buffer_size is not None:
+        buffer["size"] = buffer_size
+    if strategy_params:
+        buffer["strategy"] = dict(strategy_params)
+    if buffer:
+        out["buffer"] = buffer
+    train: dict[str, Any] = {}
+    if budget is not None:
+        kind, value = budget
+        train = {kind: value, ("episodes" if kind == "steps" else "steps"): None}
+    if seed is not None:
+        train["seed"] = seed
+    if train:
+        out["train"] = train
+    return out
+
+
 def parse_set(assignment: str) -> dict[str, Any]:
     """``agent.noise.sigma=0.2`` -> ``{"agent": {"noise": {"sigma": 0.2}}}``."""
     path, sep, raw = assignment.partition("=")

@@ -18,7 +18,9 @@ from pydantic import ValidationError
 from ddpg import strategies
 from ddpg.atomic import atomic_write
 from ddpg.config import RunConfig
-from ddpg.presets import PresetError, build_config, config_to_toml, describe_errors, parse_set, parse_value
+from ddpg.presets import (
+    PresetError, build_config, config_to_toml, describe_errors, field_overrides, parse_set, parse_value,
+)
 
 BUDGET_KINDS = ("steps", "episodes")
 
@@ -129,21 +131,15 @@ def _field_for(path: str) -> str:
 def overrides(values: FormValues) -> tuple[list[dict[str, Any]], dict[str, list[str]]]:
     """The overrides the fields stand for (values read as ``--set`` reads them), and the
     errors of fields that do not even parse."""
-    out: list[dict[str, Any]] = []
+    def typed(text: str) -> Any:
+        return parse_value(text) if text.strip() else None
+
+    params = {p.name: parse_value(values.params[p.name])
+              for p in strategy_fields(values.strategy) if values.params.get(p.name, "").strip()}
+    out = [field_overrides(env=values.env.strip() or None,  # an id is text, never a literal
+                           strategy_params=params, buffer_size=typed(values.buffer_size),
+                           budget=(values.budget_kind, typed(values.budget)), seed=typed(values.seed))]
     errors: dict[str, list[str]] = {}
-    if values.env.strip():
-        out.append({"env": {"id": values.env.strip()}})  # an id is text, never a literal
-    strategy = {p.name: parse_value(values.params[p.name])
-                for p in strategy_fields(values.strategy) if values.params.get(p.name, "").strip()}
-    if strategy:
-        out.append({"buffer": {"strategy": strategy}})
-    if values.buffer_size.strip():
-        out.append({"buffer": {"size": parse_value(values.buffer_size)}})
-    other = "episodes" if values.budget_kind == "steps" else "steps"
-    budget = parse_value(values.budget) if values.budget.strip() else None
-    out.append({"train": {values.budget_kind: budget, other: None}})
-    if values.seed.strip():
-        out.append({"train": {"seed": parse_value(values.seed)}})
     for assignment in split_assignments(values.extra):
         try:
             out.append(parse_set(assignment))
