@@ -25,28 +25,28 @@ class GaussianNoise:
 
 
 class OrnsteinUhlenbeckNoise:
-    """dx = theta (0 - x) dt + sigma sqrt(dt) dW; temporally correlated, reset per episode."""
+    """d(value) = theta (0 - value) dt + sigma sqrt(dt) dW; temporally correlated, reset per episode."""
 
     def __init__(self, act_dim: int, sigma: float, theta: float, dt: float, rng: np.random.Generator):
         self.sigma, self.theta, self.dt, self.rng = sigma, theta, dt, rng
-        self.x = np.zeros(act_dim)
+        self.value = np.zeros(act_dim)
 
     def reset(self) -> None:
-        self.x[:] = 0.0
+        self.value[:] = 0.0
 
     def state(self) -> list[float]:
-        return self.x.tolist()
+        return self.value.tolist()
 
     def load_state(self, state: list[float]) -> None:
-        if len(state) != self.x.size:
+        if len(state) != self.value.size:
             raise ValueError("noise state of another action size")
-        self.x = np.asarray(state, dtype=np.float64)
+        self.value = np.asarray(state, dtype=np.float64)
 
     def __call__(self) -> np.ndarray:
-        drift = -self.theta * self.x * self.dt
-        diffusion = self.sigma * np.sqrt(self.dt) * self.rng.normal(size=self.x.shape)
-        self.x = self.x + drift + diffusion
-        return self.x.copy()
+        drift = -self.theta * self.value * self.dt
+        diffusion = self.sigma * np.sqrt(self.dt) * self.rng.normal(size=self.value.shape)
+        self.value = self.value + drift + diffusion
+        return self.value.copy()
 
 
 def make_noise(config: NoiseConfig, act_dim: int, rng: np.random.Generator):
