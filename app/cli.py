@@ -235,15 +235,23 @@ def resume(
 ) -> None:
     """Continue an interrupted or crashed run from its last checkpoint to its planned end."""
     from app.headless import resume_headless
-    from app.store import StoreError, check_run_id
+    from app.store import RunStore, StoreError, check_run_id
     from ddpg.checkpoint import CheckpointError
+    from ddpg.config import stored_config
+    from ddpg.preflight import PreflightError, check_env
 
     tensorboard = tensorboard_option(tensorboard)
     try:
+        with RunStore(runs_dir_option(runs_dir), create=False) as store:
+            check_env(stored_config(store.get_run(check_run_id(run_id)).config_json).env.id)
         outcome = resume_headless(check_run_id(run_id), runs_dir_option(runs_dir), json_out=json_out,
                                   tensorboard=tensorboard)
     except StoreError as exc:
         fail("cannot resume", [str(exc)])
+    except PreflightError as exc:
+        fail("cannot resume", exc.lines)
+    except ValidationError as exc:
+        fail("cannot resume: its stored config does not validate here", describe_errors(exc))
     except CheckpointError as exc:
         fail("cannot resume: damaged checkpoint", [str(exc)], code=EXIT_FAILED)
     _exit_for(*outcome, fail_below)
@@ -480,15 +488,23 @@ def view(
     """Watch a run's policy (latest checkpoint, no noise) in the terminal, or export a GIF."""
     from app.store import StoreError, check_run_id
     from ddpg.checkpoint import LATEST, CheckpointError
+    from ddpg.config import stored_config
+    from ddpg.preflight import PreflightError, check_env
 
     with _open_store(runs_dir) as store:
         try:
-            store.get_run(check_run_id(run_id))
+            config_json = store.get_run(check_run_id(run_id)).config_json
         except StoreError as exc:
             fail("cannot view", [str(exc)])
         checkpoint = store.run_dir(run_id) / LATEST
     if not checkpoint.exists():
         fail("cannot view", [f"run {run_id} has no checkpoint yet"])
+    try:
+        check_env(stored_config(config_json).env.id)
+    except PreflightError as exc:
+        fail("cannot view", exc.lines)
+    except ValidationError as exc:
+        fail("cannot view: its stored config does not validate here", describe_errors(exc))
     if gif is None:
         if not interactive():
             fail("cannot view", ["watching needs a terminal; use --gif FILE to export instead"])

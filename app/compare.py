@@ -20,7 +20,7 @@ from pydantic import ValidationError
 
 from app import stats
 from app.store import RunStore, StoreError, check_run_id
-from ddpg.config import RunConfig
+from ddpg.config import RunConfig, stored_config
 
 FINAL_EPISODES = 10  # the final return is the mean of the last 10 episode returns
 PLOTS_EXTRA = "pip install 'ddpg-tui[plots]'"
@@ -86,7 +86,7 @@ class Comparison:
 # -- which runs form which configuration -------------------------------------------------------
 def _run_config(store: RunStore, run_id: str) -> RunConfig:
     try:
-        return RunConfig.model_validate_json(store.get_run(check_run_id(run_id)).config_json)
+        return stored_config(store.get_run(check_run_id(run_id)).config_json)
     except StoreError as exc:
         raise CompareError(f"RUN_ID: {exc}") from None
     except ValidationError as exc:

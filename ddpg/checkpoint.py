@@ -15,7 +15,7 @@ from typing import Any
 import torch
 
 from ddpg.atomic import atomic_write
-from ddpg.config import RunConfig
+from ddpg.config import RunConfig, stored_config
 from ddpg.networks import Actor
 
 FORMAT = "ddpg-tui-checkpoint/1"
@@ -63,7 +63,7 @@ def load_checkpoint(path: Path) -> tuple[RunConfig, dict[str, Any], dict[str, An
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path} is not a {FORMAT} file")
     try:
-        config = RunConfig.model_validate_json(payload.pop("config_json"))
+        config = stored_config(payload.pop("config_json"))
         meta = json.loads(payload.pop("meta_json"))
     except Exception as exc:
         raise CheckpointError(f"{path}: unreadable metadata: {exc}".splitlines()[0]) from None

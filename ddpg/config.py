@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import Field, GetCoreSchemaHandler, field_validator, model_validator
+from pydantic import Field, GetCoreSchemaHandler, ValidationInfo, field_validator, model_validator
 
 from ddpg import strategies
 from ddpg.envs import check_continuous_env
@@ -21,7 +21,7 @@ from ddpg.strategies.uniform import UniformStrategy
 
 __all__ = [
     "DEFAULT_BETA_STEPS", "AgentConfig", "BufferConfig", "EnvConfig", "NoiseConfig", "PerStrategy", "RunConfig",
-    "SoftmaxStrategy", "Strategy", "StratifiedStrategy", "TrainConfig", "UniformStrategy",
+    "SoftmaxStrategy", "Strategy", "StratifiedStrategy", "TrainConfig", "UniformStrategy", "stored_config",
 ]
 
 
@@ -42,8 +42,12 @@ class EnvConfig(_Model):
 
     @field_validator("id")
     @classmethod
-    def _continuous(cls, env_id: str) -> str:
-        check_continuous_env(env_id)
+    def _usable_here(cls, env_id: str, info: ValidationInfo) -> str:
+        """A config given here must name an env this machine can train; a stored one
+        (``stored_config``) is checked only when it runs again (``ddpg.preflight``), so runs
+        of an env not installed here still list, export and compare."""
+        if not (info.context or {}).get("stored"):
+            check_continuous_env(env_id)
         return env_id
 
 
@@ -156,3 +160,9 @@ def _rebuild_on_new_strategies() -> None:
 
 
 strategies.on_change(_rebuild_on_new_strategies)
+
+
+def stored_config(config_json: str) -> RunConfig:
+    """A config read back from the run store or a checkpoint: validated in full except for
+    whether its env can be made on this machine."""
+    return RunConfig.model_validate_json(config_json, context={"stored": True})

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 from ddpg.config import RunConfig
 from ddpg.device import check_machine
-from ddpg.resources import InsufficientMemory, check_buffer_fits, env_dims
+from ddpg.envs import check_continuous_env
+from ddpg.resources import InsufficientMemory, check_buffer_fits
 
 
 class PreflightError(ValueError):
@@ -16,18 +17,24 @@ class PreflightError(ValueError):
         self.lines = lines
 
 
+def check_env(env_id: str) -> None:
+    """The env is registered here, can be made (its package, box2d or mujoco say, is
+    installed) and has bounded continuous actions; raises PreflightError naming env.id."""
+    try:
+        check_continuous_env(env_id)
+    except ValueError as exc:
+        raise PreflightError([f"env.id: {exc}"]) from None
+
+
 def preflight(config: RunConfig) -> None:
     """This machine can train the agent as configured (``ddpg.device``: the GPU asked for is there,
-    bfloat16 products where asked for), the env can be made, and a full buffer fits in the
-    memory free now; raises PreflightError otherwise."""
+    bfloat16 products where asked for), the env can be made (``check_env``), and a full buffer
+    fits in the memory free now; raises PreflightError otherwise."""
     try:
         check_machine(config.agent)
     except ValueError as exc:
         raise PreflightError([str(exc)]) from None
-    try:
-        env_dims(config.env.id)
-    except Exception as exc:  # missing extras such as box2d, or a broken env
-        raise PreflightError([f"env.id: {config.env.id!r} cannot be created here: {exc}"]) from None
+    check_env(config.env.id)
     try:
         check_buffer_fits(config)
     except InsufficientMemory as exc:

@@ -13,7 +13,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from app.stats import ROLLING_WINDOW
-from ddpg.config import RunConfig, StratifiedStrategy
+from ddpg.config import RunConfig, StratifiedStrategy, stored_config
 from ddpg.events import Episode, Eval, Event, Finished, RunStarted, Update
 
 RATE_WINDOW_S = 30.0  # steps/s is measured over the last half minute of arrivals
@@ -127,7 +127,7 @@ class RunHistory:
     @classmethod
     def from_store(cls, store, run_id: str) -> "RunHistory":
         row = store.get_run(run_id)
-        history = cls(run_id, RunConfig.model_validate_json(row.config_json), row.status, row.message)
+        history = cls(run_id, stored_config(row.config_json), row.status, row.message)
         history.reload(store)
         return history
 
