@@ -7,11 +7,13 @@ Exit codes scripts rely on: 0 finished, 1 training failed, 2 invalid input,
 from __future__ import annotations
 
 import enum
+import inspect
 import json
 import os
+import sqlite3
 import sys
 from pathlib import Path
-from typing import NoReturn, Optional
+from typing import NoReturn, Optional, get_args
 
 import typer
 from pydantic import ValidationError
@@ -19,8 +21,10 @@ from rich.console import Console
 from rich.table import Table
 
 from ddpg import __version__, strategies
-from ddpg.config import RunConfig
-from ddpg.presets import PresetError, build_config, describe_errors, field_overrides, list_presets, parse_set
+from ddpg.config import AgentConfig, RunConfig
+from ddpg.grids import grid_names
+from ddpg.presets import (PresetError, build_config, describe_errors, field_overrides, list_presets, parse_set,
+                          preset_names)
 
 EXIT_FAILED, EXIT_INVALID, EXIT_BELOW, EXIT_INTERRUPTED = 1, 2, 3, 130
 
@@ -29,14 +33,21 @@ app = typer.Typer(
     help="DDPG with replay-buffer sampling strategies: train, watch and compare runs.\n\n"
     "With no command, opens the dashboard; where stdin or stdout is not a terminal it prints "
     "this help instead, and `run` trains headless as with --no-ui.",
-    add_completion=False,
     no_args_is_help=False,  # no command opens the dashboard (help where stdout is no terminal)
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # Click's plain help: "[default: ...]" in a help text is text, not Rich markup
+    context_settings={"help_option_names": ["-h", "--help"]},
 )
 err = Console(stderr=True, highlight=False)
 
 
 StrategyKind = enum.Enum("StrategyKind", {kind: kind for kind in strategies.kinds()}, type=str)
+Device = enum.Enum("Device", {d: d for d in get_args(AgentConfig.model_fields["device"].annotation)}, type=str)
+
+
+def choices(kinds: type[enum.Enum]) -> str:
+    """A choice option's metavar, as Click writes one: ``[cpu|cuda]``."""
+    return "[" + "|".join(k.value for k in kinds) + "]"
 
 
 def fail(title: str, lines: list[str] = (), code: int = EXIT_INVALID) -> NoReturn:
@@ -56,8 +67,37 @@ def _version(value: bool) -> None:
         raise typer.Exit()
 
 
-RUNS_DIR = typer.Option(None, "--runs-dir", help="Run store folder [default: $DDPG_TUI_RUNS_DIR or ./runs]")
+def _store_rows(ctx: typer.Context, query: str) -> list[tuple]:
+    """Rows of the store that the command's ``--runs-dir`` (or its default) names, read through
+    the read-only connection; none where there is no store or no such table yet."""
+    from app.store import StoreError
+    from app.sweeps.reader import SweepReader
+
+    try:
+        with SweepReader(runs_dir_option(ctx.params.get("runs_dir"))) as reader:
+            return [tuple(row) for row in reader.db.execute(query)]
+    except (StoreError, sqlite3.Error):
+        return []
+
+
+def complete_run_ids(ctx: typer.Context) -> list[tuple[str, str]]:
+    """Shell completion: the store's run ids, each described by status, env and strategy."""
+    return _store_rows(ctx, "SELECT run_id, status || ' ' || env_id || ' ' || strategy FROM runs ORDER BY created_at")
+
+
+def complete_sweep_ids(ctx: typer.Context) -> list[tuple[str, str]]:
+    """Shell completion: the store's sweep ids, each described by its grid."""
+    return _store_rows(ctx, "SELECT sweep_id, grid FROM sweeps ORDER BY created_at")
+
+
+def complete_compare_targets(ctx: typer.Context) -> list[tuple[str, str]]:
+    return complete_sweep_ids(ctx) + complete_run_ids(ctx)
+
+
+RUNS_DIR = typer.Option(None, "--runs-dir", metavar="DIR",
+                        help="Run store folder [default: $DDPG_TUI_RUNS_DIR or ./runs].")
 JSON = typer.Option(False, "--json", help="Machine-readable output on stdout.")
+FAIL_BELOW = typer.Option(None, "--fail-below", metavar="RETURN", help="Exit 3 if the final eval mean is below.")
 TENSORBOARD = typer.Option(None, "--tensorboard", metavar="DIR",
                            help="Also write TensorBoard event files, one folder per run: DIR/RUN_ID/.")
 
@@ -138,17 +178,22 @@ def check_preflight(config: RunConfig) -> None:
 
 @app.command()
 def run(
-    preset: Optional[str] = typer.Option(None, "--preset", "-p", help="Preset name or path to a TOML file."),
-    env: Optional[str] = typer.Option(None, "--env", help="Gymnasium env id (continuous actions)."),
-    strategy: Optional[StrategyKind] = typer.Option(None, "--strategy", help="Buffer sampling strategy."),
-    beta: Optional[float] = typer.Option(None, "--beta", help="Softmax temperature (> 0)."),
-    x: Optional[float] = typer.Option(None, "--x", help="Stratified threshold offset in std units."),
-    ratio: Optional[float] = typer.Option(None, "--ratio", help="Stratified share of good samples [0, 1]."),
-    buffer_size: Optional[int] = typer.Option(None, "--buffer-size", help="Replay capacity (transitions)."),
-    episodes: Optional[int] = typer.Option(None, "--episodes", help="Budget in episodes."),
-    steps: Optional[int] = typer.Option(None, "--steps", help="Budget in env steps."),
-    seed: Optional[int] = typer.Option(None, "--seed"),
-    set_: list[str] = typer.Option([], "--set", help="Override any field: dotted.field=value (repeatable)."),
+    preset: Optional[str] = typer.Option(None, "--preset", "-p", metavar="NAME|FILE", autocompletion=preset_names,
+                                         help="Preset name (`ddpg-tui presets`) or path to a TOML file."),
+    env: Optional[str] = typer.Option(None, "--env", metavar="ENV_ID", help="Gymnasium env id (continuous actions)."),
+    strategy: Optional[StrategyKind] = typer.Option(None, "--strategy", metavar=choices(StrategyKind),
+                                                    help="Buffer sampling strategy."),
+    beta: Optional[float] = typer.Option(None, "--beta", metavar="FLOAT", help="Softmax temperature (> 0)."),
+    x: Optional[float] = typer.Option(None, "--x", metavar="FLOAT", help="Stratified threshold offset in std units."),
+    ratio: Optional[float] = typer.Option(None, "--ratio", metavar="FLOAT",
+                                          help="Stratified share of good samples [0, 1]."),
+    buffer_size: Optional[int] = typer.Option(None, "--buffer-size", metavar="N", help="Replay capacity (transitions)."),
+    episodes: Optional[int] = typer.Option(None, "--episodes", metavar="N", help="Budget in episodes."),
+    steps: Optional[int] = typer.Option(None, "--steps", metavar="N", help="Budget in env steps."),
+    seed: Optional[int] = typer.Option(None, "--seed", metavar="N",
+                                       help="Seeds networks, noise, env and buffer (train.seed) [the preset's, or 0]."),
+    set_: list[str] = typer.Option([], "--set", metavar="FIELD=VALUE",
+                                   help="Override any field: dotted.field=value (repeatable)."),
     runs_dir: Optional[Path] = RUNS_DIR,
     no_ui: bool = typer.Option(
         False, "--no-ui",
@@ -156,16 +201,17 @@ def run(
              "this flag when stdin or stdout is not a terminal (scripts, CI) or with --json.",
     ),
     json_out: bool = JSON,
-    fail_below: Optional[float] = typer.Option(None, "--fail-below", help="Exit 3 if the final eval mean is below."),
-    population: int = typer.Option(1, "--population", min=1, max=256,
+    fail_below: Optional[float] = FAIL_BELOW,
+    population: int = typer.Option(1, "--population", min=1, max=256, metavar="K",
                                    help="Train K agents (seeds seed..seed+K-1) together in one process, headless."),
-    device: Optional[str] = typer.Option(None, "--device", help="cpu or cuda (agent.device) [cpu]."),
+    device: Optional[Device] = typer.Option(None, "--device", metavar=choices(Device),
+                                            help="cpu or cuda (agent.device) [cpu]."),
     tensorboard: Optional[Path] = TENSORBOARD,
 ) -> None:
     """Train one run from a preset and/or flags: in the dashboard's live view, or headless."""
     flags = _flag_overrides(env, beta, x, ratio, buffer_size, episodes, steps, seed)
     if device is not None:
-        flags["agent"] = {"device": device}
+        flags["agent"] = {"device": device.value}
     config = resolve_config(preset, strategy, flags, set_)
     check_preflight(config)
     tensorboard = tensorboard_option(tensorboard)
@@ -226,11 +272,12 @@ def _exit_for(status: str, final_eval: float | None, fail_below: float | None) -
 
 @app.command()
 def resume(
-    run_id: str = typer.Argument(..., help="The run to continue (see `ddpg-tui runs`)."),
+    run_id: str = typer.Argument(..., metavar="RUN_ID", autocompletion=complete_run_ids,
+                                 help="The run to continue (see `ddpg-tui runs`)."),
     runs_dir: Optional[Path] = RUNS_DIR,
     no_ui: bool = typer.Option(False, "--no-ui", help="Headless: progress bar on stderr, summary at the end."),
     json_out: bool = JSON,
-    fail_below: Optional[float] = typer.Option(None, "--fail-below", help="Exit 3 if the final eval mean is below."),
+    fail_below: Optional[float] = FAIL_BELOW,
     tensorboard: Optional[Path] = TENSORBOARD,
 ) -> None:
     """Continue an interrupted or crashed run from its last checkpoint to its planned end."""
@@ -308,8 +355,9 @@ def runs(runs_dir: Optional[Path] = RUNS_DIR, json_out: bool = JSON) -> None:
 
 @app.command()
 def export(
-    run_ids: list[str] = typer.Argument(..., help="One or more run ids."),
-    csv_path: Path = typer.Option(..., "--csv", help="CSV file to write ('-' for stdout)."),
+    run_ids: list[str] = typer.Argument(..., metavar="RUN_ID", autocompletion=complete_run_ids,
+                                        help="One or more run ids."),
+    csv_path: Path = typer.Option(..., "--csv", metavar="FILE", help="CSV file to write ('-' for stdout)."),
     evals: bool = typer.Option(False, "--evals", help="Export the evaluation rows instead of episodes."),
     runs_dir: Optional[Path] = RUNS_DIR,
 ) -> None:
@@ -331,13 +379,14 @@ def export(
 
 @app.command()
 def compare(
-    targets: list[str] = typer.Argument(..., metavar="SWEEP_ID | RUN_ID",
+    targets: list[str] = typer.Argument(..., metavar="SWEEP_ID | RUN_ID", autocompletion=complete_compare_targets,
                                         help="A sweep (its configurations), or runs grouped by configuration."),
-    png: Optional[Path] = typer.Option(None, "--png", help="Write the return curves (report's Figure 1) as PNG."),
-    csv_path: Optional[Path] = typer.Option(None, "--csv", help="Write every number as CSV."),
-    baseline: Optional[str] = typer.Option(None, "--baseline",
+    png: Optional[Path] = typer.Option(None, "--png", metavar="FILE",
+                                       help="Write the return curves (report's Figure 1) as PNG."),
+    csv_path: Optional[Path] = typer.Option(None, "--csv", metavar="FILE", help="Write every number as CSV."),
+    baseline: Optional[str] = typer.Option(None, "--baseline", metavar="CONFIGURATION",
                                            help="Configuration to compare against (name or unique prefix)."),
-    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the bootstrap resampling."),
+    seed: int = typer.Option(0, "--seed", min=0, metavar="N", help="Seed of the bootstrap resampling."),
     runs_dir: Optional[Path] = RUNS_DIR,
     json_out: bool = JSON,
 ) -> None:
@@ -373,19 +422,24 @@ class SweepBackend(str, enum.Enum):
 
 @app.command()
 def sweep(
-    grid: Optional[str] = typer.Argument(None, metavar="[GRID]", help="A shipped grid's name (`presets/grids/`) or a TOML path."),
-    resume_id: Optional[str] = typer.Option(None, "--resume", metavar="SWEEP_ID",
+    grid: Optional[str] = typer.Argument(None, metavar="GRID", autocompletion=grid_names,
+                                         help="A shipped grid's name (`presets/grids/`) or a TOML path."),
+    resume_id: Optional[str] = typer.Option(None, "--resume", metavar="SWEEP_ID", autocompletion=complete_sweep_ids,
                                             help="Continue a sweep: finished trials are kept, the rest resume from their checkpoints."),
-    seeds: Optional[int] = typer.Option(None, "--seeds", min=1, max=10_000, help="Seeds per configuration [the grid's]."),
-    episodes: Optional[int] = typer.Option(None, "--episodes", help="Budget of every trial, in episodes."),
-    steps: Optional[int] = typer.Option(None, "--steps", help="Budget of every trial, in env steps."),
-    set_: list[str] = typer.Option([], "--set", help="Override a field of every trial: dotted.field=value (repeatable)."),
-    backend: SweepBackend = typer.Option(SweepBackend.local, "--backend", help="local: a process pool; ray: Ray Tune."),
-    workers: Optional[int] = typer.Option(None, "--workers", help="Processes at once [one per core]."),
-    population: int = typer.Option(1, "--population", min=1, max=256,
+    seeds: Optional[int] = typer.Option(None, "--seeds", min=1, max=10_000, metavar="N",
+                                        help="Seeds per configuration [the grid's]."),
+    episodes: Optional[int] = typer.Option(None, "--episodes", metavar="N", help="Budget of every trial, in episodes."),
+    steps: Optional[int] = typer.Option(None, "--steps", metavar="N", help="Budget of every trial, in env steps."),
+    set_: list[str] = typer.Option([], "--set", metavar="FIELD=VALUE",
+                                   help="Override a field of every trial: dotted.field=value (repeatable)."),
+    backend: SweepBackend = typer.Option(SweepBackend.local, "--backend", metavar=choices(SweepBackend),
+                                         help="local: a process pool; ray: Ray Tune."),
+    workers: Optional[int] = typer.Option(None, "--workers", metavar="N", help="Processes at once [one per core]."),
+    population: int = typer.Option(1, "--population", min=1, max=256, metavar="K",
                                    help="Train up to K fresh trials of one env, network shape and steps budget "
                                         "per process, as one population with batched networks (local backend)."),
-    address: Optional[str] = typer.Option(None, "--address", help="Ray cluster to join: auto or HOST:PORT [a local Ray]."),
+    address: Optional[str] = typer.Option(None, "--address", metavar="ADDRESS",
+                                          help="Ray cluster to join: auto or HOST:PORT [a local Ray]."),
     runs_dir: Optional[Path] = RUNS_DIR,
     no_ui: bool = typer.Option(False, "--no-ui", help="Headless, as every sweep driver runs: one progress bar for the "
                                "sweep; watch it in the dashboard with `ddpg-tui sweeps --watch SWEEP_ID`."),
@@ -430,7 +484,7 @@ def sweep(
 
 @app.command()
 def sweeps(
-    watch: Optional[str] = typer.Option(None, "--watch", metavar="SWEEP_ID",
+    watch: Optional[str] = typer.Option(None, "--watch", metavar="SWEEP_ID", autocompletion=complete_sweep_ids,
                                         help="Follow the sweep in the dashboard (without a terminal, or with --json: print its trials)."),
     runs_dir: Optional[Path] = RUNS_DIR,
     json_out: bool = JSON,
@@ -471,10 +525,12 @@ def bench(ctx: typer.Context) -> None:
 
 @app.command()
 def view(
-    run_id: str = typer.Argument(..., help="The run whose policy to watch."),
-    gif: Optional[Path] = typer.Option(None, "--gif", help="Write an evaluation episode to this GIF instead."),
-    seed: int = typer.Option(0, "--seed", min=0, help="Seed of the evaluation episode."),
-    max_steps: Optional[int] = typer.Option(None, "--max-steps", min=1, help="Stop the episode early."),
+    run_id: str = typer.Argument(..., metavar="RUN_ID", autocompletion=complete_run_ids,
+                                 help="The run whose policy to watch."),
+    gif: Optional[Path] = typer.Option(None, "--gif", metavar="FILE",
+                                       help="Write an evaluation episode to this GIF instead."),
+    seed: int = typer.Option(0, "--seed", min=0, metavar="N", help="Seed of the evaluation episode."),
+    max_steps: Optional[int] = typer.Option(None, "--max-steps", min=1, metavar="N", help="Stop the episode early."),
     runs_dir: Optional[Path] = RUNS_DIR,
 ) -> None:
     """Watch a run's policy (latest checkpoint, no noise) in the terminal, or export a GIF."""
@@ -506,6 +562,10 @@ def view(
     except OSError as exc:
         fail("cannot write the GIF", [str(exc)], code=EXIT_FAILED)
     err.print(f"wrote {count} frames to {gif}")
+
+
+for _command in app.registered_commands:  # listed whole in `ddpg-tui --help`, not cut at 45 characters
+    _command.short_help = inspect.getdoc(_command.callback).split("\n\n")[0]
 
 
 def entry() -> None:
