@@ -68,8 +68,10 @@ def test_app_help_lists_every_command_whole_and_the_completion_options():
     text = assert_clean(run_cli("--help"))
     for name, command in COMMANDS.items():
         assert squashed(f"{name} {command.short_help}") in text
-    for option in ("--install-completion", "--show-completion", "--version", "[default:$DDPG_TUI_RUNS_DIRor./runs]"):
-        assert option in text
+    for param in GROUP.params:
+        assert param.help and squashed(param.help) in text, param.name
+        assert all(opt in text for opt in param.opts)
+    assert "--install-completion" in text and "--show-completion" in text
 
 
 def test_short_help_option_matches_the_long_one():
