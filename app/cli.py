@@ -462,7 +462,10 @@ def bench(ctx: typer.Context) -> None:
     """Benchmark steps/s against SB3 and a CleanRL-style loop; writes BENCHMARKS.md (`bench --help`)."""
     root = Path(__file__).resolve().parents[1]
     if not (root / "bench" / "harness.py").is_file():
-        fail("the benchmark harness ships with the source checkout only", [f"no {root / 'bench'}"])
+        fail("ddpg-tui bench needs a source checkout", [
+            "the benchmark harness is the repository's bench/ folder, which an installed package does not carry;",
+            "clone the repository and run `make install`, then `.venv/bin/ddpg-tui bench` from there",
+        ])
     sys.path.insert(0, str(root))
     from bench.harness import main as bench_main
 

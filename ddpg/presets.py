@@ -12,6 +12,7 @@ import difflib
 import os
 import tomllib
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -28,11 +29,16 @@ class PresetError(ValueError):
 
 
 def presets_dir() -> Path:
+    """$DDPG_TUI_PRESETS_DIR, else the presets an install carries as package data (the
+    top-level ``presets/`` folder installed as ``ddpg/_presets``, see pyproject.toml), else,
+    in a checkout or an editable install, that ``presets/`` folder itself."""
     env = os.environ.get("DDPG_TUI_PRESETS_DIR")
     if env:
         return Path(env)
-    packaged = Path(__file__).parent / "_presets"  # where a wheel build puts them
-    return packaged if packaged.is_dir() else Path(__file__).resolve().parents[1] / "presets"
+    packaged = resources.files("ddpg") / "_presets"
+    if isinstance(packaged, Path) and packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parents[1] / "presets"
 
 
 def preset_names() -> list[str]:
