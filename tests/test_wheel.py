@@ -21,6 +21,10 @@ NOT_SOURCES = shutil.ignore_patterns(".git", ".venv", "runs", "build", "dist", "
 SHIPPED_PRESETS = sorted(p.stem for p in (ROOT / "presets").glob("*.toml"))
 
 
+def outside_the_checkout() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "DDPG_TUI_PRESETS_DIR")}
+
+
 def check_call(*args, **kwargs) -> subprocess.CompletedProcess:
     proc = subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=300, **kwargs)
     assert proc.returncode == 0, proc.stdout + proc.stderr
@@ -39,9 +43,10 @@ def wheel(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def fresh_venv(wheel, tmp_path_factory) -> Path:
-    """A venv holding the wheel and nothing of the checkout. Its dependencies are this venv's,
-    each linked into one folder on its path, leaving out this project's own install (the
-    editable one) so that pip installs the wheel and resolves its requirements offline."""
+    """A venv holding the wheel and nothing of the checkout. Its dependencies (pip among them)
+    are this venv's, each linked into one folder on its path, leaving out this project's own
+    install and the .pth files (the editable install's finder among them), so that pip
+    installs the wheel and resolves its requirements offline."""
     home = tmp_path_factory.mktemp("venv")
     venv.create(home, with_pip=False)
     python = home / "bin" / "python"
@@ -50,8 +55,8 @@ def fresh_venv(wheel, tmp_path_factory) -> Path:
     deps.mkdir()
     for folder in {sysconfig.get_path("purelib"), sysconfig.get_path("platlib")}:
         for entry in Path(folder).iterdir():
-            own = entry.name.startswith(("ddpg_tui", "__editable__")) or entry.suffix == ".pth"
-            if not own and not (deps / entry.name).exists():
+            own = entry.name in ("ddpg", "app") or entry.name.startswith(("ddpg_tui", "__editable__"))
+            if not own and entry.suffix != ".pth" and not (deps / entry.name).exists():
                 (deps / entry.name).symlink_to(entry)
     (site / "dependencies.pth").write_text(f"{deps}\n")
     check_call(python, "-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--no-index",
@@ -62,8 +67,7 @@ def fresh_venv(wheel, tmp_path_factory) -> Path:
 @pytest.fixture
 def cli(fresh_venv, tmp_path):
     """Run the fresh venv's ddpg-tui from an empty folder outside the checkout."""
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "DDPG_TUI_PRESETS_DIR")}
-    env |= {"DDPG_TUI_RUNS_DIR": str(tmp_path / "runs"), "COLUMNS": "120"}
+    env = outside_the_checkout() | {"DDPG_TUI_RUNS_DIR": str(tmp_path / "runs"), "COLUMNS": "120"}
 
     def run(*args: str) -> subprocess.CompletedProcess:
         return subprocess.run([str(fresh_venv / "bin" / "ddpg-tui"), *args], capture_output=True, text=True,
@@ -81,11 +85,11 @@ def test_the_wheel_carries_every_module_the_presets_and_the_grids(wheel):
     assert not any(name.startswith(("bench/", "tests/", "presets/")) for name in names)
 
 
-def test_the_installed_package_is_the_wheel_not_the_checkout(fresh_venv, cli):
+def test_the_installed_package_is_the_wheel_not_the_checkout(fresh_venv):
     python = fresh_venv / "bin" / "python"
     where = check_call(python, "-c", "import ddpg, app; from ddpg.presets import presets_dir; "
                                      "print(ddpg.__file__, app.__file__, presets_dir(), sep='\\n')",
-                       cwd=fresh_venv, env={k: v for k, v in os.environ.items() if k != "PYTHONPATH"})
+                       cwd=fresh_venv, env=outside_the_checkout())
     for path in where.stdout.split():
         assert Path(path).is_relative_to(fresh_venv), where.stdout
 
@@ -96,7 +100,7 @@ def test_presets_lists_every_shipped_preset(cli):
     assert sorted(json.loads(line)["name"] for line in out.stdout.splitlines()) == SHIPPED_PRESETS
 
 
-def test_a_shipped_preset_trains_an_episode(cli, tmp_path):
+def test_a_shipped_preset_trains_an_episode(cli):
     out = cli("run", "--preset", "pendulum-uniform", "--no-ui", "--episodes", "1", "--json", *TINY)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout.splitlines()[-1])["status"] == "finished", out.stdout
