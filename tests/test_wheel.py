@@ -77,7 +77,8 @@ def cli(fresh_venv, tmp_path):
 
 def test_the_wheel_carries_every_module_the_presets_and_the_grids(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
-    modules = {p.relative_to(ROOT).as_posix() for package in ("ddpg", "app") for p in (ROOT / package).rglob("*.py")}
+    modules = {p.relative_to(ROOT).as_posix() for package in ("ddpg", "app") for pattern in ("*.py", "*.tcss")
+               for p in (ROOT / package).rglob(pattern)}
     presets = {"ddpg/_presets/" + p.relative_to(ROOT / "presets").as_posix()
                for p in (ROOT / "presets").rglob("*.toml")}
     assert "ddpg/_presets/grids/seed-figure1.toml" in presets
