@@ -59,18 +59,24 @@ def _version(value: bool) -> None:
 RUNS_DIR = typer.Option(None, "--runs-dir", help="Run store folder [default: $DDPG_TUI_RUNS_DIR or ./runs]")
 JSON = typer.Option(False, "--json", help="Machine-readable output on stdout.")
 TENSORBOARD = typer.Option(None, "--tensorboard", metavar="DIR",
-                           help="Also write TensorBoard event files, one folder per run: DIR/RUN_ID/.")
+                           help="Write TensorBoard event files to DIR/RUN_ID/ instead of the run's own "
+                                "folder, RUNS_DIR/RUN_ID/.")
+NO_TENSORBOARD = typer.Option(False, "--no-tensorboard", help="Write no TensorBoard event files.")
 
 
-def tensorboard_option(value: Optional[Path]) -> Optional[Path]:
-    """Checked before anything is written: exits 2 naming --tensorboard."""
+def tensorboard_option(value: Optional[Path], off: bool) -> Path | bool:
+    """Where runs write for TensorBoard: True (their folder in the store), DIR, or False.
+    Checked before anything is written: exits 2 naming --tensorboard."""
     from app.tensorboard import check_log_dir
 
-    if value is not None:
-        try:
-            check_log_dir(value)
-        except ValueError as exc:
-            fail("invalid options", [f"--tensorboard {value}: {exc}"])
+    if value is None:
+        return not off
+    if off:
+        fail("invalid options", ["--tensorboard DIR and --no-tensorboard: give one"])
+    try:
+        check_log_dir(value)
+    except ValueError as exc:
+        fail("invalid options", [f"--tensorboard {value}: {exc}"])
     return value
 
 
@@ -79,7 +85,7 @@ def interactive() -> bool:
     return sys.stdin.isatty() and sys.stdout.isatty()
 
 
-def open_dashboard(runs_dir: Path, start: RunConfig | None = None, tensorboard: Path | None = None) -> str | None:
+def open_dashboard(runs_dir: Path, start: RunConfig | None = None, tensorboard: Path | bool = True) -> str | None:
     """Run the Textual app until it quits; returns the id of the run ``start`` began."""
     from app.store import StoreError
     from app.tui.app import make_app
@@ -161,6 +167,7 @@ def run(
                                    help="Train K agents (seeds seed..seed+K-1) together in one process, headless."),
     device: Optional[str] = typer.Option(None, "--device", help="cpu or cuda (agent.device) [cpu]."),
     tensorboard: Optional[Path] = TENSORBOARD,
+    no_tensorboard: bool = NO_TENSORBOARD,
 ) -> None:
     """Train one run from a preset and/or flags: in the dashboard's live view, or headless."""
     flags = _flag_overrides(env, beta, x, ratio, buffer_size, episodes, steps, seed)
@@ -168,7 +175,7 @@ def run(
         flags["agent"] = {"device": device}
     config = resolve_config(preset, strategy, flags, set_)
     check_preflight(config)
-    tensorboard = tensorboard_option(tensorboard)
+    tensorboard = tensorboard_option(tensorboard, no_tensorboard)
     if population > 1:
         _exit_for(*_population(config, population, runs_dir_option(runs_dir), json_out, tensorboard), fail_below)
         return
@@ -185,7 +192,7 @@ def run(
     _exit_for(*outcome, fail_below)
 
 
-def _dashboard_outcome(runs_dir: Path, config: RunConfig, tensorboard: Path | None) -> tuple[str, float | None]:
+def _dashboard_outcome(runs_dir: Path, config: RunConfig, tensorboard: Path | bool) -> tuple[str, float | None]:
     """The dashboard's first run, as the exit code sees it (quitting mid-run: interrupted)."""
     from app.store import RunStore
 
@@ -198,7 +205,7 @@ def _dashboard_outcome(runs_dir: Path, config: RunConfig, tensorboard: Path | No
 
 
 def _population(config: RunConfig, size: int, runs_dir: Path, json_out: bool,
-                tensorboard: Path | None) -> tuple[str, float | None]:
+                tensorboard: Path | bool) -> tuple[str, float | None]:
     from app.headless import run_population_headless
     from app.store import StoreError
     from ddpg.population import check_population
@@ -232,13 +239,14 @@ def resume(
     json_out: bool = JSON,
     fail_below: Optional[float] = typer.Option(None, "--fail-below", help="Exit 3 if the final eval mean is below."),
     tensorboard: Optional[Path] = TENSORBOARD,
+    no_tensorboard: bool = NO_TENSORBOARD,
 ) -> None:
     """Continue an interrupted or crashed run from its last checkpoint to its planned end."""
     from app.headless import resume_headless
     from app.store import StoreError, check_run_id
     from ddpg.checkpoint import CheckpointError
 
-    tensorboard = tensorboard_option(tensorboard)
+    tensorboard = tensorboard_option(tensorboard, no_tensorboard)
     try:
         outcome = resume_headless(check_run_id(run_id), runs_dir_option(runs_dir), json_out=json_out,
                                   tensorboard=tensorboard)
@@ -391,6 +399,7 @@ def sweep(
                                "sweep; watch it in the dashboard with `ddpg-tui sweeps --watch SWEEP_ID`."),
     json_out: bool = JSON,
     tensorboard: Optional[Path] = TENSORBOARD,
+    no_tensorboard: bool = NO_TENSORBOARD,
 ) -> None:
     """Run a grid of configurations x seeds as trials on a process pool or a Ray cluster."""
     from app.store import StoreError
@@ -399,7 +408,7 @@ def sweep(
 
     if (grid is None) == (resume_id is None):
         fail("invalid sweep", ["give a GRID to start a sweep, or --resume SWEEP_ID to continue one (not both)"])
-    tensorboard = tensorboard_option(tensorboard)
+    tensorboard = tensorboard_option(tensorboard, no_tensorboard)
     try:
         if resume_id is not None:
             given = [n for n, v in (("--seeds", seeds), ("--episodes", episodes), ("--steps", steps)) if v is not None]

@@ -130,9 +130,9 @@ def summary_table(run_id: str, summary: RunSummary) -> Table:
 
 
 def drive(store: "RunStore", run_ids: list[str], events, *, json_out: bool,
-          tensorboard: Path | None = None) -> tuple[str, float | None]:
+          tensorboard: Path | bool = True) -> tuple[str, float | None]:
     """Feed the events of one run, or of a population's runs, to a recorder per run (the
-    store, JSON lines on stdout given ``json_out``, TensorBoard given ``tensorboard``) and to
+    store, JSON lines on stdout given ``json_out``, TensorBoard as ``tensorboard`` says) and to
     the terminal views; Ctrl-C as app.signals says.
     ``events(stop)`` yields (member index, event). Returns the worst member status and the
     lowest final evaluation's mean return."""
@@ -179,7 +179,7 @@ def _single(events):
 
 
 def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool,
-                 tensorboard: Path | None = None) -> tuple[str, float | None]:
+                 tensorboard: Path | bool = True) -> tuple[str, float | None]:
     """Start a new run in this process. Raises StoreError when the runs dir is unusable."""
     from ddpg.trainer import train
 
@@ -192,7 +192,7 @@ def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool,
 
 
 def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool,
-                    tensorboard: Path | None = None) -> tuple[str, float | None]:
+                    tensorboard: Path | bool = True) -> tuple[str, float | None]:
     """Continue a stopped or crashed run from its last checkpoint (or from the start if it
     crashed before its first). Raises StoreError or CheckpointError before any row changes."""
     from ddpg.checkpoint import LATEST, load_checkpoint
@@ -217,7 +217,7 @@ def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool,
 
 
 def run_population_headless(configs: list[RunConfig], runs_dir: Path, *, json_out: bool,
-                            tensorboard: Path | None = None) -> tuple[str, float | None]:
+                            tensorboard: Path | bool = True) -> tuple[str, float | None]:
     """K runs trained together (``ddpg.population``), each its own run in the store; the
     progress bar follows the first."""
     from ddpg.population import train_population

@@ -1,5 +1,8 @@
 """One recorder: a training run's events into the run store, TensorBoard and JSON lines.
 
+TensorBoard's event files go into the run's own folder in the store (``runs/RUN_ID/``)
+unless told otherwise, so ``tensorboard --logdir runs`` shows every run.
+
 Whoever drives training (headless, the dashboard, a sweep) is the store's only writer and
 writes each run through a ``RunRecorder``. A run's first event, RunStarted, says where it
 (re)starts: the recorder first drops the rows the run wrote after that point (a run
@@ -18,8 +21,9 @@ from pathlib import Path
 from typing import IO
 
 from app.run_lock import wait_until_untrained
+from app.stats import ROLLING_WINDOW
 from app.store import RunStore
-from app.tensorboard import TensorBoardWriter
+from app.tensorboard import RunAbout, TensorBoardWriter
 from ddpg.events import Event, RunStarted
 
 
@@ -37,16 +41,37 @@ class JsonLines:
         self.out.flush()
 
 
-class RunRecorder:
-    """Called with each event of run ``run_id``: stores it and, given ``tensorboard``,
-    writes it to ``tensorboard/RUN_ID/``, and given ``json_out``, as a JSON line there
-    (carrying ``json_tags`` after the run id). ``close()`` once the events stop."""
+def final_metrics(store: RunStore, run_id: str) -> dict[str, float]:
+    """What the HParams tab sorts runs by: ``final/return``, the mean return of the run's
+    last ROLLING_WINDOW episodes, and ``final/eval``, its last evaluation's mean return."""
+    returns = [row["return"] for row in store.episodes(run_id)[-ROLLING_WINDOW:]]
+    final_eval = store.get_run(run_id).final_eval
+    out = {"final/return": sum(returns) / len(returns)} if returns else {}
+    return out | ({"final/eval": final_eval} if final_eval is not None else {})
 
-    def __init__(self, store: RunStore, run_id: str, *, tensorboard: Path | None = None,
-                 json_out: IO[str] | None = None, json_tags: Mapping[str, object] | None = None):
+
+def tensorboard_writer(store: RunStore, run_id: str, log_dir: Path | bool,
+                       tags: Mapping[str, object]) -> TensorBoardWriter | None:
+    """The run's TensorBoard writer: into its folder in the store (``log_dir`` True), into
+    ``log_dir/RUN_ID/``, or none (False)."""
+    if log_dir is False:
+        return None
+    row = store.get_run(run_id)
+    about = RunAbout.of(json.loads(row.config_json), row.strategy, tags, lambda: final_metrics(store, run_id))
+    return TensorBoardWriter(store.runs_dir if log_dir is True else log_dir, run_id, about)
+
+
+class RunRecorder:
+    """Called with each event of run ``run_id``: stores it, writes it for TensorBoard (see
+    ``tensorboard_writer``) and, given ``json_out``, as a JSON line there. ``tags``, the run's
+    place in a sweep, follow the run id in each JSON line and are hparams in TensorBoard.
+    ``close()`` once the events stop."""
+
+    def __init__(self, store: RunStore, run_id: str, *, tensorboard: Path | bool = True,
+                 json_out: IO[str] | None = None, tags: Mapping[str, object] | None = None):
         self.store, self.run_id = store, run_id
-        self.tensorboard = TensorBoardWriter(tensorboard, run_id) if tensorboard is not None else None
-        self.json = JsonLines(json_out, run_id, json_tags) if json_out is not None else None
+        self.tensorboard = tensorboard_writer(store, run_id, tensorboard, tags or {})
+        self.json = JsonLines(json_out, run_id, tags) if json_out is not None else None
 
     def __call__(self, event: Event) -> None:
         if isinstance(event, RunStarted):

@@ -212,11 +212,11 @@ class PopulationProcess(TrainingProcess):
 
 
 class RecordedRun:
-    """A training process whose events the parent records into the run store (and, given
-    ``tensorboard``, into ``tensorboard/RUN_ID/``) as they arrive."""
+    """A training process whose events the parent records into the run store and for
+    TensorBoard (``app.recording.tensorboard_writer``: ``tensorboard``) as they arrive."""
 
     def __init__(self, store, config: RunConfig, *, target: Callable[..., None] = child_main,
-                 tensorboard: Path | None = None):
+                 tensorboard: Path | bool = True):
         self.store = store
         self.config = config
         self.run_id = store.create_run(config)

@@ -74,9 +74,10 @@ class SweepProgress:
 
 
 def drive_sweep(store: RunStore, sweep_id: str, backend: Backend, *, json_out: bool,
-                tensorboard: Path | None = None) -> dict[str, int]:
+                tensorboard: Path | bool = True) -> dict[str, int]:
     """Run every trial of the sweep that has not finished; returns the trials' status counts.
-    Given ``tensorboard``, the driver also writes each trial's run as ``tensorboard/RUN_ID/``."""
+    The driver also writes each trial's run for TensorBoard, as ``tensorboard`` says
+    (``app.recording.tensorboard_writer``), the trial's place in the sweep among its hparams."""
     records = SweepRecords(store)
     with sweep_lock(store, sweep_id):
         rows = records.trials(sweep_id)
@@ -88,8 +89,8 @@ def drive_sweep(store: RunStore, sweep_id: str, backend: Backend, *, json_out: b
             err.print(starting_over(run_id, "trial"), markup=False)
         json_lines = sys.stdout if json_out else None
         recorders = {t.trial: RunRecorder(store, t.run_id, tensorboard=tensorboard, json_out=json_lines,
-                                          json_tags={"sweep_id": sweep_id, "trial": t.trial,
-                                                     "configuration": t.configuration})
+                                          tags={"sweep_id": sweep_id, "trial": t.trial,
+                                                "configuration": t.configuration})
                      for t in todo}
 
         status, message = "finished", None

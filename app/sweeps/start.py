@@ -35,14 +35,14 @@ def make_backend(kind: str, workers: int | None, address: str | None, population
 
 
 def start_sweep(runs_dir: Path, grid: str, planned: list[Trial], backend: Backend, *,
-                json_out: bool, tensorboard: Path | None = None) -> tuple[str, dict[str, int]]:
+                json_out: bool, tensorboard: Path | bool = True) -> tuple[str, dict[str, int]]:
     with RunStore(runs_dir) as store:
         sweep_id = SweepRecords(store).create(grid, grid_to_json(load_grid(grid)), planned)
         return sweep_id, drive_sweep(store, sweep_id, backend, json_out=json_out, tensorboard=tensorboard)
 
 
 def resume_sweep(runs_dir: Path, sweep_id: str, backend: Backend, *, json_out: bool,
-                 tensorboard: Path | None = None) -> dict[str, int]:
+                 tensorboard: Path | bool = True) -> dict[str, int]:
     with RunStore(runs_dir, create=False) as store:
         records = SweepRecords(store)
         sweep = records.get(sweep_id)

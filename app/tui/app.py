@@ -45,10 +45,10 @@ class DashboardApp(App, inherit_bindings=False):
 
     def __init__(self, store: RunStore, *, start: RunConfig | None = None, preset: str | None = None,
                  target: Callable[..., None] = child_main, theme: str | None = None,
-                 watch: str | None = None, tensorboard: Path | None = None, sweep: str | None = None):
+                 watch: str | None = None, tensorboard: Path | bool = True, sweep: str | None = None):
         super().__init__()
         self.store = store
-        self.tensorboard = tensorboard  # every run this dashboard starts is also written there
+        self.tensorboard = tensorboard  # where every run this dashboard starts writes for TensorBoard
         self.watch_run_id = watch
         self.watch_sweep_id = sweep
         self.start_config = start
@@ -243,11 +243,11 @@ def help_sections() -> Sections:
 
 def make_app(runs_dir: Path | str, *, start: RunConfig | None = None, preset: str | None = None,
              target: Callable[..., None] = child_main, theme: str | None = None,
-             watch: str | None = None, tensorboard: Path | None = None,
+             watch: str | None = None, tensorboard: Path | bool = True,
              sweep: str | None = None) -> DashboardApp:
     """The dashboard on the run store in ``runs_dir``: on the configure form (``preset`` fills
     it), straight on the live view of a new run of ``start``, or watching run ``watch``'s
-    policy, or following sweep ``sweep``. ``tensorboard``: write the runs it starts there
-    too. Raises StoreError."""
+    policy, or following sweep ``sweep``. ``tensorboard``: where the runs it starts write
+    for TensorBoard (``app.recording.tensorboard_writer``). Raises StoreError."""
     return DashboardApp(RunStore(runs_dir), start=start, preset=preset, target=target, theme=theme,
                         watch=watch, tensorboard=tensorboard, sweep=sweep)
