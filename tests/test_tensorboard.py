@@ -1,5 +1,9 @@
-"""--tensorboard: the event-file format, read back by TensorBoard's own reader; runs, sweeps,
-populations, the dashboard's recording path, bad paths and resumed runs."""
+"""TensorBoard: the event-file format, read back by TensorBoard's own reader; the default
+(each run's own folder), --no-tensorboard and --tensorboard DIR; run names and HParams as
+TensorBoard's plugins parse them; runs, sweeps, populations, the dashboard's recording path,
+bad paths and resumed runs."""
+
+import json
 
 import resource
 import sqlite3
@@ -14,10 +18,15 @@ from hypothesis import strategies as st
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from tensorboard.compat.proto import event_pb2, summary_pb2
 from tensorboard.compat.tensorflow_stub.pywrap_tensorflow import masked_crc32c as tb_masked_crc32c
+from tensorboard.plugins.hparams import api_pb2, plugin_data_pb2
+from tensorboard.plugins.hparams import metadata as hparams_metadata
+from tensorboard.plugins.text import metadata as text_metadata
+from tensorboard.util import tensor_util
 
 from app.store import RunStore
-from app.tensorboard import TensorBoardWriter, check_log_dir, scalars
-from app.tfevents import crc32c, event, masked_crc32c, new_event_file_path, tfrecord
+from app.tensorboard import NAME_TAG, RunAbout, TensorBoardWriter, check_log_dir, dotted_fields, scalars
+from app.tfevents import (HPARAMS_SUCCESS, crc32c, event, masked_crc32c, new_event_file_path, session_end_value,
+                          session_start_value, text_value, tfrecord)
 from conftest import CLI, TINY, run_cli
 from ddpg.config import RunConfig
 from ddpg.events import Checkpoint, Episode, Eval, Finished, RunStarted, Update
@@ -28,9 +37,27 @@ def f32(value: float) -> float:
 
 
 def read(folder: Path) -> EventAccumulator:
-    acc = EventAccumulator(str(folder), size_guidance={"scalars": 0})  # keep every point
+    acc = EventAccumulator(str(folder), size_guidance={"scalars": 0, "tensors": 0})  # keep every point
     acc.Reload()
     return acc
+
+
+def run_name(acc: EventAccumulator) -> str:
+    return tensor_util.make_ndarray(acc.Tensors(NAME_TAG)[-1].tensor_proto).item().decode()
+
+
+def session_start(acc: EventAccumulator) -> plugin_data_pb2.SessionStartInfo:
+    content = acc.PluginTagToContent(hparams_metadata.PLUGIN_NAME)[hparams_metadata.SESSION_START_INFO_TAG]
+    return hparams_metadata.parse_session_start_info_plugin_data(content)
+
+
+def hparams(acc: EventAccumulator) -> dict[str, object]:
+    return {name: getattr(value, value.WhichOneof("kind")) for name, value in session_start(acc).hparams.items()}
+
+
+def session_end(acc: EventAccumulator) -> plugin_data_pb2.SessionEndInfo:
+    content = acc.PluginTagToContent(hparams_metadata.PLUGIN_NAME)[hparams_metadata.SESSION_END_INFO_TAG]
+    return hparams_metadata.parse_session_end_info_plugin_data(content)
 
 
 def points(acc: EventAccumulator, tag: str) -> list[tuple[int, float]]:
@@ -46,6 +73,23 @@ def store_episodes(runs_dir: Path, run_id: str) -> list[tuple[int, float]]:
 def run_ids(runs_dir: Path) -> list[str]:
     with sqlite3.connect(runs_dir / "runs.sqlite") as db:
         return [r[0] for r in db.execute("SELECT run_id FROM runs ORDER BY run_id")]
+
+
+def stored_run(runs_dir: Path, run_id: str) -> tuple[dict, float]:
+    with sqlite3.connect(runs_dir / "runs.sqlite") as db:
+        config_json, final_eval = db.execute("SELECT config_json, final_eval FROM runs WHERE run_id = ?",
+                                             (run_id,)).fetchone()
+    return json.loads(config_json), final_eval
+
+
+def event_files(folder: Path) -> list[Path]:
+    return sorted(folder.rglob("events.out.tfevents.*"))
+
+
+UNIFORM_TAGS = {"episode/return", "episode/length", "speed/steps_per_second", "buffer/size", "loss/critic",
+                "loss/actor", "q/mean", "eval/mean_return", "eval/std_return", "eval/q_estimate",
+                "eval/discounted_return"}
+FINAL_TAGS = {"final/return", "final/eval"}
 
 
 def assert_matches_store(tb: Path, runs_dir: Path, run_id: str) -> EventAccumulator:
@@ -93,6 +137,52 @@ def test_events_decode_as_protobuf_encodes_them(wall_time, step, values):
     assert parse(event(wall_time, step, file_version="brain.Event:2")) == version
     if wall_time and step:  # proto3 leaves zeros out; otherwise the bytes are protobuf's own
         assert event(wall_time, step, scalars=values) == expected.SerializeToString()
+
+
+@settings(max_examples=100, deadline=None)
+@given(text=st.text(max_size=200),
+       params=st.dictionaries(st.text(min_size=1, max_size=20),
+                              st.one_of(st.text(max_size=20), st.booleans(), st.floats(allow_nan=False),
+                                        st.integers(-2**53, 2**53)), max_size=8),
+       when=st.floats(0, 4e9))
+def test_text_and_hparams_values_parse_as_tensorboards_plugins_read_them(text, params, when):
+    parse = summary_pb2.Summary.Value.FromString
+    value = parse(text_value("run/name", text))
+    assert value.tag == "run/name" and value.metadata.plugin_data.plugin_name == text_metadata.PLUGIN_NAME
+    text_metadata.parse_plugin_metadata(value.metadata.plugin_data.content)
+    assert tensor_util.make_ndarray(value.tensor).item().decode() == text
+
+    start = parse(session_start_value(params, when))
+    assert start.tag == hparams_metadata.SESSION_START_INFO_TAG
+    assert start.metadata.plugin_data.plugin_name == hparams_metadata.PLUGIN_NAME
+    assert start.tensor == hparams_metadata.NULL_TENSOR
+    info = hparams_metadata.parse_session_start_info_plugin_data(start.metadata.plugin_data.content)
+    assert info.start_time_secs == when
+    assert {k: getattr(v, v.WhichOneof("kind")) for k, v in info.hparams.items()} == params
+
+    end = parse(session_end_value(HPARAMS_SUCCESS, when))
+    assert end.tag == hparams_metadata.SESSION_END_INFO_TAG
+    info = hparams_metadata.parse_session_end_info_plugin_data(end.metadata.plugin_data.content)
+    assert info.status == api_pb2.STATUS_SUCCESS and info.end_time_secs == when
+
+
+def test_dotted_fields_flatten_a_configuration():
+    config = {"env": {"id": "Pendulum-v1"}, "agent": {"hidden": [32, 32], "noise": {"sigma": 0.1}},
+              "train": {"steps": None, "episodes": 5, "seed": 3}, "buffer": {"strategy": {"kind": "per"}},
+              "flag": True}
+    assert dotted_fields(config) == {"env.id": "Pendulum-v1", "agent.hidden": "[32, 32]", "agent.noise.sigma": 0.1,
+                                     "train.episodes": 5, "train.seed": 3, "buffer.strategy.kind": "per",
+                                     "flag": True}
+
+
+def test_a_trials_name_is_its_configuration_and_its_hparams_say_its_sweep():
+    config = {"env": {"id": "Pendulum-v1"}, "train": {"seed": 3}}
+    run = RunAbout.of(config, "stratified x=-0.5 ratio=0.5", {})
+    assert run.name == "Pendulum-v1 · stratified x=-0.5 ratio=0.5 · seed 3"
+    trial = RunAbout.of(config, "uniform", {"sweep_id": "s1", "trial": 7, "configuration": "sb-uniform"})
+    assert trial.name == "Pendulum-v1 · sb-uniform · seed 3"
+    assert trial.hparams == {"name": trial.name, "sweep_id": "s1", "trial": 7, "configuration": "sb-uniform",
+                             "env.id": "Pendulum-v1", "train.seed": 3}
 
 
 def test_tfrecord_framing():
@@ -199,6 +289,44 @@ def test_check_log_dir(tmp_path):
 
 # -- through the CLI -------------------------------------------------------------------------
 
+def test_a_plain_run_writes_its_name_hparams_and_final_metrics_into_its_own_folder(runs_dir):
+    out = run_cli("run", "--preset", "pendulum-uniform", "--steps", "600", "--seed", "3", *TINY, "--no-ui",
+                  runs_dir=runs_dir)
+    assert out.returncode == 0, out.stderr
+    (run_id,) = run_ids(runs_dir)
+    assert [p.parent for p in event_files(runs_dir)] == [runs_dir / run_id]  # the store's run folder
+    acc = assert_matches_store(runs_dir, runs_dir, run_id)
+    assert set(acc.Tags()["scalars"]) == UNIFORM_TAGS | FINAL_TAGS
+
+    name = "Pendulum-v1 · uniform · seed 3"
+    assert run_name(acc) == name
+    config, final_eval = stored_run(runs_dir, run_id)
+    params = hparams(acc)
+    assert params == {"name": name, **dotted_fields(config)}
+    assert params["env.id"] == "Pendulum-v1" and params["buffer.strategy.kind"] == "uniform"
+    assert params["train.seed"] == 3 and params["train.steps"] == 600 and params["agent.hidden"] == "[32, 32]"
+    assert "train.episodes" not in params  # unset
+
+    returns = [r for _, r in store_episodes(runs_dir, run_id)]
+    assert points(acc, "final/return") == [(600, f32(sum(returns) / len(returns)))]  # 3 episodes: all in the window
+    assert points(acc, "final/eval") == [(600, f32(final_eval))]
+    assert session_end(acc).status == api_pb2.STATUS_SUCCESS
+
+
+def test_no_tensorboard_writes_no_event_file(runs_dir):
+    out = run_cli("run", "--preset", "pendulum-uniform", "--steps", "200", *TINY, "--no-ui", "--no-tensorboard",
+                  runs_dir=runs_dir)
+    assert out.returncode == 0, out.stderr
+    assert run_ids(runs_dir) and event_files(runs_dir) == []
+
+
+def test_tensorboard_dir_and_no_tensorboard_together_exit_2(tmp_path, runs_dir):
+    out = run_cli("run", "--steps", "200", "--no-ui", "--tensorboard", str(tmp_path / "tb"), "--no-tensorboard",
+                  runs_dir=runs_dir)
+    assert out.returncode == 2 and "--no-tensorboard" in out.stderr
+    assert not runs_dir.exists() and not (tmp_path / "tb").exists()
+
+
 def test_a_run_writes_one_folder_with_the_stores_episodes(tmp_path, runs_dir):
     tb = tmp_path / "tb"
     out = run_cli("run", "--preset", "pendulum-uniform", "--steps", "600", *TINY, "--no-ui",
@@ -209,6 +337,8 @@ def test_a_run_writes_one_folder_with_the_stores_episodes(tmp_path, runs_dir):
     acc = assert_matches_store(tb, runs_dir, run_id)
     assert [s for s, _ in points(acc, "episode/return")] == [200, 400, 600]
     assert "buffer/fill_good" not in acc.Tags()["scalars"]  # uniform: one part
+    assert run_name(acc) == "Pendulum-v1 · uniform · seed 0"
+    assert event_files(runs_dir) == []  # DIR instead of the run's folder
 
 
 def test_a_population_writes_a_folder_per_member(tmp_path, runs_dir):
@@ -248,6 +378,16 @@ def test_a_sweep_writes_a_folder_per_trial(tmp_path, runs_dir):
         acc = assert_matches_store(tb, runs_dir, run_id)
         stratified += "buffer/fill_good" in acc.Tags()["scalars"]
     assert stratified == 2
+    with sqlite3.connect(runs_dir / "runs.sqlite") as db:
+        trials = db.execute("SELECT sweep_id, trial, configuration, seed, run_id FROM trials").fetchall()
+    for sweep_id, trial, configuration, seed, run_id in trials:  # grouped under the sweep in the HParams tab
+        acc = read(tb / run_id)
+        name = f"Pendulum-v1 · {configuration} · seed {seed}"
+        assert run_name(acc) == name
+        params = hparams(acc)
+        assert {k: params[k] for k in ("name", "sweep_id", "trial", "configuration")} == {
+            "name": name, "sweep_id": sweep_id, "trial": trial, "configuration": configuration}
+        assert set(acc.Tags()["scalars"]) >= FINAL_TAGS
 
 
 @pytest.mark.parametrize("command", [
@@ -287,6 +427,7 @@ def test_a_failed_then_resumed_run_shows_each_step_once(tmp_path):
     (run_id,) = run_ids(runs)
     before = read(tb / run_id)
     assert [s for s, _ in points(before, "episode/return")] == [200, 400, 600]  # 600: after the checkpoint
+    assert hparams_metadata.SESSION_END_INFO_TAG not in before.PluginTagToContent(hparams_metadata.PLUGIN_NAME)
 
     out = run_cli("resume", run_id, "--no-ui", "--tensorboard", str(tb), runs_dir=runs)
     assert out.returncode == 0, out.stderr
@@ -296,6 +437,8 @@ def test_a_failed_then_resumed_run_shows_each_step_once(tmp_path):
     unpurged = EventAccumulator(str(tb / run_id), size_guidance={"scalars": 0}, purge_orphaned_data=False)
     unpurged.Reload()  # both files hold step 600: the restart marker is what drops the first
     assert [s for s, _ in points(unpurged, "episode/return")] == [200, 400, 600, 600, 800, 1000]
+    assert [s for s, _ in points(acc, "final/return")] == [1000]  # the failed process's final metrics are dropped
+    assert session_end(acc).status == api_pb2.STATUS_SUCCESS  # only the finished process ends the session
 
 
 def test_the_dashboards_recorded_run_writes_its_folder(tmp_path):
