@@ -15,13 +15,13 @@ points from the step at which the replay writes that tag again. Either way each 
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import sys
-import json
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from app.tfevents import HPARAMS_SUCCESS, EventFile, HParam, session_end_value, session_start_value, text_value
@@ -77,8 +77,8 @@ class RunAbout:
     run ends (tag -> value)."""
 
     name: str
-    hparams: dict[str, HParam] = field(default_factory=dict)
-    final_metrics: Callable[[], dict[str, float]] = dict
+    hparams: dict[str, HParam]
+    final_metrics: Callable[[], dict[str, float]]
 
     @classmethod
     def of(cls, config: Mapping[str, object], strategy: str, tags: Mapping[str, object],
