@@ -16,6 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+from tensorboard.backend.event_processing.plugin_event_multiplexer import EventMultiplexer
 from tensorboard.compat.proto import event_pb2, summary_pb2
 from tensorboard.compat.tensorflow_stub.pywrap_tensorflow import masked_crc32c as tb_masked_crc32c
 from tensorboard.plugins.hparams import api_pb2, plugin_data_pb2
@@ -295,6 +296,8 @@ def test_a_plain_run_writes_its_name_hparams_and_final_metrics_into_its_own_fold
     assert out.returncode == 0, out.stderr
     (run_id,) = run_ids(runs_dir)
     assert [p.parent for p in event_files(runs_dir)] == [runs_dir / run_id]  # the store's run folder
+    logdir = EventMultiplexer().AddRunsFromDirectory(str(runs_dir))  # `tensorboard --logdir runs`
+    assert list(logdir.Runs()) == [run_id]
     acc = assert_matches_store(runs_dir, runs_dir, run_id)
     assert set(acc.Tags()["scalars"]) == UNIFORM_TAGS | FINAL_TAGS
 
