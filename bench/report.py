@@ -179,7 +179,9 @@ class Report:
             "- Steps per CPU s: the same window over the process's own CPU time, which other processes "
             "on a shared machine disturb less (with one torch thread it equals steps/s on an idle "
             "machine). The targets are judged on steps/s.",
-            "- Peak MB: the row's process's peak resident memory, interpreter and libraries included.", "",
+            "- Peak MB: the row's process's peak resident memory, interpreter and libraries included.",
+            "- TensorBoard, which runs write by default, is outside these rows (they time the training "
+            "loop); its cost is measured apart, in docs/speed.md.", "",
             "## Commands", "",
             "```",
             "pip install -c constraints.txt -e '.[bench]'   # SB3; its rows are skipped without it",

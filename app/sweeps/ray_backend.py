@@ -98,6 +98,9 @@ def _quiet_tune() -> None:
     # warning about snapshotting the experiment at every (tiny, pointer-only) checkpoint.
     os.environ["RAY_AIR_NEW_OUTPUT"] = "0"
     os.environ["TUNE_WARN_EXCESSIVE_EXPERIMENT_CHECKPOINT_SYNC_THRESHOLD_S"] = "0"
+    # No logger callbacks of Tune's own: the recorder writes each trial's TensorBoard events
+    # into its run folder, and Tune's copy under runs/ray/ would show as a second run.
+    os.environ["TUNE_DISABLE_AUTO_CALLBACK_LOGGERS"] = "1"
     # Nor about a trial that reported no result: after a stop, trials that Tune still
     # starts return at once (they stay pending in the run store).
     logging.getLogger("ray.tune.analysis.experiment_analysis").setLevel(logging.ERROR)
