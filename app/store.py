@@ -61,6 +61,7 @@ CREATE TABLE IF NOT EXISTS evals (
     q_estimate REAL,
     discounted_return REAL,
     returns_json TEXT NOT NULL,
+    value_states INTEGER,
     PRIMARY KEY (run_id, step)
 );
 CREATE TABLE IF NOT EXISTS updates (
@@ -136,6 +137,7 @@ class RunStore:
                 db.execute("PRAGMA journal_mode = WAL")
                 db.execute("PRAGMA synchronous = NORMAL")
                 db.executescript(_SCHEMA)
+                _migrate(db)
                 return db
             except sqlite3.OperationalError as exc:
                 db.close()
@@ -241,9 +243,12 @@ class RunStore:
         elif isinstance(event, Eval):
             with self.transaction():
                 self.db.execute(
-                    "INSERT OR REPLACE INTO evals VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                    "INSERT OR REPLACE INTO evals (run_id, step, episode, mean_return, std_return,"
+                    " q_estimate, discounted_return, returns_json, value_states)"
+                    " VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
                     (run_id, event.step, event.episode, event.mean_return, event.std_return,
-                     event.q_estimate, event.discounted_return, json.dumps(list(event.returns))),
+                     event.q_estimate, event.discounted_return,
+                     json.dumps(list(event.returns)), event.value_states),
                 )
                 self.db.execute(
                     "UPDATE runs SET final_eval = ?, best_eval = max(coalesce(best_eval, ?), ?),"
@@ -302,6 +307,22 @@ class RunStore:
         return self.db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
 
 
+# Columns added after a table first shipped: (table, column, declaration). A store made
+# before them gets them on open; their old rows read NULL.
+_ADDED_COLUMNS = [("evals", "value_states", "INTEGER")]
+
+
+def _migrate(db: sqlite3.Connection) -> None:
+    for table, column, declaration in _ADDED_COLUMNS:
+        if column in {row[1] for row in db.execute(f"PRAGMA table_info({table})")}:
+            continue
+        try:
+            db.execute(f"ALTER TABLE {table} ADD COLUMN {column} {declaration}")
+        except sqlite3.OperationalError as exc:  # another process added it first
+            if "duplicate column" not in str(exc):
+                raise
+
+
 def _finite(value: float | None) -> float | None:
     return None if value is None or value != value or abs(value) == float("inf") else value
 
@@ -313,7 +334,7 @@ def _run_row(row: sqlite3.Row) -> RunRow:
 EPISODE_COLUMNS = ["run_id", "env_id", "strategy", "episode", "step", "return", "length",
                    "fill_all", "fill_good", "fill_bad", "threshold"]
 EVAL_COLUMNS = ["run_id", "env_id", "strategy", "step", "episode", "mean_return", "std_return",
-                "q_estimate", "discounted_return"]
+                "q_estimate", "discounted_return", "value_states"]
 
 
 def export_csv(store: RunStore, run_ids: list[str], out: IO[str], *, evals: bool = False) -> int:
@@ -327,7 +348,7 @@ def export_csv(store: RunStore, run_ids: list[str], out: IO[str], *, evals: bool
         if evals:
             for r in store.evals(run.run_id):
                 writer.writerow(head + [r["step"], r["episode"], r["mean_return"], r["std_return"],
-                                        r["q_estimate"], r["discounted_return"]])
+                                        r["q_estimate"], r["discounted_return"], r["value_states"]])
                 count += 1
             continue
         for r in store.episodes(run.run_id):

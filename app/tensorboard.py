@@ -43,8 +43,11 @@ def scalars(event: Event) -> dict[str, float]:
     if isinstance(event, Update):
         return {"loss/critic": event.critic_loss, "loss/actor": event.actor_loss, "q/mean": event.mean_q}
     if isinstance(event, Eval):
-        return {"eval/mean_return": event.mean_return, "eval/std_return": event.std_return,
-                "eval/q_estimate": event.q_estimate, "eval/discounted_return": event.discounted_return}
+        out = {"eval/mean_return": event.mean_return, "eval/std_return": event.std_return,
+               "eval/q_estimate": event.q_estimate, "eval/discounted_return": event.discounted_return}
+        if event.value_states is not None:
+            out["eval/value_states"] = event.value_states
+        return out
     return {}
 
 

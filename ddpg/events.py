@@ -76,9 +76,13 @@ class Update(Event):
 class Eval(Event):
     """Noise-free evaluation, with the critic's value estimate beside the observed value.
 
-    ``q_estimate`` is the mean of Q(s, mu(s)) over every state visited in the evaluation
-    episodes; ``discounted_return`` the mean discounted return actually collected from those
-    same states (the paper's value-estimate check).
+    ``q_estimate`` is the mean of Q(s, mu(s)) over the ``value_states`` evaluation states
+    whose observed value is not cut short by a time limit (every state of an episode that
+    terminated; of one truncated at step T, the states t with gamma^(T - t) <= 1%);
+    ``discounted_return`` the mean discounted return actually collected from those same
+    states (the paper's value-estimate check). With no such state, ``discounted_return`` is
+    NaN and ``q_estimate`` the mean over every state visited. ``value_states`` is None for
+    an evaluation recorded before it existed.
     """
 
     name: ClassVar[str] = "eval"
@@ -89,6 +93,7 @@ class Eval(Event):
     q_estimate: float
     discounted_return: float
     returns: tuple[float, ...]
+    value_states: int | None = None
 
 
 @dataclass(frozen=True, slots=True)

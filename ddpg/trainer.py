@@ -28,6 +28,20 @@ from ddpg.update_stats import UpdateStats
 # Offsets keep the env, the evaluation env and the buffer on independent random streams.
 _EVAL_SEED_OFFSET = 1_000_003
 _BUFFER_SEED_OFFSET = 7_919
+VALUE_TAIL_WEIGHT = 0.01  # the most the cut-off tail may weigh in an evaluation state's value
+
+
+def _value_states(length: int, gamma: float, terminated: bool) -> np.ndarray:
+    """Which states of an evaluation episode of ``length`` steps the value check uses.
+
+    Q bootstraps through a time limit, while the discounted return seen from step t of an
+    episode truncated at step T misses the tail from T on, whose weight is gamma^(T - t):
+    only states where that weight is at most ``VALUE_TAIL_WEIGHT`` count. After a
+    termination nothing is missing, so every state counts.
+    """
+    if terminated:
+        return np.ones(length, dtype=bool)
+    return gamma ** (length - np.arange(length)) <= VALUE_TAIL_WEIGHT
 
 
 class TrainingDiverged(RuntimeError):
@@ -291,27 +305,32 @@ class Trainer:
     def _evaluate(self) -> Eval:
         """Run the policy without noise; compare Q(s, mu(s)) with the discounted return seen."""
         gamma = self.config.agent.gamma
-        returns, states, discounted = [], [], []
+        returns, states, discounted, counted = [], [], [], []
         for _ in range(self.config.train.eval_episodes):
             obs, _ = self.eval_env.reset()
-            rewards, done = [], False
-            while not done:
+            rewards, terminated, truncated = [], False, False
+            while not (terminated or truncated):
                 states.append(obs)
                 obs, reward, terminated, truncated, _ = self.eval_env.step(
                     self._to_env(self.agent.act(obs))
                 )
                 rewards.append(float(reward))
-                done = terminated or truncated
             returns.append(sum(rewards))
             to_go, running = np.empty(len(rewards)), 0.0
             for i in range(len(rewards) - 1, -1, -1):
                 running = rewards[i] + gamma * running
                 to_go[i] = running
             discounted.append(to_go)
-        q = self.agent.q_values(np.asarray(states, dtype=np.float32))
+            counted.append(_value_states(len(rewards), gamma, terminated))
+        q = self.agent.q_values(np.asarray(states, dtype=np.float32)).reshape(-1)
+        counted, to_go = np.concatenate(counted), np.concatenate(discounted)
+        if counted.any():
+            q_estimate, observed = float(q[counted].mean()), float(to_go[counted].mean())
+        else:  # no unbiased observation: the critic's value alone, over every state
+            q_estimate, observed = float(q.mean()), math.nan
         return Eval(
             self.step, self.episode, float(np.mean(returns)), float(np.std(returns)),
-            float(q.mean()), float(np.concatenate(discounted).mean()), tuple(returns),
+            q_estimate, observed, tuple(returns), int(counted.sum()),
         )
 
     def evaluate(self) -> Eval:

@@ -1,10 +1,11 @@
 import csv
 import io
 import math
+import sqlite3
 
 import pytest
 
-from app.store import RunStore, StoreError, export_csv
+from app.store import DB_NAME, RunStore, StoreError, export_csv
 from ddpg.config import RunConfig
 from ddpg.events import Episode, Eval, Finished, Update
 
@@ -76,3 +77,27 @@ def test_unwritable_runs_dir_is_reported(tmp_path):
     blocker.write_text("not a folder")
     with pytest.raises(StoreError, match="cannot use runs dir"):
         RunStore(blocker / "runs")
+
+
+def test_eval_rows_keep_how_many_states_the_value_check_used(tmp_path):
+    with RunStore(tmp_path) as store:
+        run_id = store.create_run(RunConfig())
+        store.record(run_id, Eval(200, 1, -900.0, 10.0, -30.0, -35.0, (-900.0,), 114))
+        store.record(run_id, Eval(400, 2, -800.0, 10.0, -30.0, math.nan, (-800.0,), 0))
+        rows = store.evals(run_id)
+        assert [(r["value_states"], r["discounted_return"]) for r in rows] == [(114, -35.0), (0, None)]
+        out = io.StringIO()
+        export_csv(store, [run_id], out, evals=True)
+        assert [r["value_states"] for r in csv.DictReader(io.StringIO(out.getvalue()))] == ["114", "0"]
+
+
+def test_a_store_made_before_value_states_gets_the_column(tmp_path):
+    with RunStore(tmp_path) as store:
+        run_id = fill_store(store)
+    with sqlite3.connect(tmp_path / DB_NAME) as db:  # back to the old evals table
+        db.execute("ALTER TABLE evals DROP COLUMN value_states")
+    with RunStore(tmp_path) as store:
+        assert [r["value_states"] for r in store.evals(run_id)] == [None, None]
+        store.record(run_id, Eval(800, 4, -700.0, 9.0, -29.0, -33.0, (-700.0,), 57))
+        assert [r["value_states"] for r in store.evals(run_id)] == [None, None, 57]
+        assert store.integrity_ok()

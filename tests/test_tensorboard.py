@@ -89,7 +89,7 @@ def event_files(folder: Path) -> list[Path]:
 
 UNIFORM_TAGS = {"episode/return", "episode/length", "speed/steps_per_second", "buffer/size", "loss/critic",
                 "loss/actor", "q/mean", "eval/mean_return", "eval/std_return", "eval/q_estimate",
-                "eval/discounted_return"}
+                "eval/discounted_return", "eval/value_states"}
 FINAL_TAGS = {"final/return", "final/eval"}
 
 

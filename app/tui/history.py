@@ -140,7 +140,8 @@ class RunHistory:
                                r["threshold"], r["steps_per_second"])
         for r in store.evals(self.run_id):
             fresh._add_eval(Eval(r["step"], r["episode"], r["mean_return"], r["std_return"],
-                                 r["q_estimate"], r["discounted_return"], tuple(json.loads(r["returns_json"]))))
+                                 r["q_estimate"], r["discounted_return"], tuple(json.loads(r["returns_json"])),
+                                 r["value_states"]))
         for r in store.updates(self.run_id):
             fresh._add_update(r["step"], r["critic_loss"], r["actor_loss"], r["mean_q"])
         fresh.step = max(fresh.step, row.steps)

@@ -3,6 +3,8 @@ Q(s, mu(s)) over the visited states against the discounted return actually obser
 
 from __future__ import annotations
 
+import math
+
 from app.tui.downsample import envelope, means
 from app.tui.widgets.chart import Chart
 
@@ -16,9 +18,14 @@ class ValueChart(Chart):
     def draw(self, plt, buckets: int) -> None:
         h = self.source
         self.line(*means(h.mean_q.x, h.mean_q.y, buckets), "mean_q", "mean Q")
-        evals = [e for e in h.evals if e.q_estimate is not None and e.discounted_return is not None]
-        if evals:
-            steps = [e.step for e in evals]
-            self.dots(*envelope(steps, [e.q_estimate for e in evals], buckets), "q_estimate", "eval Q", marker="◆")
-            self.dots(*envelope(steps, [e.discounted_return for e in evals], buckets), "observed", "observed", marker="+")
+        for field, name, label, marker in (("q_estimate", "q_estimate", "eval Q", "◆"),
+                                           ("discounted_return", "observed", "observed", "+")):
+            points = [(e.step, getattr(e, field)) for e in h.evals if _finite(getattr(e, field))]
+            if points:
+                self.dots(*envelope(*zip(*points), buckets), name, label, marker=marker)
         plt.xlabel("step")
+
+
+def _finite(value: float | None) -> bool:
+    """NaN (no state to compare, live) and None (the same, read back from the store) are not drawn."""
+    return value is not None and math.isfinite(value)
