@@ -6,6 +6,7 @@ import sqlite3
 import pytest
 
 from app.store import DB_NAME, RunStore, StoreError, export_csv
+from app.tui.history import RunHistory
 from ddpg.config import RunConfig
 from ddpg.events import Episode, Eval, Finished, Update
 
@@ -89,6 +90,8 @@ def test_eval_rows_keep_how_many_states_the_value_check_used(tmp_path):
         out = io.StringIO()
         export_csv(store, [run_id], out, evals=True)
         assert [r["value_states"] for r in csv.DictReader(io.StringIO(out.getvalue()))] == ["114", "0"]
+        history = RunHistory.from_store(store, run_id)  # the dashboard, opening a stored run
+        assert [(e.value_states, e.discounted_return) for e in history.evals] == [(114, -35.0), (0, None)]
 
 
 def test_a_store_made_before_value_states_gets_the_column(tmp_path):
