@@ -77,12 +77,13 @@ class Eval(Event):
     """Noise-free evaluation, with the critic's value estimate beside the observed value.
 
     ``q_estimate`` is the mean of Q(s, mu(s)) over the ``value_states`` evaluation states
-    whose observed value is not cut short by a time limit (every state of an episode that
-    terminated; of one truncated at step T, the states t with gamma^(T - t) <= 1%);
-    ``discounted_return`` the mean discounted return actually collected from those same
-    states (the paper's value-estimate check). With no such state, ``discounted_return`` is
-    NaN and ``q_estimate`` the mean over every state visited. ``value_states`` is None for
-    an evaluation recorded before it existed.
+    whose observed value misses at most 1% of its weight (every state of an episode that
+    terminated; after a time limit the policy steps on past it, outside the evaluation
+    return, until that holds for every state, up to a cap); ``discounted_return`` the mean
+    discounted return actually collected from those same states (the paper's
+    value-estimate check). With no such state, ``discounted_return`` is NaN and
+    ``q_estimate`` the mean over every state visited. ``value_states`` is None for an
+    evaluation recorded before it existed.
     """
 
     name: ClassVar[str] = "eval"

@@ -12,6 +12,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, Protocol
 
+import gymnasium as gym
 import numpy as np
 import torch
 
@@ -28,20 +29,38 @@ from ddpg.update_stats import UpdateStats
 # Offsets keep the env, the evaluation env and the buffer on independent random streams.
 _EVAL_SEED_OFFSET = 1_000_003
 _BUFFER_SEED_OFFSET = 7_919
-VALUE_TAIL_WEIGHT = 0.01  # the most the cut-off tail may weigh in an evaluation state's value
+VALUE_TAIL_WEIGHT = 0.01  # the most the unobserved tail may weigh in an evaluation state's value
+MAX_TAIL_STEPS = 1_000  # the most an evaluation steps past a time limit to observe that tail
 
 
-def _value_states(length: int, gamma: float, terminated: bool) -> np.ndarray:
-    """Which states of an evaluation episode of ``length`` steps the value check uses.
+def _tail_steps(gamma: float) -> int:
+    """Steps past a time limit after which what is left of the return weighs at most
+    VALUE_TAIL_WEIGHT, from every state of the episode (at most MAX_TAIL_STEPS)."""
+    if gamma <= 0.0:
+        return 0
+    if gamma >= 1.0:
+        return MAX_TAIL_STEPS
+    return min(math.ceil(math.log(VALUE_TAIL_WEIGHT) / math.log(gamma)), MAX_TAIL_STEPS)
 
-    Q bootstraps through a time limit, while the discounted return seen from step t of an
-    episode truncated at step T misses the tail from T on, whose weight is gamma^(T - t):
-    only states where that weight is at most ``VALUE_TAIL_WEIGHT`` count. After a
-    termination nothing is missing, so every state counts.
-    """
-    if terminated:
+
+def _value_states(length: int, observed: int, gamma: float, ended: bool) -> np.ndarray:
+    """Which of an evaluation episode's ``length`` states the value check uses, when
+    ``observed`` rewards were seen from its first state on (the episode's own, then those
+    past its time limit). Q bootstraps through a time limit, so a state counts only where
+    the return it misses from step ``observed`` on weighs at most VALUE_TAIL_WEIGHT; after a
+    termination (``ended``) nothing is missing and every state counts."""
+    if ended:
         return np.ones(length, dtype=bool)
-    return gamma ** (length - np.arange(length)) <= VALUE_TAIL_WEIGHT
+    return gamma ** (observed - np.arange(length)) <= VALUE_TAIL_WEIGHT
+
+
+def _under_time_limit(env: gym.Env) -> gym.Env | None:
+    """The env below its TimeLimit wrapper, which steps on past the limit; None without one."""
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, gym.wrappers.TimeLimit):
+            return env.env
+        env = env.env
+    return None
 
 
 class TrainingDiverged(RuntimeError):
@@ -303,7 +322,12 @@ class Trainer:
         return Update(self.step, len(stats), *means)
 
     def _evaluate(self) -> Eval:
-        """Run the policy without noise; compare Q(s, mu(s)) with the discounted return seen."""
+        """Run the policy without noise; compare Q(s, mu(s)) with the discounted return seen.
+
+        The return seen from a state near a time limit is cut short while Q bootstraps through
+        it, so after a truncated episode the policy steps on past the limit (those rewards
+        count only towards the value check, not the evaluation return) until what is left
+        weighs at most VALUE_TAIL_WEIGHT from every state (``_value_states``)."""
         gamma = self.config.agent.gamma
         returns, states, discounted, counted = [], [], [], []
         for _ in range(self.config.train.eval_episodes):
@@ -316,12 +340,14 @@ class Trainer:
                 )
                 rewards.append(float(reward))
             returns.append(sum(rewards))
-            to_go, running = np.empty(len(rewards)), 0.0
-            for i in range(len(rewards) - 1, -1, -1):
-                running = rewards[i] + gamma * running
+            tail, ended = ([], True) if terminated else self._rewards_past_the_limit(obs, gamma)
+            seen = rewards + tail
+            to_go, running = np.empty(len(seen)), 0.0
+            for i in range(len(seen) - 1, -1, -1):
+                running = seen[i] + gamma * running
                 to_go[i] = running
-            discounted.append(to_go)
-            counted.append(_value_states(len(rewards), gamma, terminated))
+            discounted.append(to_go[:len(rewards)])
+            counted.append(_value_states(len(rewards), len(seen), gamma, ended))
         q = self.agent.q_values(np.asarray(states, dtype=np.float32)).reshape(-1)
         counted, to_go = np.concatenate(counted), np.concatenate(discounted)
         if counted.any():
@@ -332,6 +358,19 @@ class Trainer:
             self.step, self.episode, float(np.mean(returns)), float(np.std(returns)),
             q_estimate, observed, tuple(returns), int(counted.sum()),
         )
+
+    def _rewards_past_the_limit(self, obs: np.ndarray, gamma: float) -> tuple[list[float], bool]:
+        """The policy's rewards after a time limit cut an evaluation episode at ``obs``, and
+        whether the env terminated on the way."""
+        env, rewards, terminated = _under_time_limit(self.eval_env), [], False
+        if env is None:
+            return rewards, False
+        for _ in range(_tail_steps(gamma)):
+            obs, reward, terminated, _, _ = env.step(self._to_env(self.agent.act(obs)))
+            rewards.append(float(reward))
+            if terminated:
+                break
+        return rewards, terminated
 
     def evaluate(self) -> Eval:
         event = self._evaluate()
