@@ -393,6 +393,12 @@ def export(
     err.print(f"wrote {count:,} rows to {csv_path}")
 
 
+class CompareMetric(str, enum.Enum):
+    final = "final"
+    auc = "auc"
+    eval = "eval"
+
+
 @app.command()
 def compare(
     targets: list[str] = typer.Argument(..., metavar="SWEEP_ID | RUN_ID", autocompletion=complete_compare_targets,
@@ -403,10 +409,13 @@ def compare(
     baseline: Optional[str] = typer.Option(None, "--baseline", metavar="CONFIGURATION",
                                            help="Configuration to compare against (name or unique prefix)."),
     seed: int = typer.Option(0, "--seed", min=0, metavar="N", help="Seed of the bootstrap resampling."),
+    metric: CompareMetric = typer.Option(CompareMetric.final, "--metric",
+                                         help="The metric reported first: final or AUC training return, or eval "
+                                              "(the run's last noise-free evaluation)."),
     runs_dir: Optional[Path] = RUNS_DIR,
     json_out: bool = JSON,
 ) -> None:
-    """Compare configurations: final and AUC return (mean, IQM, 95% bootstrap CIs), P(improvement), Welch p."""
+    """Compare configurations: mean, IQM and 95% bootstrap CIs; against the baseline paired by seed (Wilcoxon, paired t) or independent (Welch), Holm-adjusted."""
     from app.compare import CompareError, check_outputs, compare_groups, resolve_targets
     from app.compare_report import json_lines, render_table, write_outputs
 
@@ -414,7 +423,7 @@ def compare(
         try:
             check_outputs(png, csv_path)
             groups, notes = resolve_targets(store, targets)
-            comparison = compare_groups(store, groups, baseline, seed=seed, notes=notes)
+            comparison = compare_groups(store, groups, baseline, metric=metric.value, seed=seed, notes=notes)
         except CompareError as exc:
             fail("cannot compare", exc.lines)
     for note in comparison.notes:

@@ -2,16 +2,20 @@
 
 Runs are grouped into configurations; every run's episode-return curve is cut to the
 shortest length among all the runs compared, reduced to a final and an area-under-curve
-return (app.stats), and each configuration is summarised (mean, IQM, bootstrap intervals)
-and set against a baseline configuration (probability of improvement, Welch's test).
+return (app.stats), and with ``metric="eval"`` the run's last evaluation is taken too. Each
+configuration is summarised (mean, IQM, bootstrap intervals) and set against a baseline
+configuration: paired by seed where both have the same seeds (a sweep's configurations
+share their seeds, and so their warm-up, environment streams and noise), else as
+independent samples; Holm's adjustment runs across the configurations per metric.
 app.compare_report shows and writes the result.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -23,6 +27,8 @@ from app.store import RunStore, StoreError, check_run_id
 from ddpg.config import RunConfig, stored_config
 
 FINAL_EPISODES = 10  # the final return is the mean of the last 10 episode returns
+METRICS = ("final", "auc", "eval")
+TRAINING_METRICS = ("final", "auc")  # from the episode-return curves, always reported
 PLOTS_EXTRA = "pip install 'ddpg-tui[plots]'"
 
 # Fields that cannot change an episode's return: runs differing only in these are repetitions
@@ -51,9 +57,26 @@ class Estimate:
 
 @dataclass(frozen=True)
 class VersusBaseline:
+    """One metric of a configuration against the baseline's.
+
+    ``design`` "paired": ``n_pairs`` runs matched to the baseline's runs by seed, the
+    difference is over those pairs, ``p`` is the Wilcoxon signed-rank p and ``p_t`` the paired
+    t p. "independent": ``n_pairs`` is 0, the difference is of the two means, ``p`` is Welch's
+    and ``p_t`` nan. ``p_holm`` is ``p`` adjusted across the configurations set against the
+    baseline. ``welch`` is over all runs of both, in either design.
+    """
+
+    design: str
+    n_pairs: int
+    diff_mean: float
+    diff_ci: tuple[float, float]
+    test: str
+    p: float
+    p_t: float
     p_improvement: float
     p_improvement_ci: tuple[float, float]
     welch: stats.WelchTest
+    p_holm: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -61,14 +84,28 @@ class ConfigurationRow:
     name: str
     run_ids: tuple[str, ...]
     episodes: int
-    final: Estimate
-    auc: Estimate
-    final_vs_baseline: VersusBaseline | None  # None for the baseline itself
-    auc_vs_baseline: VersusBaseline | None
+    estimates: dict[str, Estimate]  # metric -> estimate, in the comparison's metric order
+    against: dict[str, VersusBaseline | None]  # metric -> versus the baseline; None for the baseline itself
 
     @property
     def n_runs(self) -> int:
         return len(self.run_ids)
+
+    @property
+    def final(self) -> Estimate:
+        return self.estimates["final"]
+
+    @property
+    def auc(self) -> Estimate:
+        return self.estimates["auc"]
+
+    @property
+    def final_vs_baseline(self) -> VersusBaseline | None:
+        return self.against["final"]
+
+    @property
+    def auc_vs_baseline(self) -> VersusBaseline | None:
+        return self.against["auc"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -80,7 +117,12 @@ class Comparison:
     resamples: int
     env_ids: tuple[str, ...]
     curves: dict[str, np.ndarray]  # configuration -> runs x episodes, cut to ``episodes``
+    metrics: tuple[str, ...] = TRAINING_METRICS  # the chosen metric first
     notes: tuple[str, ...] = field(default=())
+
+    @property
+    def metric(self) -> str:
+        return self.metrics[0]
 
 
 # -- which runs form which configuration -------------------------------------------------------
@@ -190,6 +232,14 @@ def _curve(store: RunStore, run_id: str) -> np.ndarray:
     return np.array([row["return"] for row in store.episodes(run_id)], dtype=float)
 
 
+def _last_eval(store: RunStore, run_id: str) -> float:
+    evals = [row["mean_return"] for row in store.evals(run_id) if row["mean_return"] is not None]
+    if not evals:
+        raise CompareError(f"RUN_ID {run_id}: no evaluation recorded; --metric eval needs one per run "
+                           "(train.eval_every)")
+    return float(evals[-1])
+
+
 def _estimate(values: np.ndarray, seed: int, resamples: int) -> Estimate:
     return Estimate(
         values=tuple(float(v) for v in values),
@@ -200,12 +250,56 @@ def _estimate(values: np.ndarray, seed: int, resamples: int) -> Estimate:
     )
 
 
-def _versus(x: np.ndarray, y: np.ndarray, seed: int, resamples: int) -> VersusBaseline:
+def seed_partners(seeds: list[int], baseline_seeds: list[int]) -> list[int] | None:
+    """For each run, the index of the baseline run with its seed; None unless the two sides
+    have the same seeds, each once. A seed only one side has would leave that side's run out
+    of the pairs (with no say in the result), and a repeated seed leaves the pairing ambiguous:
+    those comparisons stay independent."""
+    if len(set(seeds)) < len(seeds) or sorted(seeds) != sorted(baseline_seeds):
+        return None
+    where = {s: i for i, s in enumerate(baseline_seeds)}
+    return [where[s] for s in seeds]
+
+
+def _paired(x: np.ndarray, y: np.ndarray, welch: stats.WelchTest, seed: int, resamples: int) -> VersusBaseline:
+    tests = stats.paired_tests(x, y)
+    d = np.array(tests.differences)
+    wins = stats.paired_improvement(x, y)
     return VersusBaseline(
+        design="paired", n_pairs=len(d), diff_mean=float(d.mean()),
+        diff_ci=stats.bootstrap_ci(d, stats.mean, resamples=resamples, seed=seed),
+        test="wilcoxon", p=tests.p_wilcoxon, p_t=tests.p_t,
+        p_improvement=float(wins.mean()),
+        p_improvement_ci=stats.bootstrap_ci(wins, stats.mean, resamples=resamples, seed=seed),
+        welch=welch,
+    )
+
+
+def _independent(x: np.ndarray, y: np.ndarray, welch: stats.WelchTest, seed: int, resamples: int) -> VersusBaseline:
+    return VersusBaseline(
+        design="independent", n_pairs=0, diff_mean=float(x.mean() - y.mean()),
+        diff_ci=stats.difference_of_means_ci(x, y, resamples=resamples, seed=seed),
+        test="welch", p=welch.p, p_t=math.nan,
         p_improvement=stats.probability_of_improvement(x, y),
         p_improvement_ci=stats.probability_of_improvement_ci(x, y, resamples=resamples, seed=seed),
-        welch=stats.welch_test(x, y),
+        welch=welch,
     )
+
+
+def versus_baseline(x: np.ndarray, y: np.ndarray, partners: list[int] | None, *, seed: int,
+                    resamples: int) -> VersusBaseline:
+    """``x`` (a configuration's values) against ``y`` (the baseline's): paired when
+    ``partners`` gives each value of ``x`` its baseline run, else independent."""
+    welch = stats.welch_test(x, y)
+    if partners is None:
+        return _independent(x, y, welch, seed, resamples)
+    return _paired(x, y[partners], welch, seed, resamples)
+
+
+def with_holm(against: list[VersusBaseline | None]) -> list[VersusBaseline | None]:
+    """Each ``p`` adjusted by Holm across the configurations set against the baseline (None: the baseline)."""
+    adjusted = iter(stats.holm([v.p for v in against if v is not None]))
+    return [None if v is None else replace(v, p_holm=float(next(adjusted))) for v in against]
 
 
 def compare_groups(
@@ -213,13 +307,18 @@ def compare_groups(
     groups: dict[str, list[str]],
     baseline: str | None = None,
     *,
+    metric: str = "final",
     seed: int = 0,
     resamples: int = stats.DEFAULT_RESAMPLES,
     notes: Iterable[str] = (),
 ) -> Comparison:
     """Compare named groups of runs (configuration name -> run ids); ``baseline`` names one
-    (see :func:`choose_baseline`). Raises CompareError for unknown runs, empty groups, a run
-    shorter than FINAL_EPISODES episodes or an unknown baseline."""
+    (see :func:`choose_baseline`). ``metric`` (one of METRICS) comes first, beside the
+    training metrics final and AUC. Raises CompareError for unknown runs, empty groups, a run
+    shorter than FINAL_EPISODES episodes, a run without an evaluation under ``metric="eval"``
+    or an unknown baseline."""
+    if metric not in METRICS:
+        raise CompareError(f"--metric: {metric!r} is not one of {', '.join(METRICS)}")
     if not groups:
         raise CompareError("RUN_ID: give at least one run")
     configs: dict[str, list[RunConfig]] = {}
@@ -241,21 +340,31 @@ def compare_groups(
 
     episodes = min(len(c) for curves in raw.values() for c in curves)
     curves = {name: np.stack([c[:episodes] for c in raw[name]]) for name in names}
-    final = {name: stats.final_return(c, FINAL_EPISODES) for name, c in curves.items()}
-    auc = {name: stats.auc_return(c) for name, c in curves.items()}
-    rows = []
-    for name in names:
-        versus = name != chosen
-        rows.append(ConfigurationRow(
+    metrics = (metric, *(m for m in TRAINING_METRICS if m != metric))
+    values = {"final": {name: stats.final_return(c, FINAL_EPISODES) for name, c in curves.items()},
+              "auc": {name: stats.auc_return(c) for name, c in curves.items()}}
+    if metric == "eval":
+        values["eval"] = {name: np.array([_last_eval(store, r) for r in groups[name]]) for name in names}
+    seeds = {name: [c.train.seed for c in configs[name]] for name in names}
+    partners = {name: seed_partners(seeds[name], seeds[chosen]) for name in names}
+    against: dict[str, list[VersusBaseline | None]] = {
+        m: with_holm([None if name == chosen else
+                      versus_baseline(values[m][name], values[m][chosen], partners[name], seed=seed, resamples=resamples)
+                      for name in names])
+        for m in metrics
+    }
+    rows = tuple(
+        ConfigurationRow(
             name=name, run_ids=tuple(groups[name]), episodes=episodes,
-            final=_estimate(final[name], seed, resamples), auc=_estimate(auc[name], seed, resamples),
-            final_vs_baseline=_versus(final[name], final[chosen], seed, resamples) if versus else None,
-            auc_vs_baseline=_versus(auc[name], auc[chosen], seed, resamples) if versus else None,
-        ))
+            estimates={m: _estimate(values[m][name], seed, resamples) for m in metrics},
+            against={m: against[m][i] for m in metrics},
+        )
+        for i, name in enumerate(names)
+    )
     return Comparison(
-        rows=tuple(rows), baseline=chosen, episodes=episodes, seed=seed, resamples=resamples,
+        rows=rows, baseline=chosen, episodes=episodes, seed=seed, resamples=resamples,
         env_ids=tuple(dict.fromkeys(c.env.id for cs in configs.values() for c in cs)),
-        curves=curves, notes=(*notes, *_notes(store, groups, raw, episodes)),
+        curves=curves, metrics=metrics, notes=(*notes, *_notes(store, groups, raw, episodes)),
     )
 
 

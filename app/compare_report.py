@@ -24,7 +24,7 @@ from ddpg.atomic import atomic_write
 def decimals_for(comparison: Comparison) -> int:
     """One precision for the whole table, from the size of its returns: 0 decimals from 1,000
     on, 1 from 10 on, else 3 (so Pendulum's -1,234 and a return of 0.123 both read well)."""
-    largest = max((abs(v) for r in comparison.rows for e in (r.final, r.auc)
+    largest = max((abs(v) for r in comparison.rows for e in r.estimates.values()
                    for v in (e.mean, e.iqm, *e.mean_ci, *e.iqm_ci) if not math.isnan(v)), default=0.0)
     return 0 if largest >= 1000 else 1 if largest >= 10 else 3
 
@@ -43,36 +43,67 @@ def _with_interval(centre: str, ci: tuple[float, float], fmt) -> str:
     return centre if math.isnan(ci[0]) else f"{centre} [{fmt(ci[0])}, {fmt(ci[1])}]"
 
 
+METRIC_LABELS = {"final": "final", "auc": "AUC", "eval": "eval"}
+
+
+def design_summary(comparison: Comparison) -> str:
+    """The design named in the table's title: paired, independent, or which is which."""
+    designs = {v.design for r in comparison.rows for v in r.against.values() if v is not None}
+    if designs == {"paired"}:
+        return "paired by seed"
+    if designs == {"independent"}:
+        return "independent runs"
+    return "paired by seed where every run has the baseline's seed, else independent" if designs else "–"
+
+
 def render_table(comparison: Comparison) -> Table:
-    """A row per configuration and metric: mean and IQM over runs with 95% intervals, and
-    against the baseline P(improvement) with its interval and Welch's p."""
+    """A row per configuration and metric: mean (with its 95% interval) and IQM over runs, and
+    against the baseline the difference with its interval, P(improvement) (its interval is in
+    the CSV), the p of the design's test and its Holm adjustment; where runs are paired, the paired t p beside the
+    Wilcoxon p. The design is named in the title, and per row where it differs between rows."""
     c = comparison
     decimals = decimals_for(c)
     ret = lambda v: format_return(v, decimals)  # noqa: E731
     prob = lambda v: "–" if math.isnan(v) else f"{v:.2f}"  # noqa: E731
+    designs = {v.design for r in c.rows for v in r.against.values() if v is not None}
+    mixed, paired = len(designs) > 1, "paired" in designs
+    against = len(c.rows) - 1
     table = Table(
         title=f"{len(c.rows)} configuration{'s' if len(c.rows) > 1 else ''} · {c.episodes} episodes per run"
-              f" · baseline: {c.baseline}",
-        caption=f"final: mean of the last {FINAL_EPISODES} episode returns; AUC: mean of all {c.episodes}. "
-                f"IQM: interquartile mean over runs. [95% CI]: percentile bootstrap, {c.resamples:,} "
-                f"resamples, seed {c.seed}. P(>base): chance that a run beats a baseline run (0.5: no "
-                "difference). p: Welch's t-test, two-sided.",
+              f" · baseline: {c.baseline} · design: {design_summary(c)}",
+        caption=f"final: mean of the last {FINAL_EPISODES} episode returns; AUC: mean of all {c.episodes}"
+                + ("; eval: the run's last noise-free evaluation" if "eval" in c.metrics else "")
+                + f". IQM: interquartile mean over runs. [95% CI]: percentile bootstrap, {c.resamples:,} "
+                f"resamples, seed {c.seed}. Δ: difference from the baseline (paired: the mean per-seed "
+                "difference, seeds resampled; independent: of the means). P(>base): chance that a run beats "
+                "a baseline run (paired: its own seed's; 0.5: no difference; its interval is in --csv and --json). p: Wilcoxon signed-rank test "
+                "(paired) or Welch's t-test (independent), two-sided"
+                + ("; p t: paired t-test" if paired else "")
+                + f". Holm: p adjusted across the {against} configuration{'s' if against != 1 else ''} "
+                "set against the baseline.",
         title_justify="left", caption_justify="left", box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True,
     )
     table.add_column("configuration", min_width=16)
     table.add_column("metric", no_wrap=True)
-    for header in ("runs", "mean [95% CI]", "IQM [95% CI]", "P(>base) [95% CI]", "p"):
-        table.add_column(header, justify="right", no_wrap=header in ("runs", "p"))
+    headers = ["runs", "mean [95% CI]", "IQM", *(["design"] if mixed else []), "Δ [95% CI]", "P(>base)",
+               "p", *(["p t"] if paired else []), "Holm"]
+    for header in headers:
+        table.add_column(header, justify="right", no_wrap=header != "mean [95% CI]")
     for row in c.rows:
-        for metric, e, versus in (("final", row.final, row.final_vs_baseline),
-                                  ("AUC", row.auc, row.auc_vs_baseline)):
-            first = metric == "final"
-            against = (["baseline", ""] if versus is None else
-                       [_with_interval(prob(versus.p_improvement), versus.p_improvement_ci, prob),
-                        format_p(versus.welch.p)])
-            table.add_row(Text(row.name) if first else "", metric, str(row.n_runs) if first else "",
-                          _with_interval(ret(e.mean), e.mean_ci, ret),
-                          _with_interval(ret(e.iqm), e.iqm_ci, ret), *against, end_section=not first)
+        for metric in c.metrics:
+            e, v = row.estimates[metric], row.against[metric]
+            if v is None:
+                cells = ["baseline", *[""] * (len(headers) - 4)]
+            else:
+                cells = [*([f"paired {v.n_pairs}" if v.design == "paired" else "indep."] if mixed else []),
+                         _with_interval(ret(v.diff_mean), v.diff_ci, ret),
+                         prob(v.p_improvement),
+                         format_p(v.p), *([format_p(v.p_t)] if paired else []), format_p(v.p_holm)]
+                if mixed:
+                    cells.insert(0, cells.pop(0))
+            first, last = metric == c.metrics[0], metric == c.metrics[-1]
+            table.add_row(Text(row.name) if first else "", METRIC_LABELS[metric], str(row.n_runs) if first else "",
+                          _with_interval(ret(e.mean), e.mean_ci, ret), ret(e.iqm), *cells, end_section=last)
     return table
 
 
@@ -80,27 +111,35 @@ def render_table(comparison: Comparison) -> Table:
 CSV_COLUMNS = [
     "configuration", "metric", "runs", "episodes", "baseline",
     "mean", "mean_ci_low", "mean_ci_high", "iqm", "iqm_ci_low", "iqm_ci_high",
+    "design", "n_pairs", "diff_mean", "diff_ci_low", "diff_ci_high", "test", "p", "p_holm", "p_t",
     "p_improvement", "p_improvement_ci_low", "p_improvement_ci_high", "welch_t", "welch_df", "welch_p",
     "confidence", "resamples", "seed", "run_ids", "values",
 ]
 
 
 def records(comparison: Comparison) -> list[dict[str, Any]]:
-    """One record per configuration x metric ("final", "auc"); nan where undefined."""
+    """One record per configuration x metric, in the comparison's metric order; nan (None
+    for text) where undefined, as on the baseline's own rows."""
     out = []
+    nan = math.nan
     for row in comparison.rows:
-        for metric, e, v in (("final", row.final, row.final_vs_baseline), ("auc", row.auc, row.auc_vs_baseline)):
-            nan2 = (math.nan, math.nan)
+        for metric in comparison.metrics:
+            e, v = row.estimates[metric], row.against[metric]
             out.append({
                 "configuration": row.name, "metric": metric, "runs": row.n_runs, "episodes": row.episodes,
                 "baseline": comparison.baseline,
                 "mean": e.mean, "mean_ci_low": e.mean_ci[0], "mean_ci_high": e.mean_ci[1],
                 "iqm": e.iqm, "iqm_ci_low": e.iqm_ci[0], "iqm_ci_high": e.iqm_ci[1],
-                "p_improvement": v.p_improvement if v else math.nan,
-                "p_improvement_ci_low": (v.p_improvement_ci if v else nan2)[0],
-                "p_improvement_ci_high": (v.p_improvement_ci if v else nan2)[1],
-                "welch_t": v.welch.t if v else math.nan, "welch_df": v.welch.df if v else math.nan,
-                "welch_p": v.welch.p if v else math.nan,
+                "design": v.design if v else None, "n_pairs": v.n_pairs if v else None,
+                "diff_mean": v.diff_mean if v else nan,
+                "diff_ci_low": v.diff_ci[0] if v else nan, "diff_ci_high": v.diff_ci[1] if v else nan,
+                "test": v.test if v else None, "p": v.p if v else nan, "p_holm": v.p_holm if v else nan,
+                "p_t": v.p_t if v else nan,
+                "p_improvement": v.p_improvement if v else nan,
+                "p_improvement_ci_low": v.p_improvement_ci[0] if v else nan,
+                "p_improvement_ci_high": v.p_improvement_ci[1] if v else nan,
+                "welch_t": v.welch.t if v else nan, "welch_df": v.welch.df if v else nan,
+                "welch_p": v.welch.p if v else nan,
                 "confidence": stats.CONFIDENCE, "resamples": comparison.resamples, "seed": comparison.seed,
                 "run_ids": list(row.run_ids), "values": list(e.values),
             })
@@ -108,7 +147,7 @@ def records(comparison: Comparison) -> list[dict[str, Any]]:
 
 
 def _csv_cell(value: Any) -> Any:
-    if isinstance(value, float) and math.isnan(value):
+    if value is None or isinstance(value, float) and math.isnan(value):
         return ""
     if isinstance(value, list):
         return " ".join(map(str, value))
@@ -137,16 +176,21 @@ def write_csv(comparison: Comparison, path: Path) -> None:
 
 
 # -- the PNG ---------------------------------------------------------------------------------------
+PANEL_TITLES = {"final": f"final return (last {FINAL_EPISODES} episodes)", "auc": "AUC return (all episodes)",
+                "eval": "last evaluation return"}
+
+
 def png_bytes(
     curves_by_config: dict[str, np.ndarray],
     *,
     env_ids: Iterable[str] = (),
     intervals: dict[str, tuple[float, float, float]] | None = None,
+    metric: str = "final",
 ) -> bytes:
     """Figure 1 of the report: per configuration, the mean over runs of each run's rolling mean
     (``stats.ROLLING_WINDOW`` episodes) of episode returns, with a 95% Student-t band over
-    runs. With ``intervals`` (name -> (IQM, low, high) of the final return), a second panel
-    draws those."""
+    runs. With ``intervals`` (name -> (IQM, low, high) of ``metric``), a second panel draws
+    those."""
     require_matplotlib()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -185,8 +229,8 @@ def png_bytes(
         side.set_yticks(range(len(names)), [names[len(names) - 1 - k] for k in range(len(names))], fontsize=7)
         side.yaxis.tick_right()
         side.set_ylim(-0.7, len(names) - 0.3)
-        side.set_title(f"final return (last {FINAL_EPISODES} episodes):\nIQM, 95% bootstrap CI", fontsize=9)
-        side.set_xlabel("final return")
+        side.set_title(f"{PANEL_TITLES[metric]}:\nIQM, 95% bootstrap CI", fontsize=9)
+        side.set_xlabel(f"{METRIC_LABELS[metric]} return")
         side.grid(axis="x", alpha=0.3)
     figure.tight_layout()
     out = io.BytesIO()
@@ -195,8 +239,9 @@ def png_bytes(
 
 
 def comparison_png(comparison: Comparison) -> bytes:
-    return png_bytes(comparison.curves, env_ids=comparison.env_ids,
-                     intervals={r.name: (r.final.iqm, *r.final.iqm_ci) for r in comparison.rows})
+    metric = comparison.metric
+    intervals = {r.name: (r.estimates[metric].iqm, *r.estimates[metric].iqm_ci) for r in comparison.rows}
+    return png_bytes(comparison.curves, env_ids=comparison.env_ids, intervals=intervals, metric=metric)
 
 
 def write_outputs(comparison: Comparison, png: Path | None, csv_path: Path | None) -> list[str]:
@@ -205,7 +250,7 @@ def write_outputs(comparison: Comparison, png: Path | None, csv_path: Path | Non
     written = []
     if csv_path is not None:
         write_csv(comparison, csv_path)
-        written.append(f"wrote {2 * len(comparison.rows)} rows to {csv_path}")
+        written.append(f"wrote {len(comparison.metrics) * len(comparison.rows)} rows to {csv_path}")
     if png_data is not None:
         with atomic_write(png, "wb") as out:
             out.write(png_data)

@@ -1,8 +1,10 @@
-"""Statistics for comparing configurations over independent runs.
+"""Statistics for comparing configurations over their runs, independent or paired by seed.
 
 Per-run metrics reduce an episode-return curve to one number; aggregates summarise those
-numbers over a configuration's runs with 95% percentile-bootstrap intervals; two tests set a
-configuration against a baseline. The aggregate choices follow rliable (Agarwal et al. 2021,
+numbers over a configuration's runs with 95% percentile-bootstrap intervals; against a
+baseline, Welch's test for independent runs, and for runs paired by seed the Wilcoxon
+signed-rank and paired t-tests on the per-seed differences; Holm's adjustment across the
+configurations set against one baseline. The aggregate choices follow rliable (Agarwal et al. 2021,
 "Deep RL at the edge of the statistical precipice"): interquartile mean, percentile
 bootstrap, probability of improvement. Functions taking ``values`` work along the last axis.
 """
@@ -15,6 +17,7 @@ from typing import Callable
 
 import numpy as np
 from scipy.special import stdtr, stdtrit
+from scipy.stats import wilcoxon
 
 DEFAULT_RESAMPLES = 10_000
 CONFIDENCE = 0.95
@@ -187,3 +190,88 @@ def welch_test(x, y) -> WelchTest:
     df = se2**2 / (vx**2 / (n - 1) + vy**2 / (m - 1))
     p = 2 * stdtr(df, -abs(t))
     return WelchTest(float(t), float(df), float(p))
+
+
+# -- paired runs: a configuration's seeds set against the same seeds of the baseline --------------
+@dataclass(frozen=True)
+class PairedTests:
+    """Per-seed differences x_i - y_i and the tests on them (nan where undefined)."""
+
+    differences: tuple[float, ...]
+    wilcoxon_w: float
+    p_wilcoxon: float
+    t: float
+    p_t: float
+
+
+def paired_t_test(x, y) -> tuple[float, float]:
+    """Student's paired t-test, two-sided: t = mean(d) / (s_d / sqrt(n)) with d = x - y, s_d with
+    ddof=1, df = n - 1, p = 2 P(T_df > |t|). (nan, nan) with fewer than two pairs or no spread."""
+    d = np.asarray(x, float) - np.asarray(y, float)
+    n = len(d)
+    if n < 2:
+        return math.nan, math.nan
+    s = d.std(ddof=1)
+    if s == 0:
+        return math.nan, math.nan
+    t = d.mean() / (s / math.sqrt(n))
+    return float(t), float(2 * stdtr(n - 1, -abs(t)))
+
+
+def paired_tests(x, y) -> PairedTests:
+    """The Wilcoxon signed-rank test of d = x - y (``scipy.stats.wilcoxon``, zero differences
+    dropped, ``method="auto"``: the exact null distribution for up to 50 pairs without ties or
+    zeros, exhaustive permutations for up to 13 with them, the normal approximation beyond)
+    and the paired t-test beside it."""
+    d = np.asarray(x, float) - np.asarray(y, float)
+    t, p_t = paired_t_test(x, y)
+    if len(d) < 2 or not d.any():
+        w, p_w = math.nan, math.nan
+    else:
+        result = wilcoxon(d, zero_method="wilcox", method="auto")
+        w, p_w = float(result.statistic), float(result.pvalue)
+    return PairedTests(tuple(float(v) for v in d), w, p_w, t, p_t)
+
+
+def paired_improvement(x, y) -> np.ndarray:
+    """Per pair, 1 if x_i > y_i, 0.5 if equal, 0 if less: their mean is P(improvement) over the pairs."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    return (x > y) + 0.5 * (x == y)
+
+
+def difference_of_means_ci(
+    x, y, *, resamples: int = DEFAULT_RESAMPLES, seed: int = 0, confidence: float = CONFIDENCE
+) -> tuple[float, float]:
+    """Percentile-bootstrap interval of mean(x) - mean(y) for independent runs: each resample
+    draws n runs of ``x`` and m of ``y`` with replacement (x's indices first, then y's, from one
+    ``default_rng(seed)``). (nan, nan) when either side has fewer than two runs."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    n, m = len(x), len(y)
+    if n < 2 or m < 2:
+        return math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    resampled = x[rng.integers(0, n, size=(resamples, n))].mean(axis=1) - y[rng.integers(0, m, size=(resamples, m))].mean(axis=1)
+    tail = 100 * (1 - confidence) / 2
+    low, high = np.percentile(resampled, [tail, 100 - tail])
+    return float(low), float(high)
+
+
+# -- many configurations against one baseline ------------------------------------------------------
+def holm(p_values) -> np.ndarray:
+    """Holm-Bonferroni adjusted p-values, in the order given; nan stays nan and is not counted.
+
+    With the m defined p-values sorted ascending, p_(1) <= ... <= p_(m), the adjusted value of
+    the k-th is max over j <= k of min(1, (m - j + 1) p_(j)): the step-down multipliers made
+    monotone, so a hypothesis is never adjusted below one with a smaller raw p. Rejecting
+    where the adjusted p <= alpha controls the family-wise error rate at alpha.
+    """
+    p = np.asarray(p_values, dtype=float)
+    out = np.full(p.shape, math.nan)
+    defined = np.flatnonzero(~np.isnan(p))
+    m = len(defined)
+    if m == 0:
+        return out
+    order = defined[np.argsort(p[defined], kind="stable")]
+    stepped = np.minimum(1.0, (m - np.arange(m)) * p[order])
+    out[order] = np.maximum.accumulate(stepped)
+    return out
