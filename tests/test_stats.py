@@ -152,3 +152,94 @@ def test_t_interval_by_hand():
     assert (high[0] - centre[0]) == pytest.approx(4.302652730 / math.sqrt(3))
     assert low[0] == pytest.approx(2 * centre[0] - high[0])
     assert np.isnan(stats.t_interval(np.array([[5.0]]))[1]).all()
+
+
+# -- paired by seed ---------------------------------------------------------------------------------
+def _seed_shared(n: int, shift: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """A per-seed effect shared by both configurations (sd 100) plus a small shift and small
+    own noise (sd 2): a sweep's structure, where seeds share warm-up, env streams and noise."""
+    rng = np.random.default_rng(seed)
+    per_seed = rng.normal(0.0, 100.0, n)
+    return per_seed + shift + rng.normal(0.0, 2.0, n), per_seed + rng.normal(0.0, 2.0, n)
+
+
+def test_paired_tests_find_a_shift_that_welch_misses_and_match_scipy():
+    x, y = _seed_shared(8, shift=5.0, seed=1)
+    paired = stats.paired_tests(x, y)
+    assert paired.differences == pytest.approx(tuple(x - y))
+    wilcoxon = scipy_stats.wilcoxon(x, y)
+    t_rel = scipy_stats.ttest_rel(x, y)
+    welch = scipy_stats.ttest_ind(x, y, equal_var=False)
+    assert (paired.wilcoxon_w, paired.p_wilcoxon) == pytest.approx((wilcoxon.statistic, wilcoxon.pvalue))
+    assert (paired.t, paired.p_t) == pytest.approx((t_rel.statistic, t_rel.pvalue))
+    assert stats.welch_test(x, y).p == pytest.approx(welch.pvalue)
+    assert paired.p_wilcoxon < 0.05 and paired.p_t < 0.05  # the pairs see the shift
+    assert welch.pvalue > 0.5  # the per-seed spread hides it from the independent test
+
+
+def test_wilcoxon_is_exact_for_small_n():
+    # Six distinct positive differences: W- = 0, and of the 2^6 equally likely sign patterns
+    # only all-plus and all-minus are as extreme, so p = 2/64 exactly (a normal approximation
+    # gives 0.028 instead).
+    paired = stats.paired_tests([11.0, 12.5, 14.0, 10.7, 20.0, 13.3], [10, 10, 10, 10, 10, 10])
+    assert paired.wilcoxon_w == 0.0
+    assert paired.p_wilcoxon == 2 / 64
+    # Differences 1, -2, 3, 4, 5: W- = 2; sign patterns with a negative rank sum <= 2 are {}, {1}, {2}:
+    # 3 of 32, two-sided p = 6/32.
+    assert stats.paired_tests([1, -2, 3, 4, 5], [0] * 5).p_wilcoxon == pytest.approx(6 / 32)
+
+
+def test_paired_t_by_hand_and_undefined_cases():
+    # d = [1, 2, 3]: mean 2, s = 1, t = 2 / (1 / sqrt 3) = 2 sqrt 3, df = 2;
+    # P(|T_2| > t) = 1 - t / sqrt(2 + t^2) = 1 - sqrt(12/14)
+    t, p = stats.paired_t_test([2, 4, 6], [1, 2, 3])
+    assert t == pytest.approx(2 * math.sqrt(3))
+    assert p == pytest.approx(1 - math.sqrt(12 / 14), abs=1e-12)
+    assert all(math.isnan(v) for v in stats.paired_t_test([1.0], [2.0]))
+    assert all(math.isnan(v) for v in stats.paired_t_test([2.0, 3.0], [1.0, 2.0]))  # no spread
+    same = stats.paired_tests([1.0, 2.0, 3.0], [1.0, 2.0, 3.0])
+    assert math.isnan(same.p_wilcoxon) and math.isnan(same.p_t)
+
+
+def test_paired_improvement_counts_each_seed_against_its_partner():
+    wins = stats.paired_improvement([3, 1, 2, 5], [2, 4, 2, 0])
+    assert wins.tolist() == [1.0, 0.0, 0.5, 1.0]
+
+
+def test_difference_of_means_ci_is_the_percentile_of_explicit_resamples():
+    x, y = np.array([1.0, 4.0, 2.0, 8.0]), np.array([3.0, 0.0, 5.0])
+    low, high = stats.difference_of_means_ci(x, y, resamples=500, seed=7)
+    rng = np.random.default_rng(7)
+    ix, iy = rng.integers(0, 4, size=(500, 4)), rng.integers(0, 3, size=(500, 3))
+    explicit = x[ix].mean(axis=1) - y[iy].mean(axis=1)
+    assert (low, high) == pytest.approx(tuple(np.percentile(explicit, [2.5, 97.5])))
+    assert all(math.isnan(v) for v in stats.difference_of_means_ci([5.0], [1.0, 2.0]))
+
+
+def test_the_paired_difference_interval_covers_the_true_shift():
+    # As for bootstrap_ci above: 200 seeded sweeps of 50 seed pairs, true shift 5; the
+    # interval over resampled seeds should hold it in about 94% of them, 190 -+ 9.
+    covered = 0
+    for rep in range(200):
+        x, y = _seed_shared(50, shift=5.0, seed=100 + rep)
+        low, high = stats.bootstrap_ci(x - y, stats.mean, resamples=2000, seed=rep)
+        covered += low <= 5.0 <= high
+    assert 190 - 9 <= covered <= 190 + 9, covered
+
+
+# -- Holm ---------------------------------------------------------------------------------------------
+def test_holm_by_hand():
+    # m = 4, sorted: 0.005 (x4 = 0.02), 0.01 (x3 = 0.03), 0.03 (x2 = 0.06), 0.04 (x1 = 0.04,
+    # raised to 0.06: never below a hypothesis with a smaller raw p). Back in the given order:
+    assert stats.holm([0.01, 0.04, 0.03, 0.005]) == pytest.approx([0.03, 0.06, 0.06, 0.02])
+    assert stats.holm([0.5, 0.9]).tolist() == [1.0, 1.0]  # capped at 1, then monotone
+    adjusted = stats.holm([0.2, math.nan, 0.6])  # nan is no hypothesis: m = 2
+    assert adjusted[0] == pytest.approx(0.4) and math.isnan(adjusted[1]) and adjusted[2] == pytest.approx(0.6)
+    assert stats.holm([0.03]).tolist() == [0.03]
+    assert stats.holm([]).tolist() == []
+
+
+def test_holm_matches_statsmodels():
+    multitest = pytest.importorskip("statsmodels.stats.multitest")
+    p = np.random.default_rng(5).uniform(0, 0.2, 12)
+    assert stats.holm(p) == pytest.approx(multitest.multipletests(p, method="holm")[1])
