@@ -117,7 +117,7 @@ class Comparison:
     resamples: int
     env_ids: tuple[str, ...]
     curves: dict[str, np.ndarray]  # configuration -> runs x episodes, cut to ``episodes``
-    metrics: tuple[str, ...] = TRAINING_METRICS  # the chosen metric first
+    metrics: tuple[str, ...]  # the chosen metric first
     notes: tuple[str, ...] = field(default=())
 
     @property

@@ -47,13 +47,14 @@ METRIC_LABELS = {"final": "final", "auc": "AUC", "eval": "eval"}
 
 
 def design_summary(comparison: Comparison) -> str:
-    """The design named in the table's title: paired, independent, or which is which."""
+    """The design named in the table's title: paired, independent, or both ("" with nothing
+    set against the baseline)."""
     designs = {v.design for r in comparison.rows for v in r.against.values() if v is not None}
     if designs == {"paired"}:
-        return "paired by seed"
+        return " · design: paired by seed"
     if designs == {"independent"}:
-        return "independent runs"
-    return "paired by seed where every run has the baseline's seed, else independent" if designs else "–"
+        return " · design: independent runs"
+    return " · design: paired by seed or independent, per row" if designs else ""
 
 
 def render_table(comparison: Comparison) -> Table:
@@ -70,7 +71,7 @@ def render_table(comparison: Comparison) -> Table:
     against = len(c.rows) - 1
     table = Table(
         title=f"{len(c.rows)} configuration{'s' if len(c.rows) > 1 else ''} · {c.episodes} episodes per run"
-              f" · baseline: {c.baseline} · design: {design_summary(c)}",
+              f" · baseline: {c.baseline}{design_summary(c)}",
         caption=f"final: mean of the last {FINAL_EPISODES} episode returns; AUC: mean of all {c.episodes}"
                 + ("; eval: the run's last noise-free evaluation" if "eval" in c.metrics else "")
                 + f". IQM: interquartile mean over runs. [95% CI]: percentile bootstrap, {c.resamples:,} "
@@ -99,8 +100,6 @@ def render_table(comparison: Comparison) -> Table:
                          _with_interval(ret(v.diff_mean), v.diff_ci, ret),
                          prob(v.p_improvement),
                          format_p(v.p), *([format_p(v.p_t)] if paired else []), format_p(v.p_holm)]
-                if mixed:
-                    cells.insert(0, cells.pop(0))
             first, last = metric == c.metrics[0], metric == c.metrics[-1]
             table.add_row(Text(row.name) if first else "", METRIC_LABELS[metric], str(row.n_runs) if first else "",
                           _with_interval(ret(e.mean), e.mean_ci, ret), ret(e.iqm), *cells, end_section=last)
