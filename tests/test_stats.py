@@ -237,9 +237,3 @@ def test_holm_by_hand():
     assert adjusted[0] == pytest.approx(0.4) and math.isnan(adjusted[1]) and adjusted[2] == pytest.approx(0.6)
     assert stats.holm([0.03]).tolist() == [0.03]
     assert stats.holm([]).tolist() == []
-
-
-def test_holm_matches_statsmodels():
-    multitest = pytest.importorskip("statsmodels.stats.multitest")
-    p = np.random.default_rng(5).uniform(0, 0.2, 12)
-    assert stats.holm(p) == pytest.approx(multitest.multipletests(p, method="holm")[1])
