@@ -16,6 +16,7 @@ from ddpg.config import RunConfig
 from ddpg.events import Episode, Eval, Finished
 from conftest import TINY, run_cli
 from sweep_helpers import PLAN, SWEEP_ID, make_sweep
+from test_sweep import SMALL_GRID  # seeds 0 and 1 of uniform and softmax
 
 UNIFORM, SOFTMAX = "uniform · buffer 1M", "softmax beta=1 · buffer 1M"
 STRATIFIED = "stratified x=-0.5 ratio=0.5 · buffer 1M"
@@ -175,19 +176,6 @@ def test_a_sweeps_trials_are_paired_once_every_seed_has_finished(tmp_path):
         softmax = [json.loads(line) for line in out.stdout.splitlines()][2]
         assert softmax["configuration"] == "softmax" and softmax["design"] == design
         assert softmax["n_pairs"] == (3 if design == "paired" else 0)
-
-
-SMALL_GRID = """
-description = "two strategies, for tests"
-base = "pendulum-uniform"
-seeds = 2
-[set]
-"buffer.size" = 5000
-[[axes]]
-field = "buffer.strategy"
-values = [{ kind = "uniform" }, { kind = "softmax", beta = 0.5 }]
-labels = ["uniform", "softmax"]
-"""
 
 
 def test_a_real_sweep_is_compared_paired_by_itself(tmp_path):
