@@ -360,11 +360,11 @@ def runs(runs_dir: Optional[Path] = RUNS_DIR, json_out: bool = JSON) -> None:
         for row in rows:
             typer.echo(json.dumps(row.to_dict()))
         return
-    table = Table("run id", "status", "env", "strategy", "episodes", "steps", "last return", "best eval",
-                  title=f"runs in {runs_dir_option(runs_dir)}", title_justify="left")
+    table = Table("run id", "status", "env", "strategy", "products", "episodes", "steps", "last return",
+                  "best eval", title=f"runs in {runs_dir_option(runs_dir)}", title_justify="left")
     for r in rows:
         fmt = lambda v: "" if v is None else f"{v:,.1f}"  # noqa: E731
-        table.add_row(r.run_id, r.status, r.env_id, r.strategy, f"{r.episodes:,}", f"{r.steps:,}",
+        table.add_row(r.run_id, r.status, r.env_id, r.strategy, r.precision or "", f"{r.episodes:,}", f"{r.steps:,}",
                       fmt(r.last_return), fmt(r.best_eval))
     Console().print(table)
 

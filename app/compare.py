@@ -6,7 +6,8 @@ return (app.stats), and with ``metric="eval"`` the run's last evaluation is take
 configuration is summarised (mean, IQM, bootstrap intervals) and set against a baseline
 configuration: paired by seed where both have the same seeds (a sweep's configurations
 share their seeds, and so their warm-up, environment streams and noise), else as
-independent samples; Holm's adjustment runs across the configurations per metric.
+independent samples; Holm's adjustment runs across the configurations per metric. Runs of
+different product precision (bfloat16 or float32, see ddpg.provenance) are never pooled.
 app.compare_report shows and writes the result.
 """
 
@@ -86,6 +87,7 @@ class ConfigurationRow:
     episodes: int
     estimates: dict[str, Estimate]  # metric -> estimate, in the comparison's metric order
     against: dict[str, VersusBaseline | None]  # metric -> versus the baseline; None for the baseline itself
+    precision: str = "unrecorded"  # the hidden-layer products every one of its runs trained with
 
     @property
     def n_runs(self) -> int:
@@ -188,6 +190,42 @@ def groups_from_runs(store: RunStore, run_ids: Iterable[str]) -> dict[str, list[
             name = " · ".join([label, *(f"{k}={json.dumps(fields.get(k))}" for k in differing)])
         groups[name] = ids
     return groups
+
+
+def run_precision(store: RunStore, run_id: str, config: RunConfig) -> str:
+    """The product precision a run trained with: as recorded, else what its config fixes
+    regardless of the machine, else "unrecorded" (an ``auto`` run from before the record)."""
+    recorded = store.get_run(run_id).precision
+    if recorded:
+        return recorded
+    agent = config.agent
+    if agent.resolved_implementation != "fused" or agent.matmul == "float32" or agent.device != "cpu":
+        return "float32"
+    return "bfloat16" if agent.matmul == "bfloat16" else "unrecorded"
+
+
+def split_by_precision(store: RunStore, groups: dict[str, list[str]],
+                       baseline: str | None) -> tuple[dict[str, dict[str, list[str]]], list[str]]:
+    """Each group's runs by product precision: bfloat16 and float32 runs of one config are
+    different experiments, never pooled. A group whose runs differ becomes one group per
+    precision, named ``NAME · PRECISION``; returns name -> {precision: run ids} and notes."""
+    out: dict[str, dict[str, list[str]]] = {}
+    notes = []
+    for name, run_ids in groups.items():
+        by_precision: dict[str, list[str]] = {}
+        for run_id in run_ids:
+            by_precision.setdefault(run_precision(store, run_id, _run_config(store, run_id)), []).append(run_id)
+        if len(by_precision) == 1:
+            out[name] = by_precision
+            continue
+        if name == baseline:
+            raise CompareError(f"--baseline {baseline!r}: its runs trained with different product precisions "
+                               f"({', '.join(by_precision)}); name one of "
+                               + ", ".join(f"'{name} · {p}'" for p in by_precision))
+        notes.append(f"{name}: runs with {' and '.join(by_precision)} products, compared as separate configurations")
+        for precision, ids in by_precision.items():
+            out[f"{name} · {precision}"] = {precision: ids}
+    return out, notes
 
 
 def resolve_targets(store: RunStore, targets: list[str]) -> tuple[dict[str, list[str]], list[str]]:
@@ -321,11 +359,15 @@ def compare_groups(
         raise CompareError(f"--metric: {metric!r} is not one of {', '.join(METRICS)}")
     if not groups:
         raise CompareError("RUN_ID: give at least one run")
+    empty = [name for name, run_ids in groups.items() if not run_ids]
+    if empty:
+        raise CompareError(f"configuration {empty[0]!r} has no runs")
+    by_precision, precision_notes = split_by_precision(store, groups, baseline)
+    groups = {name: next(iter(split.values())) for name, split in by_precision.items()}
+    precisions = {name: next(iter(split)) for name, split in by_precision.items()}
     configs: dict[str, list[RunConfig]] = {}
     raw: dict[str, list[np.ndarray]] = {}
     for name, run_ids in groups.items():
-        if not run_ids:
-            raise CompareError(f"configuration {name!r} has no runs")
         if len(set(run_ids)) < len(run_ids):
             raise CompareError(f"configuration {name!r} lists a run twice; each run counts once")
         configs[name] = [_run_config(store, r) for r in run_ids]
@@ -357,14 +399,14 @@ def compare_groups(
         ConfigurationRow(
             name=name, run_ids=tuple(groups[name]), episodes=episodes,
             estimates={m: _estimate(values[m][name], seed, resamples) for m in metrics},
-            against={m: against[m][i] for m in metrics},
+            against={m: against[m][i] for m in metrics}, precision=precisions[name],
         )
         for i, name in enumerate(names)
     )
     return Comparison(
         rows=rows, baseline=chosen, episodes=episodes, seed=seed, resamples=resamples,
         env_ids=tuple(dict.fromkeys(c.env.id for cs in configs.values() for c in cs)),
-        curves=curves, metrics=metrics, notes=(*notes, *_notes(store, groups, raw, episodes)),
+        curves=curves, metrics=metrics, notes=(*notes, *precision_notes, *_notes(store, groups, raw, episodes)),
     )
 
 

@@ -57,6 +57,11 @@ def design_summary(comparison: Comparison) -> str:
     return " · design: paired by seed or independent, per row" if designs else ""
 
 
+def _precision_summary(comparison: Comparison) -> str:
+    precisions = {r.precision for r in comparison.rows}
+    return f" · {precisions.pop()} products" if len(precisions) == 1 else ""
+
+
 def render_table(comparison: Comparison) -> Table:
     """A row per configuration and metric: mean (with its 95% interval) and IQM over runs, and
     against the baseline the difference with its interval, P(improvement) (its interval is in
@@ -71,7 +76,7 @@ def render_table(comparison: Comparison) -> Table:
     against = len(c.rows) - 1
     table = Table(
         title=f"{len(c.rows)} configuration{'s' if len(c.rows) > 1 else ''} · {c.episodes} episodes per run"
-              f" · baseline: {c.baseline}{design_summary(c)}",
+              f" · baseline: {c.baseline}{design_summary(c)}{_precision_summary(c)}",
         caption=f"final: mean of the last {FINAL_EPISODES} episode returns; AUC: mean of all {c.episodes}"
                 + ("; eval: the run's last noise-free evaluation" if "eval" in c.metrics else "")
                 + f". IQM: interquartile mean over runs. [95% CI]: percentile bootstrap, {c.resamples:,} "
@@ -108,7 +113,7 @@ def render_table(comparison: Comparison) -> Table:
 
 # -- CSV and JSON: every number ------------------------------------------------------------------
 CSV_COLUMNS = [
-    "configuration", "metric", "runs", "episodes", "baseline",
+    "configuration", "metric", "runs", "episodes", "precision", "baseline",
     "mean", "mean_ci_low", "mean_ci_high", "iqm", "iqm_ci_low", "iqm_ci_high",
     "design", "n_pairs", "diff_mean", "diff_ci_low", "diff_ci_high", "test", "p", "p_holm", "p_t",
     "p_improvement", "p_improvement_ci_low", "p_improvement_ci_high", "welch_t", "welch_df", "welch_p",
@@ -126,7 +131,7 @@ def records(comparison: Comparison) -> list[dict[str, Any]]:
             e, v = row.estimates[metric], row.against[metric]
             out.append({
                 "configuration": row.name, "metric": metric, "runs": row.n_runs, "episodes": row.episodes,
-                "baseline": comparison.baseline,
+                "precision": row.precision, "baseline": comparison.baseline,
                 "mean": e.mean, "mean_ci_low": e.mean_ci[0], "mean_ci_high": e.mean_ci[1],
                 "iqm": e.iqm, "iqm_ci_low": e.iqm_ci[0], "iqm_ci_high": e.iqm_ci[1],
                 "design": v.design if v else None, "n_pairs": v.n_pairs if v else None,

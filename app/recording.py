@@ -7,7 +7,8 @@ Whoever drives training (headless, the dashboard, a sweep) is the store's only w
 writes each run through a ``RunRecorder``. A run's first event, RunStarted, says where it
 (re)starts: the recorder first drops the rows the run wrote after that point (a run
 stopped or killed after its last checkpoint, or a driver that died mid-sweep left them),
-so every episode is stored exactly once.
+so every episode is stored exactly once. It also records what the run's machine resolved it
+to (precision, library versions) and writes ``runs/RUN_ID/config.toml``, which reruns it.
 
 The converse case, a checkpoint ahead of the store, is decided here too: such a run
 starts over instead of resuming (``checkpoint_ahead_of_the_store``).
@@ -24,7 +25,12 @@ from app.run_lock import wait_until_untrained
 from app.stats import ROLLING_WINDOW
 from app.store import RunStore
 from app.tensorboard import RunAbout, TensorBoardWriter
+from ddpg.atomic import atomic_write
+from ddpg.config import stored_config
 from ddpg.events import Event, RunStarted
+from ddpg.provenance import config_file_text
+
+CONFIG_FILE = "config.toml"
 
 
 class JsonLines:
@@ -61,6 +67,16 @@ def tensorboard_writer(store: RunStore, run_id: str, log_dir: Path | bool,
     return TensorBoardWriter(store.runs_dir if log_dir is True else log_dir, run_id, about)
 
 
+def write_config_file(store: RunStore, run_id: str, recorded: dict[str, object]) -> Path:
+    """``runs/RUN_ID/config.toml``: the run's config as its machine resolved it, which
+    ``ddpg-tui run --preset`` trains again (``ddpg.provenance.config_file_text``)."""
+    config = stored_config(store.get_run(run_id).config_json)
+    path = store.run_dir(run_id) / CONFIG_FILE
+    with atomic_write(path, "w", encoding="utf-8") as out:
+        out.write(config_file_text(run_id, config, recorded))
+    return path
+
+
 class RunRecorder:
     """Called with each event of run ``run_id``: stores it, writes it for TensorBoard (see
     ``tensorboard_writer``) and, given ``json_out``, as a JSON line there. ``tags``, the run's
@@ -76,6 +92,9 @@ class RunRecorder:
     def __call__(self, event: Event) -> None:
         if isinstance(event, RunStarted):
             self.store.rewind(self.run_id, event.start_step, event.start_episode)
+            if event.provenance:
+                self.store.set_provenance(self.run_id, event.provenance)
+                write_config_file(self.store, self.run_id, event.provenance)
         self.store.record(self.run_id, event)
         if self.tensorboard is not None:
             self.tensorboard(event)

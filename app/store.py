@@ -39,7 +39,9 @@ CREATE TABLE IF NOT EXISTS runs (
     best_eval REAL,
     final_eval REAL,
     checkpoint_step INTEGER,
-    message TEXT
+    message TEXT,
+    precision TEXT,
+    provenance_json TEXT
 );
 CREATE TABLE IF NOT EXISTS episodes (
     run_id TEXT NOT NULL REFERENCES runs(run_id),
@@ -95,10 +97,15 @@ class RunRow:
     checkpoint_step: int | None
     message: str | None
     config_json: str
+    # The hidden-layer product precision the run trained with ("mixed": resumed under
+    # another), and what else its machine resolved (ddpg.provenance); None: not recorded.
+    precision: str | None = None
+    provenance_json: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
-        out = {k: v for k, v in self.__dict__.items() if k != "config_json"}
+        out = {k: v for k, v in self.__dict__.items() if k not in ("config_json", "provenance_json")}
         out["config"] = json.loads(self.config_json)
+        out["provenance"] = json.loads(self.provenance_json) if self.provenance_json else None
         return out
 
 
@@ -220,6 +227,16 @@ class RunStore:
                 (episode, step, last[0] if last else None, evals[0], evals[1], time.time(), run_id),
             )
 
+    def set_provenance(self, run_id: str, recorded: dict[str, Any]) -> None:
+        """What the run's machine resolved it to at a (re)start; a resume that trains with
+        another precision than before marks the run's precision "mixed"."""
+        with self.transaction():
+            self.db.execute(
+                "UPDATE runs SET precision = CASE WHEN precision IS NULL OR precision = ?1 THEN ?1"
+                " ELSE 'mixed' END, provenance_json = ?2, updated_at = ?3 WHERE run_id = ?4",
+                (recorded.get("precision"), json.dumps(recorded, sort_keys=True), time.time(), run_id),
+            )
+
     def set_status(self, run_id: str, status: str, message: str | None = None) -> None:
         with self.transaction():
             self.db.execute(
@@ -309,7 +326,8 @@ class RunStore:
 
 # Columns added after a table first shipped: (table, column, declaration). A store made
 # before them gets them on open; their old rows read NULL.
-_ADDED_COLUMNS = [("evals", "value_states", "INTEGER")]
+_ADDED_COLUMNS = [("evals", "value_states", "INTEGER"), ("runs", "precision", "TEXT"),
+                  ("runs", "provenance_json", "TEXT")]
 
 
 def _migrate(db: sqlite3.Connection) -> None:

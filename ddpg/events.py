@@ -46,6 +46,8 @@ class RunStarted(Event):
     seed: int
     start_step: int = 0  # > 0 when resumed from a checkpoint
     start_episode: int = 0
+    # What this machine resolved the run to: product precision, versions (ddpg.provenance).
+    provenance: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, slots=True)

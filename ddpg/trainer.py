@@ -24,6 +24,7 @@ from ddpg.config import RunConfig
 from ddpg.envs import make_env
 from ddpg.events import Checkpoint, Episode, Eval, Event, Finished, RunStarted, Update
 from ddpg.noise import make_noise
+from ddpg.provenance import provenance
 from ddpg.update_stats import UpdateStats
 
 # Offsets keep the env, the evaluation env and the buffer on independent random streams.
@@ -173,7 +174,7 @@ class Trainer:
     def run_started(self) -> RunStarted:
         c, t = self.config, self.config.train
         return RunStarted(c.env.id, c.strategy_summary(), self.obs_dim, self.act_dim, t.steps,
-                          t.episodes, t.seed, self.step, self.episode)
+                          t.episodes, t.seed, self.step, self.episode, provenance(c))
 
     def begin_episode(self) -> None:
         self.obs, _ = self.env.reset()
