@@ -5,6 +5,11 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
+
+# In-process training and updates use one torch thread, as a run does by default
+# (train.threads): torch's one thread per core crawls beside the suite's subprocesses.
+torch.set_num_threads(1)
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = shutil.which("ddpg-tui", path=str(Path(sys.executable).parent)) or "ddpg-tui"
@@ -39,6 +44,4 @@ def _keep_subnormal_floats():
     """Training entry points flush denormals process-wide (ddpg.process.flush_denormals);
     in-process tests of them must not leave that on for the tests after them."""
     yield
-    import torch
-
     torch.set_flush_denormal(False)
