@@ -6,6 +6,7 @@ import signal
 import sqlite3
 import subprocess
 import time
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -133,8 +134,11 @@ def test_local_sweep_stores_every_trial_and_compares(runs_dir, grid_file, tmp_pa
     sweep_id = rows[0]["sweep_id"]
     seeds = {r["run_id"]: r["seed"] for r in rows}
     with _store(runs_dir) as db:  # each trial trained with its own seed, single-threaded
-        for run_id, config_json in db.execute("SELECT run_id, config_json FROM runs"):
+        for run_id, config_json, precision in db.execute("SELECT run_id, config_json, precision FROM runs"):
             assert json.loads(config_json)["train"]["seed"] == seeds[run_id]
+            assert precision in ("float32", "bfloat16")  # each trial records what it trained with
+            rerun = tomllib.loads((runs_dir / run_id / "config.toml").read_text())
+            assert rerun["train"]["seed"] == seeds[run_id] and rerun["agent"]["matmul"] == precision
 
     csv = tmp_path / "cmp.csv"
     compared = run_cli("compare", sweep_id, "--csv", str(csv), runs_dir=runs_dir)
