@@ -2,10 +2,18 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
+from typing import Callable, TypeVar
 
 import pytest
 import torch
+from hypothesis import settings
+
+# No time limit on a single example: the suite shares 2 cores with its own subprocesses, and a
+# slow example is no failure (Hypothesis's default deadline is 200 ms).
+settings.register_profile("ddpg-tui", deadline=None)
+settings.load_profile("ddpg-tui")
 
 # In-process training and updates use one torch thread, as a run does by default
 # (train.threads): torch's one thread per core crawls beside the suite's subprocesses.
@@ -32,6 +40,24 @@ def run_cli(*args: str, runs_dir: Path | None = None, timeout: float = 300, **kw
     if runs_dir is not None:
         env["DDPG_TUI_RUNS_DIR"] = str(runs_dir)
     return subprocess.run([CLI, *args], capture_output=True, text=True, timeout=timeout, env=env, **kwargs)
+
+
+T = TypeVar("T")
+
+
+def wait_until(predicate: Callable[[], T], timeout: float = 240, what: str = "the condition",
+               every: float = 0.2) -> T:
+    """Poll ``predicate()`` until it is true and return its value, or fail after ``timeout``
+    seconds (generous: the machine may be busy). Wait for an event with it, e.g. an episode
+    row in the store, rather than sleep a guessed time."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+        time.sleep(every)
 
 
 @pytest.fixture

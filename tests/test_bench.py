@@ -1,8 +1,10 @@
 """The benchmark harness on tiny settings: row schema, the report, the ratio marks."""
 
 import json
+import math
 import re
 import sys
+import time
 
 import pytest
 
@@ -17,20 +19,25 @@ from bench.report import Report  # noqa: E402
 from bench.settings import Settings  # noqa: E402
 
 KEYS = {"env", "strategy", "buffer", "impl", "sps", "peak_mb"}  # the issue's; more may follow
+WINDOW = 50  # timed steps
 TINY = ["--env", "Pendulum-v1", "--buffer", "1000", "--strategy", "uniform", "--warmup", "300",
-        "--skip", "50", "--window", "50", "--prefill", "1000", "--repeats", "1", "--memory-size", "2000", "--population", "2"]
+        "--skip", "50", "--window", str(WINDOW), "--prefill", "1000", "--repeats", "1", "--memory-size", "2000", "--population", "2"]
 
 
 def test_bench_command_prints_rows_and_writes_the_report(tmp_path):
     out = tmp_path / "BENCH.md"
+    started = time.perf_counter()
     proc = run_cli("bench", *TINY, "--impl", "ddpg-tui", "--impl", "cleanrl", "--json", "--out", str(out),
                    timeout=120)
+    elapsed = time.perf_counter() - started
     assert proc.returncode == 0, proc.stderr
     rows = [json.loads(line) for line in proc.stdout.splitlines()]
     assert all(KEYS <= set(r) for r in rows)
     speed = [r for r in rows if r["sps"] is not None]
     assert {r["impl"] for r in speed} == {"ddpg-tui", "cleanrl"}
-    assert all(r["sps"] > 0 and r["cpu_sps"] > 0 and r["peak_mb"] > 0 and r["buffer"] == 1000 for r in speed)
+    # The 50 timed steps ran inside the command: at least 50 steps over its whole wall time.
+    assert all(WINDOW / elapsed <= r["sps"] < math.inf and r["cpu_sps"] > 0 for r in speed)
+    assert all(r["peak_mb"] > 0 and r["buffer"] == 1000 for r in speed)
     (memory,) = [r for r in rows if r["sps"] is None]
     assert memory["env"] == "BipedalWalker-v3" and memory["raw_mb"] == pytest.approx(2000 * 4 * 54 / 2**20)
 
@@ -56,9 +63,13 @@ def test_sb3_row_in_process():
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # as the worker does: more threads on a busy machine crawl
     try:
-        assert IMPLS["sb3"].measure(case, 1)["sps"] > 0
+        started = time.perf_counter(), time.process_time()
+        rates = IMPLS["sb3"].measure(case, 1)
+        wall, cpu = time.perf_counter() - started[0], time.process_time() - started[1]
     finally:
         torch.set_num_threads(threads)
+    # The timed window is a part of the call, in wall and in CPU time.
+    assert case.window / wall <= rates["sps"] < math.inf and case.window / cpu <= rates["cpu_sps"] < math.inf
 
 
 def test_full_plan_measures_every_strategy_for_ddpg_tui_and_uniform_for_the_others():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
 from pathlib import Path
@@ -159,14 +160,25 @@ def test_batch_is_a_copy_of_storage():
     assert (buf.sample(50).obs[:, 1] > 0).all()
 
 
-def test_buffers_package_stays_headless_and_pickle_free():
+def test_the_library_stays_headless_and_pickle_free():
+    """Every module of ddpg/, at any depth: no import of a terminal UI package or pickle,
+    and importing them all loads no UI package."""
     root = Path(__file__).resolve().parents[1]
-    for source in (root / "ddpg" / "buffers").glob("*.py"):
-        text = source.read_text()
-        for name in ("textual", "typer", "rich", "pickle"):
-            assert f"import {name}" not in text and f"from {name} " not in text, source
+    banned = {"textual", "typer", "rich", "pickle"}
+    sources = sorted((root / "ddpg").rglob("*.py"))
+    assert {"ddpg/buffers", "ddpg/strategies"} <= {s.parent.relative_to(root).as_posix() for s in sources}
+    for source in sources:
+        for node in ast.walk(ast.parse(source.read_text(), str(source))):
+            if isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                names = [node.module]
+            else:
+                continue
+            assert not {n.split(".")[0] for n in names} & banned, f"{source}:{node.lineno}"
     code = (
-        "import sys, ddpg.buffers; "
+        "import importlib, pkgutil, sys, ddpg; "
+        "[importlib.import_module(m.name) for m in pkgutil.walk_packages(ddpg.__path__, 'ddpg.')]; "
         "print([m for m in ('textual', 'typer', 'rich') if m in sys.modules])"
     )
     result = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True)

@@ -6,6 +6,7 @@ import math
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from PIL import Image
 from scipy import stats as scipy_stats
@@ -155,7 +156,31 @@ def test_cli_table_csv_and_png(store_runs, tmp_path):
     data = png_path.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
     with Image.open(png_path) as image:
-        assert image.size == (1320, 605)
+        check_figure(np.asarray(image.convert("RGB")).astype(int))
+
+
+def check_figure(pixels: np.ndarray) -> None:
+    """The PNG shows what its data says: each configuration's colour (matplotlib's tab10, in
+    the table's order) in the curves and, beside them, in the panel of final-return IQMs;
+    softmax's curve above uniform's all along, and its IQM to the right of uniform's."""
+    import matplotlib
+
+    uniform, softmax = (np.abs(pixels - np.round(np.array(matplotlib.colormaps["tab10"](i)[:3]) * 255)).sum(-1) <= 3
+                        for i in range(2))
+    columns = np.flatnonzero((uniform | softmax).any(axis=0))
+    gap = np.diff(columns).argmax()  # between the curves and the panel beside them
+    curves, panel = slice(None, columns[gap] + 1), slice(columns[gap + 1], None)
+    assert columns[gap] - columns[0] > 0.4 * pixels.shape[1]  # the curves span the episodes
+    for mask in (uniform, softmax):
+        assert mask[:, curves].sum() > 500 and mask[:, panel].sum() > 50
+    mean_row = lambda mask: (mask * np.arange(len(mask))[:, None]).sum(0) / np.maximum(mask.sum(0), 1)  # noqa: E731
+    both = uniform[:, curves].any(0) & softmax[:, curves].any(0)
+    above = mean_row(softmax[:, curves])[both] < mean_row(uniform[:, curves])[both]
+    assert both.sum() > 200 and above.mean() > 0.9  # softmax's returns are the higher
+    # Each IQM is a dot on its interval's line, the column where its colour is tallest:
+    # softmax's -58.5 right of uniform's -79.0.
+    dot = lambda mask: mask[:, panel].sum(0).argmax()  # noqa: E731
+    assert dot(softmax) > dot(uniform)
 
 
 def test_cli_json_and_a_chosen_baseline(store_runs):

@@ -7,7 +7,6 @@ import shutil
 import signal
 import sqlite3
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
@@ -54,12 +53,17 @@ def start(runs_dir: Path) -> subprocess.Popen:
                             stderr=subprocess.DEVNULL, text=True)
 
 
-def wait_for_episode(proc: subprocess.Popen, episode: int) -> None:
+def wait_for_event(proc: subprocess.Popen, awaited) -> dict:
+    """The first JSON event on the run's stdout for which ``awaited(event)`` holds."""
     for line in proc.stdout:
         event = json.loads(line)
-        if event["event"] == "episode" and event["episode"] >= episode:
-            return
-    raise AssertionError("the run ended before the awaited episode")
+        if awaited(event):
+            return event
+    raise AssertionError("the run ended before the awaited event")
+
+
+def wait_for_episode(proc: subprocess.Popen, episode: int) -> dict:
+    return wait_for_event(proc, lambda e: e["event"] == "episode" and e["episode"] >= episode)
 
 
 def resume_and_check(runs_dir: Path, reference: list[tuple]) -> None:
@@ -88,13 +92,25 @@ def test_sigterm_is_a_graceful_stop(tmp_path, reference):
     resume_and_check(tmp_path, reference)
 
 
-def test_second_sigint_aborts_at_once_keeping_the_checkpoint(tmp_path, reference):
+def test_a_second_signal_aborts_mid_episode_keeping_the_checkpoint(tmp_path, reference):
     proc = start(tmp_path)
-    wait_for_episode(proc, 3)
+    third = wait_for_episode(proc, 3)
+    # A loss report of the fourth episode: it is under way, and a first signal alone would
+    # let it finish (4 episodes stored, a checkpoint at its end).
+    inside = wait_for_event(proc, lambda e: e["event"] == "update" and e["step"] > third["step"])
+    # Two SIGINTs sent back to back may merge into one (a kind of signal is pending at most
+    # once, and Python runs its handler once per pending kind). SIGTERM is the same
+    # handler's "second one", and Python runs it right after SIGINT's.
     proc.send_signal(signal.SIGINT)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(signal.SIGTERM)
+    rest = [json.loads(line) for line in proc.stdout]
     assert proc.wait(timeout=60) == 130
-    assert only_run(tmp_path)["status"] == "interrupted"
+    assert [e["event"] for e in rest] == ["finished"]  # no episode end, no checkpoint after the signals
+    run = only_run(tmp_path)
+    assert run["status"] == rest[0]["status"] == "interrupted"
+    assert run["message"] == rest[0]["message"] == "aborted by a second interrupt; the last checkpoint is kept"
+    assert run["episodes"] == len(episode_rows(tmp_path)) == third["episode"]  # the fourth is dropped
+    assert run["checkpoint_step"] == third["step"] < inside["step"]  # from before the steps trained last
     resume_and_check(tmp_path, reference)
 
 
@@ -102,8 +118,10 @@ def test_second_sigint_aborts_at_once_keeping_the_checkpoint(tmp_path, reference
 def test_sigkill_at_a_random_moment_leaves_a_sound_store_and_a_run_that_resumes(tmp_path, reference, seed):
     proc = start(tmp_path)
     wait_for_episode(proc, 1)
-    time.sleep(random.Random(seed).uniform(0.0, 1.5))
-    assert proc.poll() is None, "the run ended before the kill"
+    # A random moment while it trains: after a random number of further events (7 an
+    # episode: 4 loss reports, an evaluation, the episode's end, a checkpoint).
+    for _ in range(random.Random(seed).randint(1, 24)):
+        assert wait_for_event(proc, lambda e: True)["event"] != "finished", "the run ended before the kill"
     proc.kill()
     proc.wait(timeout=30)
     episode_rows(tmp_path)  # integrity_check passes

@@ -1,11 +1,15 @@
 """K agents in one process: each its own run; K = 1 is exactly a normal run."""
 
-import pytest
+import json
 
+import pytest
+import torch
+
+from ddpg.checkpoint import LATEST, load_checkpoint
 from ddpg.config import RunConfig
 from ddpg.events import Episode, Eval, Finished
-from ddpg.population import check_population, train_population
-from ddpg.trainer import train
+from ddpg.population import Population, check_population, train_population
+from ddpg.trainer import resume, train
 
 
 def config(seed=0, strategy=None, warmup=150, **agent) -> RunConfig:
@@ -50,17 +54,43 @@ def test_members_keep_their_own_seed_strategy_and_learning_rate():
     assert len({returns(by_member(pairs, k))[1] for k in range(3)}) == 3
 
 
-def test_population_checkpoints_resume_as_normal_runs(tmp_path):
-    from ddpg.checkpoint import LATEST
-    from ddpg.trainer import resume
+def same_state(a, b) -> bool:
+    """Checkpoint contents equal bit for bit: nested dicts and lists of tensors and plain values."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(same_state(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return isinstance(b, (list, tuple)) and len(a) == len(b) and all(map(same_state, a, b))
+    if isinstance(a, torch.Tensor):
+        return isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b)
+    return a == b
 
+
+def test_population_checkpoints_resume_as_normal_runs(tmp_path):
+    configs = [config(seed=1), config(seed=2)]
+    population, uninterrupted, at_stop = Population(configs), [], None
+    for k, event in population.run():
+        uninterrupted.append((k, event))
+        if k == 1 and isinstance(event, Episode) and event.episode == 2:
+            at_stop = population.members[1].state()  # what a stop here checkpoints
     dirs = [tmp_path / "a", tmp_path / "b"]
     stop_after = iter([False] * 1 + [True] * 100)
-    pairs = list(train_population([config(seed=1), config(seed=2)], should_stop=lambda: next(stop_after),
-                                  checkpoint_dirs=dirs))
+    pairs = list(train_population(configs, should_stop=lambda: next(stop_after), checkpoint_dirs=dirs))
     assert [e.status for _, e in pairs if isinstance(e, Finished)] == ["interrupted", "interrupted"]
+    expected, before = by_member(uninterrupted, 1), by_member(pairs, 1)
+    assert returns(before) == returns(expected)[:2]  # stopped after episode 2
+
+    _, meta, tensors = load_checkpoint(dirs[1] / LATEST)
+    assert json.dumps(meta, sort_keys=True) == json.dumps(at_stop[0], sort_keys=True)
+    assert same_state(tensors, at_stop[1])  # the member's state, exactly
     resumed = list(resume(dirs[1] / LATEST))
     assert resumed[-1].status == "finished" and resumed[-1].step == 800
+    # Resumed alone, the member's update is a batch of 1 where it was one of 2: the same
+    # arithmetic, rounded differently (test_fused), which the episodes after amplify (to
+    # about 3e-4 relative here). A state the checkpoint lost (a random stream, the buffer,
+    # the noise, an optimizer) changes the returns by percents.
+    assert returns(before + resumed) == pytest.approx(returns(expected), rel=2e-3)
+    evals = lambda events: [r for e in events if isinstance(e, Eval) for r in e.returns]  # noqa: E731
+    assert evals(before + resumed) == pytest.approx(evals(expected), rel=2e-3)
 
 
 @pytest.mark.parametrize("change, field", [

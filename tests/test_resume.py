@@ -70,11 +70,17 @@ def test_resume_twice_and_episode_budget(tmp_path):
 
 
 def test_bipedal_walker_resumes_exactly(tmp_path):
-    """Box2D terrain and falls: the env's own random stream is restored before its reset."""
-    cfg = config("uniform", env="BipedalWalker-v3", steps=700, warmup_steps=100, eval_every=350)
+    """Box2D terrain and falls: the env's own random stream is restored before its reset.
+    An episodes budget, as a walker's episodes end when it falls: stopped after its second of
+    three episodes, the first run is interrupted whatever their lengths, with an evaluation
+    (every 100 steps) on either side of the stop."""
+    cfg = config("uniform", env="BipedalWalker-v3", steps=None, episodes=3, warmup_steps=100, eval_every=100)
     reference = outcome(train(cfg))
     first = outcome(train(cfg, should_stop=stop_after(2), checkpoint_dir=tmp_path))
     second = outcome(resume(tmp_path / LATEST, checkpoint_dir=tmp_path))
+    second_episode = next(r for r in reference if r[:2] == ("episode", 2))
+    assert first[-1] == ("finished", "interrupted", second_episode[2], 2)
+    assert any(r[0] == "eval" for r in first) and any(r[0] == "eval" for r in second)
     assert first[:-1] + second == reference
 
 

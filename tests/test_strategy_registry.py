@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import os
+import time
 from pathlib import Path
 
 import pytest
@@ -117,10 +119,15 @@ def test_the_cli_trains_with_it(toy_plugin, runs_dir):
 
 
 def test_the_bench_measures_it(toy_plugin, tmp_path):
+    started = time.perf_counter()
     proc = run_cli("bench", "--env", "Pendulum-v1", "--buffer", "1000", "--strategy", "toy", "--impl", "ddpg-tui",
                    "--warmup", "300", "--skip", "50", "--window", "50", "--prefill", "1000", "--repeats", "1",
                    "--memory-size", "0", "--population", "0", "--json", "--out", str(tmp_path / "BENCH.md"),
                    timeout=120)
+    elapsed = time.perf_counter() - started
     assert proc.returncode == 0, proc.stderr
     (row,) = [json.loads(line) for line in proc.stdout.splitlines()]
-    assert row["strategy"] == "toy" and row["impl"] == "ddpg-tui" and row["sps"] > 0
+    assert (row["env"], row["strategy"], row["buffer"], row["impl"]) == ("Pendulum-v1", "toy", 1000, "ddpg-tui")
+    assert 50 / elapsed <= row["sps"] < math.inf  # 50 timed steps, within the command's wall time
+    report = (tmp_path / "BENCH.md").read_text()
+    assert f"| Pendulum-v1 | toy | 1,000 | ddpg-tui | {row['sps']:.1f} |" in report

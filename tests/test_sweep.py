@@ -5,13 +5,12 @@ import os
 import signal
 import sqlite3
 import subprocess
-import time
 import tomllib
 from pathlib import Path
 
 import pytest
 
-from conftest import CLI, TINY, run_cli
+from conftest import CLI, TINY, run_cli, wait_until
 from ddpg.grids import GridError, configurations, load_grid, parse_grid, trials
 from ddpg.presets import build_config
 
@@ -116,11 +115,8 @@ def interrupt_sweep(runs_dir: Path, args: list[str], episodes: int) -> None:
     env = {**os.environ, "DDPG_TUI_RUNS_DIR": str(runs_dir), "COLUMNS": "120"}
     driver = subprocess.Popen([CLI, "sweep", *args], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline:
-            time.sleep(0.3)
-            if any(r["episodes"] >= episodes for r in _trials_so_far(runs_dir)):
-                break
+        wait_until(lambda: any(r["episodes"] >= episodes for r in _trials_so_far(runs_dir)),
+                   what=f"a trial's episode {episodes} in the store")
         driver.send_signal(signal.SIGINT)
         assert driver.wait(60) == 130
     finally:
@@ -174,15 +170,12 @@ def test_a_killed_driver_resumes_with_each_trial_exactly_once(runs_dir, grid_fil
     driver = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                               start_new_session=True)
     try:
-        deadline = time.monotonic() + 240
-        while time.monotonic() < deadline:  # kill it once a trial has finished and the next is under way
-            time.sleep(0.3)
+        def one_finished_and_the_next_under_way() -> bool:
             rows = _trials_so_far(runs_dir)
-            if any(r["status"] == "finished" for r in rows) and any(
-                    r["status"] == "running" and r["episodes"] >= 3 for r in rows):
-                break
-        else:
-            pytest.fail("the sweep never got going")
+            return any(r["status"] == "finished" for r in rows) and any(
+                r["status"] == "running" and r["episodes"] >= 3 for r in rows)
+
+        wait_until(one_finished_and_the_next_under_way, what="a finished trial and the next at episode 3")
         os.kill(driver.pid, signal.SIGKILL)
         driver.wait(10)
     finally:

@@ -8,6 +8,7 @@ import sqlite3
 import statistics
 
 import pytest
+from rich.style import Style
 from scipy.stats import t as student_t
 from sweep_helpers import LENGTH, PLAN, SWEEP_ID, make_sweep, record_episodes, run_id_of, trial_return
 from textual.widgets import DataTable
@@ -206,6 +207,25 @@ def test_an_unknown_sweep_is_refused_with_a_message(sweep_dir):
     run_async(scenario())
 
 
+def contrast(a: tuple[int, int, int], b: tuple[int, int, int]) -> float:
+    """WCAG 2's contrast ratio of two sRGB colours (3 is its minimum for graphics)."""
+    def luminance(rgb):
+        c = [v / 255 for v in rgb]
+        c = [v / 12.92 if v <= 0.03928 else ((v + 0.055) / 1.055) ** 2.4 for v in c]
+        return 0.2126 * c[0] + 0.7152 * c[1] + 0.0722 * c[2]
+    high, low = sorted((luminance(a), luminance(b)), reverse=True)
+    return (high + 0.05) / (low + 0.05)
+
+
+def legend_and_chart_colours(screen) -> tuple[list[tuple], set[tuple], set[tuple]]:
+    """The legend's colour per configuration, and the chart's foreground and background colours."""
+    legend = screen.query_one(SweepLegend)
+    keyed = [Style.parse(str(entry.spans[0].style)).color.get_truecolor() for entry in legend.entries]
+    styles = [Style.parse(str(span.style)) for span in screen.query_one(SweepChart).render().spans]
+    return ([tuple(c) for c in keyed], {tuple(s.color.get_truecolor()) for s in styles if s.color},
+            {tuple(s.bgcolor.get_truecolor()) for s in styles if s.bgcolor})
+
+
 def test_resizing_and_the_light_theme_never_crash(sweep_dir):
     async def scenario():
         app = make_app(sweep_dir, sweep=SWEEP_ID)
@@ -215,14 +235,17 @@ def test_resizing_and_the_light_theme_never_crash(sweep_dir):
                 await pilot.pause()
                 assert isinstance(app.screen, SweepScreen)
             assert app.screen.has_class("-side")  # 140 columns: the table beside the chart
+            dark, _, _ = legend_and_chart_colours(app.screen)
             await pilot.press("ctrl+t")
             await pilot.pause()
             assert not app.current_theme.dark
-            legend = app.screen.query_one(SweepLegend)
-            assert legend.entries[0].spans[0].style == "bold rgb(0,70,160)"  # the light theme's first colour
-            chart = app.screen.query_one(SweepChart)
-            chart.render()
-            assert chart.drawn["uniform"]["mean"][1]
+            light, drawn, (background,) = legend_and_chart_colours(app.screen)
+            # Each configuration keeps one colour in the legend and on the chart, another than
+            # the dark theme's, and readable on the light background.
+            assert len(light) == 2 and len(set(light)) == 2 and set(light).isdisjoint(dark)
+            assert set(light) <= drawn
+            assert all(contrast(colour, background) >= 3 for colour in light)
+            assert app.screen.query_one(SweepChart).drawn["uniform"]["mean"][1]
 
     run_async(scenario())
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import signal
+import time
+from pathlib import Path
 
 from tui_helpers import run_async, tiny_config, wait_for
 
@@ -18,6 +20,21 @@ from app.tui.widgets.return_chart import ReturnChart
 
 def status_text(app) -> str:
     return str(app.screen.query_one("#status").render())
+
+
+def idle(pid: int, window: float = 1.0):
+    """A predicate for wait_for: true once process ``pid`` used no CPU time (user + system,
+    /proc's clock ticks) over the last ``window`` seconds."""
+    samples: list[tuple[float, int]] = []
+
+    def check() -> bool:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        samples.append((time.monotonic(), int(fields[11]) + int(fields[12])))  # utime, stime
+        now, ticks = samples[-1]
+        earlier = [t for at, t in samples if now - at >= window]
+        return bool(earlier) and earlier[-1] == ticks
+
+    return check
 
 
 def test_a_real_run_fills_the_charts_pauses_resumes_and_stops(runs_dir):
@@ -40,7 +57,10 @@ def test_a_real_run_fills_the_charts_pauses_resumes_and_stops(runs_dir):
 
             await pilot.press("p")
             assert live.run.process.paused and "paused" in status_text(app)
-            await pilot.pause(1.5)  # what the trainer yielded before it saw the pause
+            # The child yields what it was computing, then waits: once its CPU time stands
+            # still, the events it sent are in and the step must stay put.
+            await wait_for(pilot, idle(live.run.process.pid), what="the paused child to stop computing")
+            app.pump()  # what it sent last, into the history now
             frozen = history.step
             await pilot.pause(2.0)
             assert history.step == frozen, "the step counter moved while paused"
@@ -51,11 +71,10 @@ def test_a_real_run_fills_the_charts_pauses_resumes_and_stops(runs_dir):
             await wait_for(pilot, lambda: "running" in status_text(app), timeout=5, what="the status line")
 
             await pilot.press("q")  # quitting while training asks first
-            await pilot.pause(0.2)
-            assert isinstance(app.screen, ConfirmScreen)
+            await wait_for(pilot, lambda: isinstance(app.screen, ConfirmScreen), timeout=10, what="the question")
             await pilot.press("n")
-            await pilot.pause(0.2)
-            assert app.screen is live and history.active
+            await wait_for(pilot, lambda: app.screen is live, timeout=10, what="the live view again")
+            assert history.active
 
             await pilot.press("s")
             await wait_for(pilot, lambda: not history.active, what="the stop")
