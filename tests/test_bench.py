@@ -24,6 +24,7 @@ TINY = ["--env", "Pendulum-v1", "--buffer", "1000", "--strategy", "uniform", "--
         "--skip", "50", "--window", str(WINDOW), "--prefill", "1000", "--repeats", "1", "--memory-size", "2000", "--population", "2"]
 
 
+@pytest.mark.slow
 def test_bench_command_prints_rows_and_writes_the_report(tmp_path):
     out = tmp_path / "BENCH.md"
     started = time.perf_counter()

@@ -9,6 +9,8 @@ import pytest
 
 from conftest import CLI, TINY, run_cli
 
+pytestmark = pytest.mark.slow  # the CLI through its entry point
+
 
 def test_version_and_help():
     out = run_cli("--version")

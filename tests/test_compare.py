@@ -104,6 +104,7 @@ def test_configurations_differing_beyond_strategy_and_buffer_are_told_apart(tmp_
     assert groups == {f"{UNIFORM} · agent.tau=0.005": [a, c], f"{UNIFORM} · agent.tau=0.01": [b]}
 
 
+@pytest.mark.slow
 def test_cli_table_csv_and_png(store_runs, tmp_path):
     runs_dir, ids = store_runs
     csv_path, png_path = tmp_path / "out" / "compare.csv", tmp_path / "compare.png"
@@ -183,6 +184,7 @@ def check_figure(pixels: np.ndarray) -> None:
     assert dot(softmax) > dot(uniform)
 
 
+@pytest.mark.slow
 def test_cli_json_and_a_chosen_baseline(store_runs):
     runs_dir, ids = store_runs
     out = run_cli("compare", *ids["uniform"], *ids["softmax"], "--json", "--baseline", "softmax", "--seed", "3",
@@ -197,6 +199,7 @@ def test_cli_json_and_a_chosen_baseline(store_runs):
     assert records[0]["mean_ci_low"] == pytest.approx(stats.bootstrap_ci(UNIFORM_FINAL, seed=3)[0])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case, message", [
     ("unknown", "no run 'no-such-run'"),
     ("baseline", "--baseline: 'sofmax' is not a configuration"),
@@ -222,6 +225,7 @@ def test_cli_bad_input_exits_2_and_writes_nothing(store_runs, tmp_path, case, me
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a-file"]
 
 
+@pytest.mark.slow
 def test_png_without_matplotlib_exits_2_with_the_install_hint(store_runs, tmp_path):
     runs_dir, ids = store_runs
     csv_path, png_path = tmp_path / "c.csv", tmp_path / "c.png"

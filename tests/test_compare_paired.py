@@ -113,6 +113,7 @@ def test_a_configuration_missing_a_seed_is_compared_independently(paired_store):
         list(stats.holm([rows[SOFTMAX].p, rows[STRATIFIED].p])))
 
 
+@pytest.mark.slow
 def test_cli_json_csv_and_table_carry_the_design_and_metric_eval(paired_store, tmp_path):
     runs_dir, ids = paired_store
     targets = [*ids[UNIFORM], *ids[SOFTMAX], *ids[STRATIFIED]]
@@ -158,6 +159,7 @@ def test_cli_json_csv_and_table_carry_the_design_and_metric_eval(paired_store, t
     assert "Holm" in table.stdout and "p t" in table.stdout
 
 
+@pytest.mark.slow
 def test_metric_eval_without_evaluations_exits_2(paired_store):
     runs_dir, ids = paired_store
     out = run_cli("compare", *ids[UNIFORM], *ids["no-eval"], "--metric", "eval", runs_dir=runs_dir)
@@ -166,6 +168,7 @@ def test_metric_eval_without_evaluations_exits_2(paired_store):
     assert bad.returncode == 2 and "--metric" in bad.stderr
 
 
+@pytest.mark.slow
 def test_a_sweeps_trials_are_paired_once_every_seed_has_finished(tmp_path):
     everything = {t: ("finished", 20) for t in PLAN}
     for plan, design in ((PLAN, "independent"), (everything, "paired")):
@@ -178,6 +181,7 @@ def test_a_sweeps_trials_are_paired_once_every_seed_has_finished(tmp_path):
         assert softmax["n_pairs"] == (3 if design == "paired" else 0)
 
 
+@pytest.mark.slow
 def test_a_real_sweep_is_compared_paired_by_itself(tmp_path):
     runs_dir, grid = tmp_path / "runs", tmp_path / "small.toml"
     grid.write_text(SMALL_GRID)

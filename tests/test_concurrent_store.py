@@ -3,9 +3,13 @@
 
 import multiprocessing as mp
 
+import pytest
+
 from app.store import RunStore
 from ddpg.config import RunConfig
 from ddpg.events import Episode, Eval, Finished, Update
+
+pytestmark = pytest.mark.slow  # training processes writing at once
 
 WRITERS, EPISODES = 4, 150
 

@@ -14,6 +14,8 @@ from ddpg.checkpoint import LATEST, load_checkpoint, save_checkpoint
 from ddpg.config import RunConfig, stored_config
 from ddpg.preflight import PreflightError, check_env
 
+pytestmark = pytest.mark.slow  # the CLI through its entry point
+
 SITE = Path(__file__).resolve().parent / "envless_site"
 
 # env id -> what the refusal names: a registered env whose package is missing, and an id

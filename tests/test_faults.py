@@ -15,6 +15,8 @@ import torch
 from app.store import RunStore
 from conftest import CLI, TINY, run_cli
 
+pytestmark = pytest.mark.slow  # real processes signalled, killed and starved of disk
+
 # 12 Pendulum episodes, a checkpoint after each.
 RUN = ["run", "--no-ui", "--json", "--steps", "2400", "--seed", "21", *TINY,
        "--set", "train.checkpoint_every=1", "--set", "buffer.size=700"]
@@ -66,6 +68,15 @@ def wait_for_episode(proc: subprocess.Popen, episode: int) -> dict:
     return wait_for_event(proc, lambda e: e["event"] == "episode" and e["episode"] >= episode)
 
 
+def assert_stopped_at_an_episode_end(runs_dir: Path, episode: int) -> None:
+    """A graceful stop: the episode under way when signalled is finished and checkpointed
+    (Pendulum's episodes are 200 steps)."""
+    run = only_run(runs_dir)
+    assert run["status"] == "interrupted" and run["message"] is None
+    assert run["episodes"] == len(episode_rows(runs_dir)) >= episode
+    assert run["checkpoint_step"] == run["steps"] == 200 * run["episodes"]
+
+
 def resume_and_check(runs_dir: Path, reference: list[tuple]) -> None:
     run_id = only_run(runs_dir)["run_id"]
     out = run_cli("resume", run_id, "--no-ui", "--json", runs_dir=runs_dir)
@@ -77,10 +88,10 @@ def resume_and_check(runs_dir: Path, reference: list[tuple]) -> None:
 @pytest.mark.parametrize("seed", [1, 2])
 def test_sigint_at_a_random_episode_then_resume_matches(tmp_path, reference, seed):
     proc = start(tmp_path)
-    wait_for_episode(proc, random.Random(seed).randint(1, 5))
+    episode = wait_for_episode(proc, random.Random(seed).randint(1, 5))["episode"]
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=60) == 130
-    assert only_run(tmp_path)["status"] == "interrupted"
+    assert_stopped_at_an_episode_end(tmp_path, episode)
     resume_and_check(tmp_path, reference)
 
 
@@ -89,6 +100,7 @@ def test_sigterm_is_a_graceful_stop(tmp_path, reference):
     wait_for_episode(proc, 2)
     proc.send_signal(signal.SIGTERM)
     assert proc.wait(timeout=60) == 130
+    assert_stopped_at_an_episode_end(tmp_path, 2)
     resume_and_check(tmp_path, reference)
 
 
@@ -126,6 +138,17 @@ def test_sigkill_at_a_random_moment_leaves_a_sound_store_and_a_run_that_resumes(
     proc.wait(timeout=30)
     episode_rows(tmp_path)  # integrity_check passes
     resume_and_check(tmp_path, reference)
+
+
+def test_a_run_killed_before_its_first_checkpoint_starts_over(tmp_path, reference):
+    proc = start(tmp_path)
+    # A loss report of the first episode (warm-up is 100 steps): nothing checkpointed yet.
+    wait_for_event(proc, lambda e: e["event"] == "update" and e["step"] < 200)
+    proc.kill()
+    proc.wait(timeout=30)
+    run_id = only_run(tmp_path)["run_id"]
+    assert not (tmp_path / run_id / "latest.pt").exists() and episode_rows(tmp_path) == []
+    resume_and_check(tmp_path, reference)  # from step 0 with the run's seed: the reference again
 
 
 def test_disk_full_at_a_checkpoint_write_fails_the_run_and_keeps_the_previous_one(tmp_path):

@@ -15,6 +15,8 @@ from ddpg.grids import grid_names
 from ddpg.presets import preset_names
 from sweep_helpers import SWEEP_ID, make_sweep
 
+pytestmark = pytest.mark.slow  # help and completion through the entry point
+
 GROUP = typer.main.get_command(app)
 COMMANDS = {name: GROUP.commands[name] for name in GROUP.list_commands(None)}
 PASSED_THROUGH = {name for name, c in COMMANDS.items() if not c.add_help_option}  # bench: its own parser's help

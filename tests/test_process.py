@@ -8,6 +8,8 @@ import pytest
 
 from conftest import ROOT
 
+pytestmark = pytest.mark.slow  # a training process of its own
+
 # Fused updates in a fresh process; prints page faults per update. Without keep_freed_memory
 # glibc hands the temporaries' pages back to the kernel and faults them in again: 30-400 per
 # update for one agent measured here.

@@ -19,6 +19,7 @@ from ddpg.presets import build_config
 from ddpg.provenance import reproducing_config, resolved_precision
 
 
+@pytest.mark.slow
 def test_a_run_records_its_precision_and_versions_and_its_config_file_reruns_it(runs_dir):
     args = ["--preset", "pendulum-uniform", "--steps", "600", *TINY, "--no-ui", "--no-tensorboard"]
     first = run_cli("run", *args, runs_dir=runs_dir)
@@ -111,6 +112,7 @@ def test_compare_never_pools_runs_of_different_precision(tmp_path):
         compare_groups(store, {"mixed": mixed, "base": old[:2]}, "mixed", resamples=200)
 
 
+@pytest.mark.slow
 def test_compare_names_the_precision_in_its_table_and_records(tmp_path):
     with RunStore(tmp_path) as store:
         a = [_run(store, s, "float32") for s in range(3)]

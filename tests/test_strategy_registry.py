@@ -107,6 +107,7 @@ def test_the_configure_screen_offers_it(toy, runs_dir):
     asyncio.run(scenario())
 
 
+@pytest.mark.slow
 def test_the_cli_trains_with_it(toy_plugin, runs_dir):
     proc = run_cli("run", "--no-ui", "--json", "--set", "buffer.strategy.kind=toy", "--set", "buffer.strategy.share=0.5",
                    "--steps", "300", *TINY, runs_dir=runs_dir)
@@ -118,6 +119,7 @@ def test_the_cli_trains_with_it(toy_plugin, runs_dir):
     assert bad.returncode == 2 and "buffer.strategy.share" in bad.stderr
 
 
+@pytest.mark.slow
 def test_the_bench_measures_it(toy_plugin, tmp_path):
     started = time.perf_counter()
     proc = run_cli("bench", "--env", "Pendulum-v1", "--buffer", "1000", "--strategy", "toy", "--impl", "ddpg-tui",

@@ -124,6 +124,7 @@ def interrupt_sweep(runs_dir: Path, args: list[str], episodes: int) -> None:
             driver.kill()
 
 
+@pytest.mark.slow
 def test_local_sweep_stores_every_trial_and_compares(runs_dir, grid_file, tmp_path):
     done = run_cli("sweep", str(grid_file), "--steps", "2000", "--workers", "2", "--json", *TINY, runs_dir=runs_dir)
     rows = check_small_sweep(runs_dir, done)
@@ -146,6 +147,7 @@ def test_local_sweep_stores_every_trial_and_compares(runs_dir, grid_file, tmp_pa
     assert again.returncode == 2 and "already finished" in again.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, message", [
     ([], "give a GRID"),
     (["no-such-grid"], "no grid 'no-such-grid'"),
@@ -164,6 +166,7 @@ def test_bad_sweep_input_exits_2_and_writes_nothing(runs_dir, args, message):
     assert not runs_dir.exists()
 
 
+@pytest.mark.slow
 def test_a_killed_driver_resumes_with_each_trial_exactly_once(runs_dir, grid_file):
     env = {**os.environ, "DDPG_TUI_RUNS_DIR": str(runs_dir), "COLUMNS": "120"}
     args = [CLI, "sweep", str(grid_file), "--steps", "3000", "--workers", "1", *TINY]
@@ -195,6 +198,7 @@ def test_a_killed_driver_resumes_with_each_trial_exactly_once(runs_dir, grid_fil
         assert db.execute("SELECT status FROM sweeps").fetchone()[0] == "finished"
 
 
+@pytest.mark.slow
 def test_a_checkpoint_ahead_of_the_stored_episodes_makes_its_trial_start_over(runs_dir, grid_file):
     """A killed driver's child may checkpoint episodes the driver never recorded; resuming
     from that checkpoint would leave them missing."""
@@ -210,6 +214,7 @@ def test_a_checkpoint_ahead_of_the_stored_episodes_makes_its_trial_start_over(ru
         assert _episode_numbers(runs_dir, r["run_id"]) == list(range(1, 16))
 
 
+@pytest.mark.slow
 def test_population_packs_fresh_trials_and_a_stopped_pack_resumes_trial_by_trial(runs_dir, grid_file):
     """--population 2: seed-major, the packs are (uniform 0, softmax 0) and (uniform 1,
     softmax 1), each one process (whose output goes to its first trial's train.log). Ctrl-C

@@ -8,6 +8,8 @@ import pytest
 from conftest import TINY, run_cli
 from test_sweep import SMALL_GRID, check_small_sweep
 
+pytestmark = pytest.mark.slow  # sweeps on Ray
+
 
 @pytest.fixture
 def grid_file(tmp_path: Path) -> Path:

@@ -12,6 +12,8 @@ import pytest
 from conftest import CLI, run_cli
 from sweep_helpers import PLAN, SWEEP_ID, make_sweep
 
+pytestmark = pytest.mark.slow  # sweeps through the entry point and a terminal
+
 
 @pytest.fixture
 def sweep_dir(runs_dir):

@@ -290,6 +290,7 @@ def test_check_log_dir(tmp_path):
 
 # -- through the CLI -------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_plain_run_writes_its_name_hparams_and_final_metrics_into_its_own_folder(runs_dir):
     out = run_cli("run", "--preset", "pendulum-uniform", "--steps", "600", "--seed", "3", *TINY, "--no-ui",
                   runs_dir=runs_dir)
@@ -316,6 +317,7 @@ def test_a_plain_run_writes_its_name_hparams_and_final_metrics_into_its_own_fold
     assert session_end(acc).status == api_pb2.STATUS_SUCCESS
 
 
+@pytest.mark.slow
 def test_no_tensorboard_writes_no_event_file(runs_dir):
     out = run_cli("run", "--preset", "pendulum-uniform", "--steps", "200", *TINY, "--no-ui", "--no-tensorboard",
                   runs_dir=runs_dir)
@@ -323,6 +325,7 @@ def test_no_tensorboard_writes_no_event_file(runs_dir):
     assert run_ids(runs_dir) and event_files(runs_dir) == []
 
 
+@pytest.mark.slow
 def test_tensorboard_dir_and_no_tensorboard_together_exit_2(tmp_path, runs_dir):
     out = run_cli("run", "--steps", "200", "--no-ui", "--tensorboard", str(tmp_path / "tb"), "--no-tensorboard",
                   runs_dir=runs_dir)
@@ -330,6 +333,7 @@ def test_tensorboard_dir_and_no_tensorboard_together_exit_2(tmp_path, runs_dir):
     assert not runs_dir.exists() and not (tmp_path / "tb").exists()
 
 
+@pytest.mark.slow
 def test_a_run_writes_one_folder_with_the_stores_episodes(tmp_path, runs_dir):
     tb = tmp_path / "tb"
     out = run_cli("run", "--preset", "pendulum-uniform", "--steps", "600", *TINY, "--no-ui",
@@ -344,6 +348,7 @@ def test_a_run_writes_one_folder_with_the_stores_episodes(tmp_path, runs_dir):
     assert event_files(runs_dir) == []  # DIR instead of the run's folder
 
 
+@pytest.mark.slow
 def test_a_population_writes_a_folder_per_member(tmp_path, runs_dir):
     tb = tmp_path / "tb"
     out = run_cli("run", "--preset", "pendulum-uniform", "--steps", "400", *TINY, "--no-ui",
@@ -367,6 +372,7 @@ labels = ["uniform", "stratified"]
 """
 
 
+@pytest.mark.slow
 def test_a_sweep_writes_a_folder_per_trial(tmp_path, runs_dir):
     grid = tmp_path / "small.toml"
     grid.write_text(SMALL_GRID)
@@ -393,6 +399,7 @@ def test_a_sweep_writes_a_folder_per_trial(tmp_path, runs_dir):
         assert set(acc.Tags()["scalars"]) >= FINAL_TAGS
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", [
     ["run", "--preset", "pendulum-uniform", "--steps", "200", "--no-ui"],
     ["run", "--steps", "200", "--no-ui", "--population", "2"],
@@ -409,6 +416,7 @@ def test_an_unusable_tensorboard_dir_exits_2_and_writes_nothing(tmp_path, runs_d
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
+@pytest.mark.slow
 def test_a_failed_then_resumed_run_shows_each_step_once(tmp_path):
     """The run fails at its third checkpoint (disk full) after writing episode 3; resumed from
     the second checkpoint, it writes episode 3 again: TensorBoard must show it once."""
@@ -444,6 +452,7 @@ def test_a_failed_then_resumed_run_shows_each_step_once(tmp_path):
     assert session_end(acc).status == api_pb2.STATUS_SUCCESS  # only the finished process ends the session
 
 
+@pytest.mark.slow
 def test_the_dashboards_recorded_run_writes_its_folder(tmp_path):
     config = RunConfig.model_validate({
         "env": {"id": "Pendulum-v1"}, "agent": {"hidden": [32, 32], "batch_size": 32},

@@ -15,6 +15,8 @@ import pytest
 
 from conftest import ROOT, TINY
 
+pytestmark = pytest.mark.slow  # builds a wheel into a fresh venv
+
 # What never belongs in the copy the wheel is built from (pip builds in the tree it is given).
 NOT_SOURCES = shutil.ignore_patterns(".git", ".venv", "runs", "build", "dist", "*.egg-info", "__pycache__",
                                      ".pytest_cache", ".hypothesis")

@@ -6,12 +6,15 @@ import os
 import sys
 import time
 
+import pytest
 from tui_helpers import tiny_config
 
 from app.runner import RecordedRun, TrainingProcess
 from app.store import RunStore
 from app.training_child import redirect_output
 from ddpg.events import Finished
+
+pytestmark = pytest.mark.slow  # training children
 
 
 def raising_child(config_json, events, running, stop, log_path, *rest):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from PIL import Image
 from tui_helpers import run_async, store_run, tiny_config, wait_for
 
@@ -54,6 +55,7 @@ def test_the_agent_screen_draws_coloured_half_blocks(runs_dir):
     run_async(scenario())
 
 
+@pytest.mark.slow
 def test_view_exports_a_gif_and_refuses_runs_without_checkpoints(runs_dir, tmp_path):
     run_id = trained_run(runs_dir)
     target = tmp_path / "policy.gif"

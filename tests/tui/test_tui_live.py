@@ -7,6 +7,7 @@ import signal
 import time
 from pathlib import Path
 
+import pytest
 from tui_helpers import run_async, tiny_config, wait_for
 
 from app.store import RunStore
@@ -16,6 +17,8 @@ from app.tui.screens.help import HelpScreen
 from app.tui.screens.live import LiveScreen
 from app.tui.widgets.buffer_chart import BufferChart
 from app.tui.widgets.return_chart import ReturnChart
+
+pytestmark = pytest.mark.slow  # a real training child under the dashboard
 
 
 def status_text(app) -> str:

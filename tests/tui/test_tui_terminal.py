@@ -15,7 +15,8 @@ from conftest import CLI  # tests/conftest.py: the installed console script
 from app.store import RunStore
 
 TMUX = shutil.which("tmux")
-pytestmark = pytest.mark.skipif(TMUX is None, reason="tmux is not installed")
+pytestmark = [pytest.mark.skipif(TMUX is None, reason="tmux is not installed"),
+              pytest.mark.slow]  # the dashboard in a real terminal
 
 OVERRIDES = ("agent.hidden=[32, 32] agent.batch_size=32 train.warmup_steps=100 "
              "train.log_every=50 train.eval_every=2000 train.eval_episodes=1")
