@@ -16,14 +16,28 @@ from ddpg.presets import build_config, load_preset, preset_names
 NOT_TRAINING = {"description", "train.log_every", "train.checkpoint_every"}
 
 
+# Fields whose None is a rule over fields that are pinned, not a value: the update path
+# follows agent.batch_norm, PER's beta anneals over the run's budget. Pinning their resolved
+# value would break the rule when a flag changes those fields (--set agent.batch_norm=true).
+NONE_BY_RULE = {"agent.implementation", "buffer.strategy.beta_steps"}
+
+
 def unpinned(data: dict[str, Any]) -> list[str]:
     """The dotted fields of the config ``data`` resolves to that take their value from a code
     default: every leaf the data does not name. The one budget left None by the other
-    (``train.steps`` when ``train.episodes`` is given) counts as set by that rule."""
+    (``train.steps`` when ``train.episodes`` is given) counts as set by that rule, as do the
+    NONE_BY_RULE fields while they are None."""
     config = build_config(data)
-    budget_rule = {"train.steps"} if config.train.steps is None else {"train.episodes"}
-    return [path for path in _leaves(config) if path not in NOT_TRAINING | budget_rule
+    by_rule = {"train.steps"} if config.train.steps is None else {"train.episodes"}
+    by_rule |= {path for path in NONE_BY_RULE if _value(config, path.split(".")) is None}
+    return [path for path in _leaves(config) if path not in NOT_TRAINING | by_rule
             and not _names(data, path.split("."))]
+
+
+def _value(model: BaseModel, keys: list[str]) -> Any:
+    for key in keys:
+        model = getattr(model, key, None)
+    return model
 
 
 def _leaves(model: BaseModel, prefix: str = "") -> list[str]:
