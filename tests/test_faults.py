@@ -170,7 +170,7 @@ def test_disk_full_at_a_checkpoint_write_fails_the_run_and_keeps_the_previous_on
     assert run["status"] == "failed" and "cannot write checkpoint" in run["message"]
     assert "the previous checkpoint is kept" in run["message"]
     (kept,) = [p for p in (runs / run["run_id"]).iterdir()  # no partial or temp file beside it
-               if not p.name.startswith("events.out.tfevents.")]  # (TensorBoard's events are the run's too)
+               if not p.name.startswith("events.out.tfevents.") and p.name != "config.toml"]  # the run's own files
     assert kept.name == "latest.pt" and run["checkpoint_step"] == 400
     assert len(episode_rows(runs)) == 3
     out = run_cli("resume", run["run_id"], "--no-ui", runs_dir=runs)  # room again
