@@ -45,3 +45,12 @@ def _keep_subnormal_floats():
     in-process tests of them must not leave that on for the tests after them."""
     yield
     torch.set_flush_denormal(False)
+
+
+TOY_ENVS_SITE = ROOT / "tests" / "toy_envs_site"
+
+
+@pytest.fixture
+def toy_envs(monkeypatch):
+    """The CLI's subprocesses (and a sweep's trials) know the test-only envs of tests/toy_envs_site."""
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(TOY_ENVS_SITE), os.environ.get("PYTHONPATH")])))
