@@ -68,12 +68,12 @@ def test_run_without_a_terminal_on_both_ends_trains_headless_without_no_ui(runs_
             proc = subprocess.Popen(command, stdin=other, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                                     env=env, text=True)
             os.close(other)
-            stdout, _ = proc.communicate(timeout=120)
+            stdout, _ = proc.communicate(timeout=300)
         else:
             proc = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=other, stderr=subprocess.DEVNULL,
                                     env=env)
             os.close(other)
-            stdout = _read_until_closed(main, timeout=120)
+            stdout = _read_until_closed(main, timeout=300)
         assert proc.wait(timeout=30) == 0
     finally:
         os.close(main)

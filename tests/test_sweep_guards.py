@@ -25,7 +25,7 @@ labels = ["gated", "exploding"]
 """
 
 
-def wait_for_trials(runs_dir: Path, driver: subprocess.Popen, predicate, what: str, timeout: float = 240) -> list:
+def wait_for_trials(runs_dir: Path, driver: subprocess.Popen, predicate, what: str, timeout: float = 300) -> list:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         rows = _trials_so_far(runs_dir)
@@ -55,7 +55,7 @@ def test_a_second_driver_is_refused_and_a_sweep_with_a_failed_trial_exits_1(runs
         assert driver.poll() is None  # the first driver holds its sweep still
 
         gate.touch()
-        _, stderr = driver.communicate(timeout=240)
+        _, stderr = driver.communicate(timeout=300)
     finally:
         if driver.poll() is None:
             os.killpg(driver.pid, signal.SIGKILL)

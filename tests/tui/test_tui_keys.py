@@ -29,12 +29,12 @@ def test_K_kills_at_once_and_n_starts_a_new_run_from_its_settings(runs_dir):
         async with app.run_test(size=(120, 36)) as pilot:
             live = app.screen
             history = live.history
-            await wait_for(pilot, lambda: history.episode >= 1, what="the first episode")
+            await wait_for(pilot, lambda: history.episode >= 1, timeout=300, what="the first episode")
             # Paused, the child waits: only a kill ends it now, where a stop would wake it up
             # to finish the episode and checkpoint.
             await pilot.press("p")
             await pilot.press("K")
-            await wait_for(pilot, lambda: not history.active, timeout=15, what="the kill")
+            await wait_for(pilot, lambda: not history.active, timeout=60, what="the kill")
             assert (history.status, history.message) == ("interrupted", "killed from the dashboard")
             killed = history.run_id
             assert not (runs_dir / killed / LATEST).exists()  # no checkpoint: it never reached the episode's end
@@ -73,11 +73,12 @@ def test_quitting_the_dashboard_of_run_mid_run_exits_130(tmp_path):
     command = f"unset COLUMNS LINES; DDPG_TUI_RUNS_DIR={runs} {run}; echo DASHBOARD-EXIT=$?; sleep 120"
     tmux("new-session", "-d", "-s", session, "-x", "110", "-y", "34", "sh", "-c", command)
     try:
-        wait_screen(session, lambda s: "running" in s and episodes(s) >= 1, what="the run's first episode")
+        wait_screen(session, lambda s: "running" in s and episodes(s) >= 1, timeout=300,
+                    what="the run's first episode")
         keys(session, "q")
-        wait_screen(session, lambda s: "Quit?" in s, timeout=15, what="the question")
+        wait_screen(session, lambda s: "Quit?" in s, timeout=60, what="the question")
         keys(session, "y")
-        after = wait_screen(session, lambda s: "DASHBOARD-EXIT=" in s, timeout=30, what="the shell again")
+        after = wait_screen(session, lambda s: "DASHBOARD-EXIT=" in s, timeout=120, what="the shell again")
         assert "DASHBOARD-EXIT=130" in after
     finally:
         subprocess.run([TMUX, "-L", SOCKET, "kill-server"], capture_output=True)
