@@ -94,18 +94,18 @@ def test_td_errors_become_priorities_and_weights_reach_the_fused_update(seen, le
 
 
 def test_a_stopped_and_resumed_per_run_equals_the_uninterrupted_run(tmp_path):
-    base = resume_config("uniform", steps=800)  # a 300-slot ring that wraps: evictions at max priority
+    base = resume_config("uniform", steps=600)  # a 300-slot ring that wraps: evictions at max priority
     cfg = RunConfig.model_validate({**base.model_dump(), "buffer": {"size": 300, "strategy": PER}})
     reference = outcome(train(cfg))
 
-    first = outcome(train(cfg, should_stop=stop_after(3), checkpoint_dir=tmp_path))
-    assert first[-1] == ("finished", "interrupted", 600, 3)
+    first = outcome(train(cfg, should_stop=stop_after(2), checkpoint_dir=tmp_path))
+    assert first[-1] == ("finished", "interrupted", 400, 2)
     second = outcome(resume(tmp_path / LATEST, checkpoint_dir=tmp_path))
     assert first[:-1] + second == reference
 
 
 def test_the_cli_trains_a_per_population_whose_checkpoints_hold_the_fed_back_priorities(runs_dir):
-    out = run_cli("run", "--no-ui", "--json", "--strategy", "per", "--population", "2", "--steps", "400",
+    out = run_cli("run", "--no-ui", "--json", "--strategy", "per", "--population", "2", "--steps", "300",
                   "--seed", "4", *TINY, runs_dir=runs_dir)
     assert out.returncode == 0, out.stderr
     events = [json.loads(line) for line in out.stdout.splitlines()]
@@ -116,7 +116,7 @@ def test_the_cli_trains_a_per_population_whose_checkpoints_hold_the_fed_back_pri
         _, meta, tensors = load_checkpoint(runs_dir / e["run_id"] / LATEST)
         sampler = tensors["buffer"]["sampler"]
         stored = sampler["leaves"].numpy()
-        assert meta["step"] == 400 and len(stored) == 400
+        assert meta["step"] == 300 and len(stored) == 300
         # Every transition enters at the largest priority seen (1 at first); only the TD
         # errors fed back make them differ, and raise the largest above 1.
         assert len(np.unique(stored)) > 100

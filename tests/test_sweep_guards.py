@@ -43,8 +43,9 @@ def test_a_second_driver_is_refused_and_a_sweep_with_a_failed_trial_exits_1(runs
     env = {**os.environ, "DDPG_TUI_RUNS_DIR": str(runs_dir), "DDPG_TUI_TEST_GATE": str(gate), "COLUMNS": "120"}
     # Evaluations only at the end: the gated trial's episode 1 is stored before it holds.
     command = [CLI, "sweep", str(grid), "--steps", "1000", "--workers", "2", *TINY, "--set", "train.eval_every=100000"]
-    driver = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                              start_new_session=True)
+    log = tmp_path / "driver.log"  # a file, not a pipe nobody reads while the sweep runs
+    with log.open("w") as stderr:
+        driver = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=True)
     try:
         rows = wait_for_trials(runs_dir, driver, lambda rows: any(r["configuration"] == "gated" and r["episodes"] >= 1
                                                                   for r in rows), "the gated trial's first episode")
@@ -55,11 +56,12 @@ def test_a_second_driver_is_refused_and_a_sweep_with_a_failed_trial_exits_1(runs
         assert driver.poll() is None  # the first driver holds its sweep still
 
         gate.touch()
-        _, stderr = driver.communicate(timeout=300)
+        driver.wait(timeout=300)
     finally:
         if driver.poll() is None:
             os.killpg(driver.pid, signal.SIGKILL)
             driver.wait(10)
+    stderr = log.read_text()
     assert driver.returncode == 1, stderr
     assert "trials: 1 failed, 1 finished" in stderr
     gated, exploding = _trials(runs_dir)
