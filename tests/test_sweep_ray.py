@@ -1,12 +1,22 @@
-"""The ray backend through the CLI: a sweep on a real local Ray, a bad --address, no Ray."""
+"""The ray backend through the CLI: a sweep on a real local Ray, a bad --address, no Ray;
+a trial's worker killed (Ray retries it), Ctrl-C and --resume."""
 
 import json
+import os
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
 
-from conftest import TINY, run_cli
-from test_sweep import SMALL_GRID, check_small_sweep
+from conftest import CLI, ROOT, TINY, run_cli
+from test_sweep import SMALL_GRID, _episode_numbers, check_small_sweep
+
+sys.path.insert(0, str(ROOT))
+from bench.faults import kill9, store_rows, trainer_pids, trial_rows, wait_until  # noqa: E402
+
+STEPS = 3000  # 15 episodes per trial
 
 
 @pytest.fixture
@@ -16,6 +26,7 @@ def grid_file(tmp_path: Path) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_ray_sweep_stores_every_trial(runs_dir, grid_file):
     pytest.importorskip("ray")
     done = run_cli("sweep", str(grid_file), "--backend", "ray", "--workers", "2", "--steps", "2000", "--json",
@@ -47,3 +58,127 @@ def test_without_ray_the_message_says_how_to_install(runs_dir, tmp_path, monkeyp
     assert done.returncode == 2, done.stderr
     assert "pip install 'ddpg-tui[ray]'" in done.stderr
     assert not runs_dir.exists()
+
+
+# -- faults: the small grid with one seed, two trials at once ------------------------------------
+
+def returns_by_configuration(runs_dir: Path) -> dict[str, list[float]]:
+    return {t["configuration"]: [r["return"] for r in store_rows(
+        runs_dir, "SELECT return FROM episodes WHERE run_id = ? ORDER BY episode", (t["run_id"],))]
+        for t in trial_rows(runs_dir)}
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> dict[str, list[float]]:
+    """The two trials' returns on the local backend, never interrupted: what every fault
+    below must leave (a Ray trial trains as a local one does)."""
+    root = tmp_path_factory.mktemp("uninterrupted")
+    (root / "small.toml").write_text(SMALL_GRID)
+    done = run_cli("sweep", str(root / "small.toml"), "--seeds", "1", "--steps", str(STEPS), "--workers", "2",
+                   *TINY, runs_dir=root / "runs")
+    assert done.returncode == 0, done.stderr
+    return returns_by_configuration(root / "runs")
+
+
+def start_ray_sweep(runs_dir: Path, grid_file: Path, out: Path) -> subprocess.Popen:
+    """The driver, its --json lines into ``out`` and its stderr next to it."""
+    env = {**os.environ, "DDPG_TUI_RUNS_DIR": str(runs_dir), "COLUMNS": "120"}
+    args = [CLI, "sweep", str(grid_file), "--seeds", "1", "--steps", str(STEPS), "--backend", "ray", "--workers", "2",
+            "--json", *TINY]
+    with out.open("w") as stdout, out.with_suffix(".err").open("w") as stderr:
+        return subprocess.Popen(args, env=env, stdout=stdout, stderr=stderr)
+
+
+def wait_driver(driver: subprocess.Popen, out: Path) -> tuple[int, list[dict]]:
+    """The driver's exit code and its stdout, every line of which must be JSON (also once
+    Ray has reported a dead worker)."""
+    try:
+        code = driver.wait(540)  # Ray is slow to start and to stop on a busy machine
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+    assert code in (0, 130), out.with_suffix(".err").read_text()
+    return code, [json.loads(line) for line in out.read_text().splitlines()]
+
+
+def each_trial_has(runs_dir: Path, episodes: int) -> list:
+    rows = trial_rows(runs_dir)
+    return rows if len(rows) == 2 and all(r["episodes"] >= episodes for r in rows) else []
+
+
+def check_nothing_lost(runs_dir: Path, uninterrupted: dict[str, list[float]]) -> None:
+    rows = trial_rows(runs_dir)
+    assert [r["status"] for r in rows] == ["finished", "finished"], [r["message"] for r in rows]
+    for r in rows:
+        assert _episode_numbers(runs_dir, r["run_id"]) == list(range(1, STEPS // 200 + 1))
+    assert returns_by_configuration(runs_dir) == uninterrupted
+
+
+@pytest.mark.slow
+def test_ray_retries_a_killed_worker_from_its_last_checkpoint(runs_dir, grid_file, tmp_path, uninterrupted):
+    pytest.importorskip("ray")
+    out = tmp_path / "sweep.jsonl"
+    driver = start_ray_sweep(runs_dir, grid_file, out)
+    try:
+        (victim,) = wait_until(lambda: [r for r in trial_rows(runs_dir) if r["trial"] == 0 and r["episodes"] >= 3],
+                               "trial 0's third episode")
+        (pid,) = trainer_pids(runs_dir / victim["run_id"])  # its Ray worker
+        assert kill9(pid)
+    except BaseException:
+        driver.kill()
+        raise
+    code, lines = wait_driver(driver, out)
+    assert code == 0
+
+    events = [line for line in lines if line["trial"] == 0]
+    first, retry = [i for i, line in enumerate(events) if line["event"] == "run_started"]
+    before = events[first:retry]
+    checkpointed = max(e["episode"] for e in before if e["event"] == "checkpoint")
+    reached = max(e["episode"] for e in before if e["event"] == "episode")
+    # The retry continued from the checkpoint the killed worker wrote last, not from the start.
+    assert 3 <= checkpointed <= events[retry]["start_episode"] <= reached
+    check_nothing_lost(runs_dir, uninterrupted)
+
+
+@pytest.mark.slow
+def test_a_stopped_ray_sweep_leaves_every_trial_resumable_one_awaiting_its_retry_too(
+        runs_dir, grid_file, tmp_path, uninterrupted):
+    """Ctrl-C to the driver while one trial's worker is dead and Ray's retry of it has not
+    begun: the retry finds the sweep stopping and returns at once. That trial must be
+    `interrupted`, as the other is, and `--resume` on Ray must lose nothing. The worker is
+    frozen (SIGSTOP) through the stop and killed after it, so the retry begins after the stop."""
+    pytest.importorskip("ray")
+    out = tmp_path / "sweep.jsonl"
+    driver = start_ray_sweep(runs_dir, grid_file, out)
+    frozen = None
+    try:
+        rows = wait_until(lambda: each_trial_has(runs_dir, 1), "an episode of each trial")
+        # Freeze the trial further on: the other, which the stop ends gracefully, has more to go.
+        victim, other = sorted(rows, key=lambda r: -r["episodes"])
+        (frozen,) = trainer_pids(runs_dir / victim["run_id"])
+        os.kill(frozen, signal.SIGSTOP)
+        driver.send_signal(signal.SIGINT)
+        wait_until(lambda: [r for r in trial_rows(runs_dir)
+                            if r["trial"] == other["trial"] and r["status"] != "running"], "the other trial's stop")
+        assert kill9(frozen)
+    except BaseException:
+        driver.kill()
+        if frozen is not None:
+            kill9(frozen)  # stopped, it would never exit
+        raise
+    code, _ = wait_driver(driver, out)
+    assert code == 130
+    stopped = {r["trial"]: r for r in trial_rows(runs_dir)}
+    assert stopped[other["trial"]]["status"] == "interrupted"
+    assert stopped[victim["trial"]]["status"] == "interrupted", stopped[victim["trial"]]["message"]
+    assert "sweep --resume" in stopped[victim["trial"]]["message"]
+    (sweep,) = store_rows(runs_dir, "SELECT sweep_id, status FROM sweeps")
+    assert sweep["status"] == "interrupted"
+
+    resumed = run_cli("sweep", "--resume", sweep["sweep_id"], "--backend", "ray", "--workers", "2", "--json",
+                      runs_dir=runs_dir)
+    assert resumed.returncode == 0, resumed.stderr
+    lines = [json.loads(line) for line in resumed.stdout.splitlines()]
+    starts = [line["start_episode"] for line in lines if line["event"] == "run_started"]
+    assert len(starts) == 2 and min(starts) > 0, "both continued from a checkpoint"
+    check_nothing_lost(runs_dir, uninterrupted)

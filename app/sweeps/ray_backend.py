@@ -9,8 +9,10 @@ each trial reads it in the answer to its next event, and stops at the episode's 
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -36,6 +38,8 @@ from app.training_child import position
 _IDLE_S = 0.1
 _MAX_FAILURES = 2  # Ray retries a trial whose worker died, from its last checkpoint
 _ABORT_WAIT_S = 10.0
+_STOPPED_BEFORE_RETRY = ("its worker died and the sweep stopped before Ray retried it; "
+                         "`ddpg-tui sweep --resume` continues it from its last checkpoint")
 
 
 class Channel:
@@ -187,17 +191,23 @@ class TuneSweep:
             outcome["error"] = exc
 
     def _unreported_ends(self, results, progress, finished, stopping) -> Iterator[tuple[int, Event]]:
-        """A Finished for every trial that Ray gave up on (its worker died ``_MAX_FAILURES``
-        + 1 times, say). After a stop, trials that never began stay pending."""
+        """A Finished for every trial that began but did not report its end: ``failed`` where
+        Ray gave up on it (its worker died ``_MAX_FAILURES`` + 1 times, say); ``interrupted``
+        where its worker died and Ray's retry began after the stop, since the retry then
+        returns at once, keeping the last checkpoint. After a stop, trials that never began
+        stay pending."""
         errors = {r.config["trial"]: r.error for r in results if r.config}
         for t in self.trials:
             if t.trial in finished or (stopping and t.trial not in progress):
                 continue
             step, episode = progress.get(t.trial, (0, 0))
             error = errors.get(t.trial)
-            message = (f"Ray gave up on the trial: {_last_line(error)}" if error is not None
-                       else "the trial ended without reporting its end")
-            yield t.trial, Finished("failed", step, episode, message)
+            if error is not None:
+                yield t.trial, Finished("failed", step, episode, f"Ray gave up on the trial: {_last_line(error)}")
+            elif stopping:
+                yield t.trial, Finished("interrupted", step, episode, _STOPPED_BEFORE_RETRY)
+            else:
+                yield t.trial, Finished("failed", step, episode, "the trial ended without reporting its end")
 
 
 def ray_backend(workers: int | None, address: str | None) -> Backend:
@@ -205,9 +215,12 @@ def ray_backend(workers: int | None, address: str | None) -> Backend:
     connect(workers, address)
 
     def run(store: RunStore, trials: list[TrialRow], stop: Callable[[], bool]) -> Iterator[tuple[int, Event]]:
-        try:
-            yield from TuneSweep(store, trials, workers).run(stop)
-        finally:
-            ray.shutdown()  # stops the Ray we started; from a joined cluster, only disconnects
+        # Ray's driver prints a dead worker's report to sys.stdout, where --json lines go; the
+        # recorders write to the stdout they were given, so only such prints move to stderr.
+        with contextlib.redirect_stdout(sys.stderr):
+            try:
+                yield from TuneSweep(store, trials, workers).run(stop)
+            finally:
+                ray.shutdown()  # stops the Ray we started; from a joined cluster, only disconnects
 
     return run
