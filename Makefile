@@ -4,7 +4,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 RUN_ARGS ?= run --preset pendulum-uniform --no-ui
 
-.PHONY: install run test clean
+.PHONY: install run test soak clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -19,6 +19,10 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/lint-imports --no-cache --no-logo
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+# The fault soak (bench/soak.py): 20 kills of a sweep, 2 of the dashboard (~10-15 min on 2 cores).
+soak: $(STAMP)
+	nice -n 10 $(BIN)/python -m bench.soak $(SOAK_ARGS)
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -1,0 +1,28 @@
+"""The fault soak's short mode through its entry point, `python -m bench.soak --short`:
+a local sweep's driver and a training child killed with kill -9, a dashboard killed, each
+resumed, then nothing lost. The full mode (`make soak`) runs by hand; its report is in
+docs/reliability.md."""
+
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+sys.path.insert(0, str(ROOT))
+from bench.soak import SHORT  # noqa: E402
+from bench.soak_checks import EPISODE_LENGTH  # noqa: E402
+
+
+@pytest.mark.slow
+def test_the_short_soak_survives_its_kills_and_loses_nothing(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "bench.soak", "--short", "--seed", "1", "--dir", str(tmp_path)],
+                          cwd=ROOT, capture_output=True, text=True, timeout=540)
+    assert done.returncode == 0, done.stdout + done.stderr
+    report = done.stdout.splitlines()
+    assert sum(line.startswith("  kill ") for line in report) == SHORT.kills
+    assert sum(line.startswith("  dashboard kill ") for line in report) == SHORT.dashboard_kills
+    assert f"kills survived: {SHORT.kills + SHORT.dashboard_kills}" in report
+    runs = 2 * SHORT.seeds + SHORT.dashboard_kills  # the sweep's trials, and a dashboard run per kill
+    assert f"episodes checked: {runs * SHORT.steps // EPISODE_LENGTH}" in report
