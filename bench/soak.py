@@ -57,6 +57,8 @@ def soak(mode: Mode, work: Path, seed: int) -> list[str]:
     took = time.monotonic() - started
     kills = sum(sweep.kills.values()) + sum(dashboard.kills.values())
     episodes = sweep.episodes + dashboard.episodes
+    restarts = sweep.restarts + dashboard.restarts
+    resumed = [episode for episode in restarts if episode > 0]
     each = ", ".join(f"{n} {victim}" for victim, n in sorted(sweep.kills.items()))
     each_dashboard = ", ".join(f"{n} {victim}" for victim, n in sorted(dashboard.kills.items()))
     return [
@@ -67,6 +69,8 @@ def soak(mode: Mode, work: Path, seed: int) -> list[str]:
         f"{dashboard.runs} resumes (ddpg-tui resume)",
         "checks: every trial and run finished; every episode stored once (ddpg-tui export); "
         "PRAGMA integrity_check ok; returns equal to the uninterrupted sweep's",
+        f"restarts after a kill: {len(restarts)}, {len(resumed)} from a checkpoint (episodes "
+        f"{min(resumed, default=0)} to {max(resumed, default=0)}), {len(restarts) - len(resumed)} from the start",
         f"kills survived: {kills}",
         f"episodes checked: {episodes}",
         f"time: {took:.0f} s",

@@ -23,9 +23,11 @@ from bench.cli_process import CLI, cli_env, run_cli
 from bench.faults import kill9, store_rows, trainer_pids, wait_until
 from bench.soak_checks import (EPISODE_LENGTH, SoakFailure, check_finished, check_integrity, check_returns,
                                exported_returns)
-from bench.soak_sweep import GRACE_S, SETTINGS
+from bench.soak_sweep import GRACE_S, SETTINGS, started_from
 
 VICTIMS = ("dashboard", "training child")
+ALTERNATE_SCREEN = b"\x1b[?1049h"
+HEAD_BYTES = 1 << 16
 
 
 @dataclass
@@ -33,6 +35,7 @@ class DashboardSoak:
     runs: int = 0
     episodes: int = 0
     kills: dict[str, int] = field(default_factory=dict)
+    restarts: list[int] = field(default_factory=list)  # the episode each resumed run restarted from
 
 
 class Terminal:
@@ -46,7 +49,7 @@ class Terminal:
         self.process = subprocess.Popen(args, stdin=slave, stdout=slave, stderr=slave, env=env, start_new_session=True)
         os.close(slave)
         self.master = master
-        self.drawn = 0  # bytes
+        self.head = bytearray()  # the first bytes drawn
         self.reader = threading.Thread(target=self._read, daemon=True)
         self.reader.start()
 
@@ -58,7 +61,13 @@ class Terminal:
                 return
             if not chunk:
                 return
-            self.drawn += len(chunk)
+            if len(self.head) < HEAD_BYTES:
+                self.head += chunk[:HEAD_BYTES - len(self.head)]
+
+    def full_screen(self) -> bool:
+        """Whether it switched the terminal to the alternate screen, as the dashboard does
+        (the headless fallback does not)."""
+        return ALTERNATE_SCREEN in self.head
 
     def press(self, keys: str) -> None:
         os.write(self.master, keys.encode())
@@ -93,8 +102,12 @@ def kill_in_the_dashboard(runs_dir: Path, steps: int, victim: str, max_delay_s: 
     before = run_ids(runs_dir)
     dashboard = Terminal([CLI, *run_args(steps)], cli_env(runs_dir))
     try:
+        wait_until(lambda: dashboard.full_screen() or dashboard.process.poll() is not None, "the dashboard's screen",
+                   timeout=GRACE_S)
+        if not dashboard.full_screen():
+            raise SoakFailure(f"`ddpg-tui run` on a terminal did not open the dashboard: {bytes(dashboard.head[-500:])}")
         (run_id,) = wait_until(lambda: run_ids(runs_dir) - before, "the dashboard's run", timeout=GRACE_S)
-        episodes = rng.randint(1, steps // EPISODE_LENGTH // 2)
+        episodes = rng.randint(2, max(2, steps // EPISODE_LENGTH // 2))  # past its first checkpoint
         wait_until(lambda: stored_episodes(runs_dir, run_id) >= episodes or dashboard.process.poll() is not None,
                    f"episode {episodes} in the dashboard", timeout=GRACE_S)
         time.sleep(rng.uniform(0, max_delay_s))
@@ -131,9 +144,10 @@ def soak_dashboard(work: Path, steps: int, kills: int, max_delay_s: float, unint
         result.kills[victim] = result.kills.get(victim, 0) + 1
         say(f"  dashboard kill {n + 1}/{kills}: its {victim}, with {stored_episodes(runs, run_id)} episodes stored; "
             "ddpg-tui resume")
-        done = run_cli(["resume", run_id, "--no-ui"], runs)
+        done = run_cli(["resume", run_id, "--no-ui", "--json"], runs)
         if done.returncode != 0:
             raise SoakFailure(f"ddpg-tui resume {run_id} exited {done.returncode}: {done.stderr[-2000:]}")
+        result.restarts += [episode for _, episode in started_from(done.stdout)]
         killed.append(run_id)
     check_finished(runs, killed)
     check_integrity(runs)

@@ -8,6 +8,7 @@ end) and resumes."""
 
 from __future__ import annotations
 
+import json
 import random
 import signal
 import subprocess
@@ -56,7 +57,15 @@ class SweepSoak:
     episodes: int = 0  # checked, over all trials
     kills: Counter = field(default_factory=Counter)  # victim -> kills survived
     resumes: int = 0
+    restarts: list[int] = field(default_factory=list)  # the episode each trial restarted from after a fault
     uninterrupted: dict[tuple[str, int], list[float]] = field(default_factory=dict)  # (configuration, seed) -> returns
+    started: set[str] = field(default_factory=set)  # run ids some driver has started
+
+    def note_restarts(self, driver: "Driver") -> None:
+        for run_id, episode in driver.started():
+            if run_id in self.started:
+                self.restarts.append(episode)
+            self.started.add(run_id)
 
 
 class Driver:
@@ -70,8 +79,13 @@ class Driver:
     def pid(self) -> int:
         return self.process.pid
 
-    def episodes(self) -> int:
-        return self.log.read_text().count('"event": "episode"')
+    def count(self, event: str) -> int:
+        """How many ``event`` lines the driver has written so far."""
+        return self.log.read_text().count(f'"event": "{event}"')
+
+    def started(self) -> list[tuple[str, int]]:
+        """(run id, the episode it started from) of each trial it started."""
+        return started_from(self.log.read_text())
 
     def children(self) -> list[tuple[str, int]]:
         """(run id, pid) of its training children: each holds its trial's lock (as an orphan
@@ -106,14 +120,28 @@ class Driver:
         return code
 
 
+def started_from(json_lines: str) -> list[tuple[str, int]]:
+    """(run id, start_episode) of each run_started line: 0 for a run that starts from the beginning."""
+    started = []
+    for line in json_lines.splitlines():
+        if '"event": "run_started"' in line:
+            try:
+                event = json.loads(line)
+            except ValueError:  # the last line of a driver killed while writing it
+                continue
+            started.append((event["run_id"], event["start_episode"]))
+    return started
+
+
 def random_moment(driver: Driver, rng: random.Random, max_delay_s: float) -> None:
-    """Mostly a random time after one of the driver's first episodes; sometimes in its start-up."""
+    """Mostly a random time after one of the driver's first checkpoints (so that a resume
+    has one to continue from); sometimes in its start-up."""
     if rng.random() < STARTUP_KILL:
         time.sleep(rng.uniform(0, max_delay_s))
         return
-    episodes = rng.randint(1, 3)
-    wait_until(lambda: driver.episodes() >= episodes or driver.process.poll() is not None,
-               f"episode {episodes} of a sweep driver", timeout=GRACE_S)
+    checkpoints = rng.randint(1, 2)
+    wait_until(lambda: driver.count("checkpoint") >= checkpoints or driver.process.poll() is not None,
+               f"checkpoint {checkpoints} of a sweep driver", timeout=GRACE_S)
     time.sleep(rng.uniform(0, max_delay_s))
 
 
@@ -168,12 +196,14 @@ def soak_sweep(work: Path, seeds: int, steps: int, workers: int, kills: int, max
                 driver.process.send_signal(signal.SIGTERM)  # as a user stops it, to resume the failed trial
                 driver.wait({1, 130})
             result.kills[victim] += 1
+            result.note_restarts(driver)
             stored = sum(r["episodes"] for r in trial_rows(runs))
             say(f"  kill {n}/{kills}: {what}, with {stored} episodes stored; sweep --resume")
             driver = Driver(["sweep", "--resume", sweep_id, "--workers", str(workers)], runs,
                             work / f"driver-{n:02d}.jsonl")
             result.resumes += 1
         driver.wait({0})
+        result.note_restarts(driver)
     except BaseException:
         if driver.process.poll() is None:
             driver.kill_all()

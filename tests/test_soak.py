@@ -3,6 +3,7 @@ a local sweep's driver and a training child killed with kill -9, a dashboard kil
 resumed, then nothing lost. The full mode (`make soak`) runs by hand; its report is in
 docs/reliability.md."""
 
+import re
 import subprocess
 import sys
 
@@ -26,3 +27,6 @@ def test_the_short_soak_survives_its_kills_and_loses_nothing(tmp_path):
     assert f"kills survived: {SHORT.kills + SHORT.dashboard_kills}" in report
     runs = 2 * SHORT.seeds + SHORT.dashboard_kills  # the sweep's trials, and a dashboard run per kill
     assert f"episodes checked: {runs * SHORT.steps // EPISODE_LENGTH}" in report
+    restarts = next(re.fullmatch(r"restarts after a kill: (\d+), (\d+) from a checkpoint.*", line) for line in report
+                    if line.startswith("restarts after a kill"))
+    assert int(restarts[2]) >= 1, "no resume continued from a checkpoint"

@@ -17,6 +17,7 @@ sys.path.insert(0, str(ROOT))
 from bench.faults import kill9, store_rows, trainer_pids, trial_rows, wait_until  # noqa: E402
 
 STEPS = 3000  # 15 episodes per trial
+RAY_START_S = 400  # for a trial's first episodes: Ray starts slowly on a busy machine
 
 
 @pytest.fixture
@@ -121,7 +122,7 @@ def test_ray_retries_a_killed_worker_from_its_last_checkpoint(runs_dir, grid_fil
     driver = start_ray_sweep(runs_dir, grid_file, out)
     try:
         (victim,) = wait_until(lambda: [r for r in trial_rows(runs_dir) if r["trial"] == 0 and r["episodes"] >= 3],
-                               "trial 0's third episode")
+                               "trial 0's third episode", timeout=RAY_START_S)
         (pid,) = trainer_pids(runs_dir / victim["run_id"])  # its Ray worker
         assert kill9(pid)
     except BaseException:
@@ -152,7 +153,7 @@ def test_a_stopped_ray_sweep_leaves_every_trial_resumable_one_awaiting_its_retry
     driver = start_ray_sweep(runs_dir, grid_file, out)
     frozen = None
     try:
-        rows = wait_until(lambda: each_trial_has(runs_dir, 1), "an episode of each trial")
+        rows = wait_until(lambda: each_trial_has(runs_dir, 1), "an episode of each trial", timeout=RAY_START_S)
         # Freeze the trial further on: the other, which the stop ends gracefully, has more to go.
         victim, other = sorted(rows, key=lambda r: -r["episodes"])
         (frozen,) = trainer_pids(runs_dir / victim["run_id"])
