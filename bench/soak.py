@@ -43,6 +43,10 @@ FULL = Mode(seeds=4, steps=6000, kills=20, dashboard_kills=2, workers=2, max_del
 SHORT = Mode(seeds=1, steps=1200, kills=2, dashboard_kills=1, workers=2, max_delay_s=1.0)
 
 
+def counted(n: int, thing: str) -> str:
+    return f"{n} {thing}{'s' * (n != 1)}"
+
+
 def say(line: str) -> None:
     print(line, flush=True)
 
@@ -63,10 +67,11 @@ def soak(mode: Mode, work: Path, seed: int) -> list[str]:
     each_dashboard = ", ".join(f"{n} {victim}" for victim, n in sorted(dashboard.kills.items()))
     return [
         f"sweep: {sweep.trials} trials x {mode.steps // EPISODE_LENGTH} episodes on {mode.workers} workers; "
-        f"{sum(sweep.kills.values())} kills survived ({each}), {sweep.resumes} resumes (sweep --resume)",
-        f"dashboard: {dashboard.runs} runs x {mode.steps // EPISODE_LENGTH} episodes; "
-        f"{sum(dashboard.kills.values())} kills survived ({each_dashboard}), "
-        f"{dashboard.runs} resumes (ddpg-tui resume)",
+        f"{counted(sum(sweep.kills.values()), 'kill')} survived ({each}), "
+        f"{counted(sweep.resumes, 'resume')} (sweep --resume)",
+        f"dashboard: {counted(dashboard.runs, 'run')} x {mode.steps // EPISODE_LENGTH} episodes; "
+        f"{counted(sum(dashboard.kills.values()), 'kill')} survived ({each_dashboard}), "
+        f"{counted(dashboard.runs, 'resume')} (ddpg-tui resume)",
         "checks: every trial and run finished; every episode stored once (ddpg-tui export); "
         "PRAGMA integrity_check ok; returns equal to the uninterrupted sweep's",
         f"restarts after a kill: {len(restarts)}, {len(resumed)} from a checkpoint (episodes "

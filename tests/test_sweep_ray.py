@@ -136,8 +136,10 @@ def test_ray_retries_a_killed_worker_from_its_last_checkpoint(runs_dir, grid_fil
     before = events[first:retry]
     checkpointed = max(e["episode"] for e in before if e["event"] == "checkpoint")
     reached = max(e["episode"] for e in before if e["event"] == "episode")
-    # The retry continued from the checkpoint the killed worker wrote last, not from the start.
-    assert 3 <= checkpointed <= events[retry]["start_episode"] <= reached
+    # The retry continued from the checkpoint the killed worker wrote last, not from the start:
+    # at least the one reported before the last episode seen at the kill (one per episode),
+    # at most the one after the last episode it reported.
+    assert victim["episodes"] - 1 <= checkpointed <= events[retry]["start_episode"] <= reached
     check_nothing_lost(runs_dir, uninterrupted)
 
 
