@@ -4,7 +4,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 RUN_ARGS ?= run --preset pendulum-uniform --no-ui
 
-.PHONY: install run test test-fast clean
+.PHONY: install run test test-fast soak clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -22,6 +22,10 @@ test: $(STAMP)
 
 test-fast: $(STAMP)  # the in-process tests: no CLI, training child, sweep, Ray, terminal or wheel (tests/README.md)
 	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
+
+# The fault soak (bench/soak.py): 20 kills of a sweep, 2 of the dashboard (~10-15 min on 2 cores).
+soak: $(STAMP)
+	$(BIN)/python -m bench.soak $(SOAK_ARGS)
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
