@@ -104,6 +104,7 @@ def test_a_stopped_and_resumed_per_run_equals_the_uninterrupted_run(tmp_path):
     assert first[:-1] + second == reference
 
 
+@pytest.mark.slow
 def test_the_cli_trains_a_per_population_whose_checkpoints_hold_the_fed_back_priorities(runs_dir):
     out = run_cli("run", "--no-ui", "--json", "--strategy", "per", "--population", "2", "--steps", "300",
                   "--seed", "4", *TINY, runs_dir=runs_dir)

@@ -19,6 +19,8 @@ from app.headless import run_headless
 from app.store import RunRow, RunStore
 from ddpg.config import RunConfig
 
+pytestmark = pytest.mark.slow  # the installed entry point, a training child
+
 ALTERNATE_SCREEN = "\x1b[?1049h"  # what a full-screen app such as the dashboard writes first
 
 

@@ -73,7 +73,7 @@ def _store(runs_dir: Path) -> sqlite3.Connection:
 
 def _trials(runs_dir: Path) -> list[sqlite3.Row]:
     with _store(runs_dir) as db:
-        return db.execute("SELECT t.*, r.status, r.episodes FROM trials t JOIN runs r USING (run_id)"
+        return db.execute("SELECT t.*, r.status, r.episodes, r.checkpoint_step FROM trials t JOIN runs r USING (run_id)"
                           " ORDER BY trial").fetchall()
 
 

@@ -1,5 +1,6 @@
-"""One driver per sweep, and a sweep in which a trial fails for real exits 1: the local
-backend through the installed entry point, with the test envs of tests/toy_envs_site."""
+"""One driver per sweep, a sweep in which a trial fails for real exits 1, and a second Ctrl-C
+aborts a sweep: the local backend through the installed entry point, with the test envs of
+tests/toy_envs_site."""
 
 from __future__ import annotations
 
@@ -9,8 +10,12 @@ import subprocess
 import time
 from pathlib import Path
 
+import pytest
+
 from conftest import CLI, TINY, run_cli
 from test_sweep import _episode_numbers, _store, _trials, _trials_so_far
+
+pytestmark = pytest.mark.slow  # sweep drivers and their training children
 
 GRID = """
 description = "a trial whose simulator raises beside one that trains"
@@ -72,3 +77,35 @@ def test_a_second_driver_is_refused_and_a_sweep_with_a_failed_trial_exits_1(runs
         (message,) = db.execute("SELECT message FROM runs WHERE run_id = ?", (exploding["run_id"],)).fetchone()
         assert "RuntimeError: the simulator exploded at step 300" in message
         assert db.execute("SELECT status FROM sweeps").fetchone()[0] == "failed"
+
+
+def test_a_second_interrupt_aborts_the_sweep_at_once_keeping_the_last_checkpoints(runs_dir, tmp_path, toy_envs):
+    grid = tmp_path / "grid.toml"
+    grid.write_text(GRID.replace('["GatedPendulum-v0", "ExplodingPendulum-v0"]', '["GatedPendulum-v0"]')
+                    .replace('["gated", "exploding"]', '["gated"]'))
+    # The gate never opens: a first Ctrl-C alone would wait for an episode end that never
+    # comes, so only the abort path can end this sweep.
+    env = {**os.environ, "DDPG_TUI_RUNS_DIR": str(runs_dir), "DDPG_TUI_TEST_GATE": str(tmp_path / "closed")}
+    command = [CLI, "sweep", str(grid), "--steps", "1000", *TINY,
+               "--set", "train.eval_every=100000", "--set", "train.checkpoint_every=1"]
+    driver = subprocess.Popen(command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                              start_new_session=True)
+    try:
+        wait_for_trials(runs_dir, driver, lambda rows: any(r["checkpoint_step"] for r in rows),
+                        "episode 1's checkpoint")
+        # SIGTERM is the same handler's second signal; two SIGINTs back to back may merge into one.
+        driver.send_signal(signal.SIGINT)
+        driver.send_signal(signal.SIGTERM)
+        assert driver.wait(timeout=60) == 130
+    finally:
+        if driver.poll() is None:
+            os.killpg(driver.pid, signal.SIGKILL)
+            driver.wait(10)
+    (gated,) = _trials(runs_dir)
+    with _store(runs_dir) as db:
+        sweep = db.execute("SELECT status, message FROM sweeps").fetchone()
+        run = db.execute("SELECT status, message, checkpoint_step FROM runs").fetchone()
+    assert tuple(sweep) == ("interrupted", "aborted by a second interrupt; trials keep their last checkpoints")
+    assert run["status"] == "interrupted"
+    assert _episode_numbers(runs_dir, gated["run_id"]) == [1]  # the held second episode is not stored
+    assert run["checkpoint_step"] == 200  # episode 1's checkpoint is kept

@@ -20,6 +20,8 @@ from app.tui.screens.live import LiveScreen
 from ddpg.checkpoint import LATEST
 from test_tui_terminal import SOCKET, TMUX, episodes, keys, tmux, wait_screen
 
+pytestmark = pytest.mark.slow  # a real training child under the dashboard, a terminal
+
 
 def test_K_kills_at_once_and_n_starts_a_new_run_from_its_settings(runs_dir):
     config = tiny_config(steps=100_000, seed=7)
