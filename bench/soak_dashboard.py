@@ -97,6 +97,15 @@ def stored_episodes(runs_dir: Path, run_id: str) -> int:
     return rows[0]["episodes"] if rows else 0
 
 
+def run_status(runs_dir: Path, run_id: str) -> str:
+    return store_rows(runs_dir, "SELECT status FROM runs WHERE run_id = ?", (run_id,))[0]["status"]
+
+
+class TooLate(Exception):
+    """The run finished before its kill: the dashboard stays open on a finished run, so the
+    kill hit nothing that trained. Not a failure of the promise, but no test of it either."""
+
+
 def kill_in_the_dashboard(runs_dir: Path, steps: int, victim: str, max_delay_s: float, rng: random.Random) -> str:
     """Train a run in the dashboard, kill -9 ``victim`` at a random moment; returns the run id."""
     before = run_ids(runs_dir)
@@ -113,8 +122,12 @@ def kill_in_the_dashboard(runs_dir: Path, steps: int, victim: str, max_delay_s: 
         time.sleep(rng.uniform(0, max_delay_s))
         if dashboard.process.poll() is not None:
             raise SoakFailure(f"the dashboard exited {dashboard.process.returncode} before the kill")
+        if run_status(runs_dir, run_id) != "running":
+            raise TooLate(run_id)
         if victim == "dashboard":
             kill9(dashboard.process.pid)
+            if run_status(runs_dir, run_id) == "finished":  # it finished between the look and the kill
+                raise TooLate(run_id)
             expected = -signal.SIGKILL
         else:
             (child,) = trainer_pids(runs_dir / run_id)
@@ -140,7 +153,11 @@ def soak_dashboard(work: Path, steps: int, kills: int, max_delay_s: float, unint
     killed = []
     for n in range(kills):
         victim = VICTIMS[n % len(VICTIMS)]
-        run_id = kill_in_the_dashboard(runs, steps, victim, max_delay_s, rng)
+        try:
+            run_id = kill_in_the_dashboard(runs, steps, victim, max_delay_s, rng)
+        except TooLate as late:
+            say(f"  dashboard kill {n + 1}/{kills}: run {late} finished before its kill; again, with no delay")
+            run_id = kill_in_the_dashboard(runs, steps, victim, 0.0, rng)
         result.kills[victim] = result.kills.get(victim, 0) + 1
         say(f"  dashboard kill {n + 1}/{kills}: its {victim}, with {stored_episodes(runs, run_id)} episodes stored; "
             "ddpg-tui resume")
