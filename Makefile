@@ -3,8 +3,10 @@ PYTHON ?= python3
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 RUN_ARGS ?= run --preset pendulum-uniform --no-ui
+# pytest-xdist processes for `make test`: the suite waits on its subprocesses much of the time.
+TEST_WORKERS ?= 2
 
-.PHONY: install run test test-fast soak clean
+.PHONY: install run test test-fast soak soak-short clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -18,14 +20,17 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/lint-imports --no-cache --no-logo
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup $(PYTEST_ARGS)
 
 test-fast: $(STAMP)  # the in-process tests: no CLI, training child, sweep, Ray, terminal or wheel (tests/README.md)
 	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
 
-# The fault soak (bench/soak.py): 20 kills of a sweep, 2 of the dashboard (~10-15 min on 2 cores).
+# The fault soak (bench/soak.py): 20 kills of a sweep, 2 of the dashboard (~10 min on 2 cores).
 soak: $(STAMP)
 	$(BIN)/python -m bench.soak $(SOAK_ARGS)
+
+soak-short: $(STAMP)  # its short mode, as a test (tests/test_soak.py): what CI runs after `make test`
+	$(BIN)/python -m pytest -m soak $(PYTEST_ARGS)
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

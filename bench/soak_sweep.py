@@ -158,6 +158,15 @@ def kill_a_child(driver: Driver, rng: random.Random) -> str:
     return run_id
 
 
+def check_ended_before_the_signal(runs_dir: Path, driver: Driver) -> None:
+    """SIGTERM's default action is allowed only to a driver that had recorded the sweep's end
+    and was exiting (its handler is gone by then): the other trials had finished meanwhile."""
+    (sweep,) = store_rows(runs_dir, "SELECT status FROM sweeps")
+    if sweep["status"] == "running":
+        raise SoakFailure("SIGTERM killed the sweep driver mid-sweep, not a graceful stop: "
+                          f"{tail(driver.log.with_suffix('.err'))}")
+
+
 def victims(kills: int, rng: random.Random) -> list[str]:
     """As many driver kills as child kills (one more of either for an odd count), in a random order."""
     chosen = ["driver", "training child"] * (kills // 2) + [rng.choice(["driver", "training child"])] * (kills % 2)
@@ -194,7 +203,8 @@ def soak_sweep(work: Path, seeds: int, steps: int, workers: int, kills: int, max
             else:
                 what = f"the training child of {kill_a_child(driver, rng)}"
                 driver.process.send_signal(signal.SIGTERM)  # as a user stops it, to resume the failed trial
-                driver.wait({1, 130})
+                if driver.wait({1, 130, -signal.SIGTERM}) == -signal.SIGTERM:
+                    check_ended_before_the_signal(runs, driver)
             result.kills[victim] += 1
             result.note_restarts(driver)
             stored = sum(r["episodes"] for r in trial_rows(runs))

@@ -19,6 +19,19 @@ settings.load_profile("ddpg-tui")
 # (train.threads): torch's one thread per core crawls beside the suite's subprocesses.
 torch.set_num_threads(1)
 
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Under `pytest -n N --dist loadgroup` (make test) the tests of a module with a
+    module-scoped fixture (a reference run, a built wheel) stay on one worker, so that
+    fixture is made once; every other test goes wherever a worker is free."""
+    for item in items:
+        fixtures = getattr(item, "_fixtureinfo", None)
+        defs = fixtures.name2fixturedefs.values() if fixtures else ()
+        if any(d.scope == "module" for chain in defs for d in chain):
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
 ROOT = Path(__file__).resolve().parents[1]
 CLI = shutil.which("ddpg-tui", path=str(Path(sys.executable).parent)) or "ddpg-tui"
 

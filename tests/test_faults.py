@@ -17,8 +17,8 @@ from conftest import CLI, TINY, run_cli
 
 pytestmark = pytest.mark.slow  # real processes signalled, killed and starved of disk
 
-# 12 Pendulum episodes, a checkpoint after each.
-RUN = ["run", "--no-ui", "--json", "--steps", "2400", "--seed", "21", *TINY,
+# 8 Pendulum episodes, a checkpoint after each: the signals and kills below come by episode 6.
+RUN = ["run", "--no-ui", "--json", "--steps", "1600", "--seed", "21", *TINY,
        "--set", "train.checkpoint_every=1", "--set", "buffer.size=700"]
 
 

@@ -1,7 +1,7 @@
 """The fault soak's short mode through its entry point, `python -m bench.soak --short`:
 a local sweep's driver and a training child killed with kill -9, a dashboard killed, each
-resumed, then nothing lost. The full mode (`make soak`) runs by hand; its report is in
-docs/reliability.md."""
+resumed, then nothing lost. Outside `make test`: `make soak-short` runs it (CI does), the
+full mode (`make soak`) runs by hand; its report is in docs/reliability.md."""
 
 import re
 import subprocess
@@ -17,6 +17,7 @@ from bench.soak_checks import EPISODE_LENGTH  # noqa: E402
 
 
 @pytest.mark.slow
+@pytest.mark.soak
 def test_the_short_soak_survives_its_kills_and_loses_nothing(tmp_path):
     done = subprocess.run([sys.executable, "-m", "bench.soak", "--short", "--seed", "1", "--dir", str(tmp_path)],
                           cwd=ROOT, capture_output=True, text=True, timeout=540)

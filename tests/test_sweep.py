@@ -28,6 +28,10 @@ labels = ["uniform", "softmax"]
 """
 
 
+FAULT_STEPS = 2000  # the fault tests' trials: 10 episodes, a stop or kill at episode 3 or 4 leaves room
+FAULT_EPISODES = list(range(1, FAULT_STEPS // 200 + 1))
+
+
 @pytest.fixture
 def grid_file(tmp_path: Path) -> Path:
     path = tmp_path / "small.toml"
@@ -169,7 +173,7 @@ def test_bad_sweep_input_exits_2_and_writes_nothing(runs_dir, args, message):
 @pytest.mark.slow
 def test_a_killed_driver_resumes_with_each_trial_exactly_once(runs_dir, grid_file):
     env = {**os.environ, "DDPG_TUI_RUNS_DIR": str(runs_dir), "COLUMNS": "120"}
-    args = [CLI, "sweep", str(grid_file), "--steps", "3000", "--workers", "1", *TINY]
+    args = [CLI, "sweep", str(grid_file), "--steps", str(FAULT_STEPS), "--workers", "1", *TINY]
     driver = subprocess.Popen(args, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                               start_new_session=True)
     try:
@@ -192,7 +196,7 @@ def test_a_killed_driver_resumes_with_each_trial_exactly_once(runs_dir, grid_fil
     assert done.returncode == 0, done.stderr
     for r in _trials(runs_dir):
         assert r["status"] == "finished"
-        assert _episode_numbers(runs_dir, r["run_id"]) == list(range(1, 16))  # 3,000 steps: 15 episodes, once each
+        assert _episode_numbers(runs_dir, r["run_id"]) == FAULT_EPISODES  # once each
     with _store(runs_dir) as db:
         assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
         assert db.execute("SELECT status FROM sweeps").fetchone()[0] == "finished"
@@ -202,7 +206,7 @@ def test_a_killed_driver_resumes_with_each_trial_exactly_once(runs_dir, grid_fil
 def test_a_checkpoint_ahead_of_the_stored_episodes_makes_its_trial_start_over(runs_dir, grid_file):
     """A killed driver's child may checkpoint episodes the driver never recorded; resuming
     from that checkpoint would leave them missing."""
-    interrupt_sweep(runs_dir, [str(grid_file), "--seeds", "1", "--steps", "3000", "--workers", "1", *TINY], 4)
+    interrupt_sweep(runs_dir, [str(grid_file), "--seeds", "1", "--steps", str(FAULT_STEPS), "--workers", "1", *TINY], 4)
     (first, *_) = [r for r in _trials(runs_dir) if r["status"] == "interrupted"]
     with _store(runs_dir) as db:  # the driver "never saw" the last two episodes
         last = db.execute("SELECT max(episode) FROM episodes WHERE run_id = ?", (first["run_id"],)).fetchone()[0]
@@ -211,7 +215,7 @@ def test_a_checkpoint_ahead_of_the_stored_episodes_makes_its_trial_start_over(ru
     assert done.returncode == 0, done.stderr
     assert f"{first['run_id']}: its checkpoint is ahead of the stored episodes; the trial starts over" in done.stderr
     for r in _trials(runs_dir):
-        assert _episode_numbers(runs_dir, r["run_id"]) == list(range(1, 16))
+        assert _episode_numbers(runs_dir, r["run_id"]) == FAULT_EPISODES
 
 
 @pytest.mark.slow
@@ -219,7 +223,8 @@ def test_population_packs_fresh_trials_and_a_stopped_pack_resumes_trial_by_trial
     """--population 2: seed-major, the packs are (uniform 0, softmax 0) and (uniform 1,
     softmax 1), each one process (whose output goes to its first trial's train.log). Ctrl-C
     stops a pack at an episode end of both; the resumed trials continue alone."""
-    interrupt_sweep(runs_dir, [str(grid_file), "--steps", "3000", "--workers", "1", "--population", "2", *TINY], 3)
+    interrupt_sweep(runs_dir, [str(grid_file), "--steps", str(FAULT_STEPS), "--workers", "1", "--population", "2",
+                               *TINY], 3)
     stopped = _trials(runs_dir)
     assert [r["status"] for r in stopped] == ["interrupted", "pending", "interrupted", "pending"]
     assert stopped[0]["episodes"] == stopped[2]["episodes"] >= 3  # one pack: stepped together
@@ -231,7 +236,7 @@ def test_population_packs_fresh_trials_and_a_stopped_pack_resumes_trial_by_trial
     assert done.returncode == 0, done.stderr
     for r in _trials(runs_dir):
         assert r["status"] == "finished"
-        assert _episode_numbers(runs_dir, r["run_id"]) == list(range(1, 16))
+        assert _episode_numbers(runs_dir, r["run_id"]) == FAULT_EPISODES
     logs = [(runs_dir / r["run_id"] / "train.log").exists() for r in _trials(runs_dir)]
     assert logs == [True, True, True, False]  # trials 0 and 2 resumed alone; 1 and 3 a fresh pack
 

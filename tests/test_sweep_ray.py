@@ -1,5 +1,5 @@
-"""The ray backend through the CLI: a sweep on a real local Ray, a bad --address, no Ray;
-a trial's worker killed (Ray retries it), Ctrl-C and --resume."""
+"""The ray backend through the CLI: a sweep on a real local Ray whose trial's worker is
+killed (Ray retries it), Ctrl-C and --resume, a bad --address, no Ray."""
 
 import json
 import os
@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from conftest import CLI, ROOT, TINY, run_cli
-from test_sweep import SMALL_GRID, _episode_numbers, check_small_sweep
+from test_sweep import SMALL_GRID, _episode_numbers
 
 sys.path.insert(0, str(ROOT))
 from bench.faults import kill9, store_rows, trainer_pids, trial_rows, wait_until  # noqa: E402
@@ -27,17 +27,6 @@ def grid_file(tmp_path: Path) -> Path:
     path = tmp_path / "small.toml"
     path.write_text(SMALL_GRID)
     return path
-
-
-@pytest.mark.slow
-def test_ray_sweep_stores_every_trial(runs_dir, grid_file):
-    pytest.importorskip("ray")
-    done = run_cli("sweep", str(grid_file), "--backend", "ray", "--workers", "2", "--steps", "2000", "--json",
-                   *TINY, runs_dir=runs_dir)
-    check_small_sweep(runs_dir, done)  # also: Tune printed nothing else to stdout
-    lines = [json.loads(line) for line in done.stdout.splitlines()]
-    assert {line["trial"] for line in lines if line["event"] == "episode"} == {0, 1, 2, 3}
-    assert list((runs_dir / "ray").iterdir()), "Tune's experiment lives in the runs folder"
 
 
 @pytest.mark.parametrize("address, message", [
@@ -118,7 +107,11 @@ def check_nothing_lost(runs_dir: Path, uninterrupted: dict[str, list[float]]) ->
 
 
 @pytest.mark.slow
-def test_ray_retries_a_killed_worker_from_its_last_checkpoint(runs_dir, grid_file, tmp_path, uninterrupted):
+def test_a_ray_sweep_trains_as_the_local_one_and_retries_a_killed_worker_from_its_checkpoint(
+        runs_dir, grid_file, tmp_path, uninterrupted):
+    """Every trial a Tune trial on a fresh local Ray, its --json lines (nothing else on
+    stdout) and exit 0 as the local backend's, Tune's records in runs/ray/; and a trial whose
+    worker is killed mid-run is retried by Ray from its last checkpoint, losing nothing."""
     pytest.importorskip("ray")
     out = tmp_path / "sweep.jsonl"
     driver = start_ray_sweep(runs_dir, grid_file, out)
@@ -132,6 +125,8 @@ def test_ray_retries_a_killed_worker_from_its_last_checkpoint(runs_dir, grid_fil
         raise
     code, lines = wait_driver(driver, out)
     assert code == 0
+    assert {line["trial"] for line in lines if line["event"] == "episode"} == {0, 1}
+    assert list((runs_dir / "ray").iterdir()), "Tune's experiment lives in the runs folder"
 
     events = [line for line in lines if line["trial"] == 0]
     first, retry = [i for i, line in enumerate(events) if line["event"] == "run_started"]
