@@ -18,7 +18,8 @@ from conftest import CLI, TINY, run_cli
 pytestmark = pytest.mark.slow  # real processes signalled, killed and starved of disk
 
 # 8 Pendulum episodes, a checkpoint after each: the signals and kills below come by episode 6.
-RUN = ["run", "--no-ui", "--json", "--steps", "1600", "--seed", "21", *TINY,
+EPISODES = 8
+RUN = ["run", "--no-ui", "--json", "--steps", str(200 * EPISODES), "--seed", "21", *TINY,
        "--set", "train.checkpoint_every=1", "--set", "buffer.size=700"]
 
 
@@ -46,7 +47,7 @@ def reference(tmp_path_factory) -> list[tuple]:
     out = run_cli(*RUN, runs_dir=runs)
     assert out.returncode == 0, out.stderr
     rows = episode_rows(runs)
-    assert [r[0] for r in rows] == list(range(1, 13))
+    assert [r[0] for r in rows] == list(range(1, EPISODES + 1))
     return rows
 
 

@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import tomllib
 import venv
 import zipfile
 from pathlib import Path
@@ -110,11 +111,12 @@ def test_a_shipped_preset_trains_an_episode(cli):
 
 
 def test_a_shipped_grid_sweeps_one_seed(cli):
-    out = cli("sweep", "seed-figure1", "--seeds", "1", "--episodes", "1", "--no-ui", "--json", *TINY)
+    out = cli("sweep", "fig1-claims", "--seeds", "1", "--episodes", "1", "--no-ui", "--json", *TINY)
     assert out.returncode == 0, out.stderr
     finished = [line["configuration"] for line in map(json.loads, out.stdout.splitlines())
                 if line["event"] == "finished" and line["status"] == "finished"]
-    assert len(finished) == len(set(finished)) == 12, out.stdout
+    configurations = tomllib.loads((ROOT / "presets/grids/fig1-claims.toml").read_text())["axes"][0]["values"]
+    assert len(finished) == len(set(finished)) == len(configurations), out.stdout
 
 
 def test_bench_says_it_needs_a_checkout(cli):
