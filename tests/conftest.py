@@ -46,9 +46,10 @@ TINY = [
 ]
 
 
-def run_cli(*args: str, runs_dir: Path | None = None, timeout: float = 300, **kwargs) -> subprocess.CompletedProcess:
-    """Run the installed console script, as a user would."""
-    env = {**os.environ, "COLUMNS": "120"}
+def run_cli(*args: str, runs_dir: Path | None = None, timeout: float = 300, env: dict[str, str] | None = None,
+            **kwargs) -> subprocess.CompletedProcess:
+    """Run the installed console script, as a user would (in ``env``, default this process's)."""
+    env = {**(os.environ if env is None else env), "COLUMNS": "120"}
     env.pop("DDPG_TUI_RUNS_DIR", None)
     if runs_dir is not None:
         env["DDPG_TUI_RUNS_DIR"] = str(runs_dir)

@@ -1,11 +1,15 @@
 """The ray backend through the CLI: a sweep on a real local Ray whose trial's worker is
 killed (Ray retries it), Ctrl-C and --resume, a bad --address, no Ray."""
 
+import contextlib
 import json
 import os
+import shutil
 import signal
+import socket
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -15,6 +19,7 @@ from test_sweep import SMALL_GRID, _episode_numbers
 
 sys.path.insert(0, str(ROOT))
 from bench.faults import kill9, store_rows, trainer_pids, trial_rows, wait_until  # noqa: E402
+from ddpg.checkpoint import LATEST  # noqa: E402
 
 STEPS = 2000  # 10 episodes per trial
 RAY_START_S = 400  # for a trial's first episodes: Ray starts slowly on a busy machine
@@ -38,6 +43,48 @@ def test_a_bad_address_exits_2_and_writes_nothing(runs_dir, address, message):
     done = run_cli("sweep", "seed-figure1", "--backend", "ray", "--address", address, runs_dir=runs_dir, timeout=60)
     assert done.returncode == 2, done.stderr
     assert message in done.stderr
+    assert not runs_dir.exists()
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def token_cluster():
+    """A Ray head that wants a token, with its own port, temp dir and process group: what
+    `ray start --head` on a cluster's head node is by default (token authentication)."""
+    pytest.importorskip("ray")
+    temp = Path(tempfile.mkdtemp(prefix="ray-", dir="/tmp"))  # Ray's socket paths must stay short
+    port = free_port()
+    env = {**os.environ, "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": "0123456789abcdef" * 2, "HOME": str(temp)}
+    ray = str(Path(sys.executable).with_name("ray"))
+    head = subprocess.Popen([ray, "start", "--head", "--port", str(port), "--num-cpus", "1", "--temp-dir", str(temp / "r"),
+                             "--include-dashboard=false", "--disable-usage-stats"],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        _, err = head.communicate(timeout=180)
+        assert head.returncode == 0, err
+        yield f"127.0.0.1:{port}"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(head.pid, signal.SIGKILL)  # the head's daemons stay in the group `ray start` began
+        shutil.rmtree(temp, ignore_errors=True)
+
+
+@pytest.mark.parametrize("token", ["wrong", "missing"])
+def test_a_wrong_or_missing_ray_token_exits_2_and_writes_nothing(runs_dir, tmp_path, token_cluster, token):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_AUTH")} | {"HOME": str(tmp_path)}
+    if token == "wrong":
+        env |= {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": "f" * 32}
+    done = run_cli("sweep", "seed-figure1", "--backend", "ray", "--address", token_cluster, runs_dir=runs_dir,
+                   timeout=120, env=env)
+    assert done.returncode == 2, done.stderr
+    assert f"--address {token_cluster}: cannot join the Ray cluster" in done.stderr
+    assert "token" in done.stderr.lower()
     assert not runs_dir.exists()
 
 
@@ -182,3 +229,32 @@ def test_a_stopped_ray_sweep_leaves_every_trial_resumable_one_awaiting_its_retry
     starts = [line["start_episode"] for line in lines if line["event"] == "run_started"]
     assert len(starts) == 2 and min(starts) > 0, "both continued from a checkpoint"
     check_nothing_lost(runs_dir, uninterrupted)
+
+
+@pytest.mark.slow
+def test_a_retried_trial_that_cannot_see_its_checkpoint_fails_and_says_so(runs_dir, tmp_path):
+    """As on a node that does not share the runs folder: the worker is frozen, its checkpoint
+    taken away, then it is killed; each retry finds Ray's checkpoint but not the file."""
+    pytest.importorskip("ray")
+    grid = tmp_path / "one.toml"
+    grid.write_text(SMALL_GRID.replace(', { kind = "softmax", beta = 0.5 }]', "]").replace(', "softmax"]', "]"))
+    out = tmp_path / "sweep.jsonl"
+    driver = start_ray_sweep(runs_dir, grid, out)
+    try:
+        (trial,) = wait_until(lambda: [r for r in trial_rows(runs_dir) if r["episodes"] >= 2], "episode 2",
+                              timeout=RAY_START_S)
+        run_dir = runs_dir / trial["run_id"]
+        (worker,) = trainer_pids(run_dir)
+        os.kill(worker, signal.SIGSTOP)
+        (run_dir / LATEST).rename(tmp_path / LATEST)
+        assert kill9(worker)
+        code = driver.wait(RAY_START_S)
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+    assert code == 1, out.with_suffix(".err").read_text()
+    (failed,) = trial_rows(runs_dir)
+    assert failed["status"] == "failed"
+    assert "Ray gave up on the trial" in failed["message"]
+    assert "the runs folder must be on storage that every Ray node shares" in failed["message"]
+
