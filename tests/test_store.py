@@ -104,3 +104,33 @@ def test_a_store_made_before_value_states_gets_the_column(tmp_path):
         store.record(run_id, Eval(800, 4, -700.0, 9.0, -29.0, -33.0, (-700.0,), 57))
         assert [r["value_states"] for r in store.evals(run_id)] == [None, None, 57]
         assert store.integrity_ok()
+
+
+def test_a_restart_drops_the_rows_its_crashed_process_wrote_after_the_checkpoint(tmp_path):
+    """The recorder of a resumed run rewinds the store to its checkpoint first: what the
+    crashed process stored after it is gone before the resumed run trains a step, and stays
+    gone where the resumed run stops short of where the crash was."""
+    from app.recording import RunRecorder
+    from ddpg.events import Checkpoint, RunStarted
+
+    def started(step=0, episode=0):
+        return RunStarted("Pendulum-v1", "uniform", 3, 1, 1000, None, 0, step, episode)
+
+    def episode(n, ret):
+        return Episode(n, 200 * n, ret, 200, {"all": 200 * n}, None, 1.0)
+
+    with RunStore(tmp_path) as store:
+        run_id = store.create_run(RunConfig())
+        crashed = RunRecorder(store, run_id, tensorboard=False)
+        for e in [started(), episode(1, -10.0), Checkpoint(200, 1, "x"), episode(2, -20.0),
+                  Update(450, 50, 9.0, 9.0, 9.0), Eval(400, 2, -5.0, 1.0, 0.0, 0.0, (-5.0,)), episode(3, -30.0)]:
+            crashed(e)  # killed here: no Finished
+        resumed = RunRecorder(store, run_id, tensorboard=False)
+        resumed(started(200, 1))
+        assert [r["episode"] for r in store.episodes(run_id)] == [1]
+        row = store.get_run(run_id)
+        assert (row.status, row.steps, row.episodes, row.last_return) == ("running", 200, 1, -10.0)
+        for e in [episode(2, -21.0), Finished("interrupted", 400, 2, "stopped")]:
+            resumed(e)
+        assert [(r["episode"], r["return"]) for r in store.episodes(run_id)] == [(1, -10.0), (2, -21.0)]
+        assert store.evals(run_id) == [] and store.updates(run_id) == []  # from after the checkpoint: dropped
