@@ -26,6 +26,7 @@ from pydantic import ValidationError
 from app import stats
 from app.store import RunStore, StoreError, check_run_id
 from ddpg.config import RunConfig, stored_config
+from ddpg.presets import flat_fields
 
 FINAL_EPISODES = 10  # the final return is the mean of the last 10 episode returns
 METRICS = ("final", "auc", "eval")
@@ -138,18 +139,8 @@ def _run_config(store: RunStore, run_id: str) -> RunConfig:
                            str(exc).splitlines()[0]) from None
 
 
-def _flat(data: dict, prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in data.items():
-        if isinstance(value, dict):
-            out.update(_flat(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
-
-
 def _experiment_fields(config: RunConfig) -> dict[str, Any]:
-    return {k: v for k, v in _flat(config.model_dump(mode="json")).items() if k not in REPETITION_FIELDS}
+    return {k: v for k, v in flat_fields(config.model_dump(mode="json")).items() if k not in REPETITION_FIELDS}
 
 
 def _buffer_size(size: int) -> str:

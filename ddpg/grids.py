@@ -35,10 +35,13 @@ class GridError(ValueError):
     """A grid that cannot be found, read or expanded; the message is for the user."""
 
 
+FIELD_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$"  # a dotted RunConfig field
+
+
 class Axis(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    field: str = Field(min_length=1, pattern=r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*$")
+    field: str = Field(min_length=1, pattern=FIELD_PATTERN)
     values: list[Any] = Field(min_length=1)
     labels: list[str] | None = None
 
@@ -101,16 +104,26 @@ def grids_dir() -> Path:
     return presets_dir() / "grids"
 
 
-def grid_names() -> list[str]:
-    folder = grids_dir()
+def toml_names(folder: Path) -> list[str]:
+    """The names of the TOML files shipped in ``folder`` (grids, search spaces)."""
     return sorted(p.stem for p in folder.glob("*.toml")) if folder.is_dir() else []
+
+
+def toml_path(name_or_path: str, folder: Path) -> Path | None:
+    """A shipped file's name (a file in ``folder``) or a TOML path; None where there is no such file."""
+    looks_like_path = name_or_path.endswith(".toml") or "/" in name_or_path
+    path = Path(name_or_path) if looks_like_path else folder / f"{name_or_path}.toml"
+    return path if path.is_file() else None
+
+
+def grid_names() -> list[str]:
+    return toml_names(grids_dir())
 
 
 def load_grid(name_or_path: str) -> Grid:
     """A shipped grid's name or a TOML path -> a validated Grid (GridError otherwise)."""
-    looks_like_path = name_or_path.endswith(".toml") or "/" in name_or_path
-    path = Path(name_or_path) if looks_like_path else grids_dir() / f"{name_or_path}.toml"
-    if not path.is_file():
+    path = toml_path(name_or_path, grids_dir())
+    if path is None:
         known = ", ".join(grid_names()) or "none"
         raise GridError(f"no grid {name_or_path!r} (shipped grids: {known})")
     try:
@@ -126,31 +139,47 @@ def parse_grid(data: dict[str, Any], where: str = "grid") -> Grid:
         raise GridError(f"{where}: " + "; ".join(describe_errors(exc))) from None
 
 
+def base_data(base: str | None, fixed: dict[str, Any], where: str = "grid base") -> dict[str, Any]:
+    """The base preset's data (none: the defaults) with the ``[set]`` fields assigned; GridError
+    naming ``where`` for a preset that cannot be read."""
+    try:
+        data = load_preset(base) if base else {}
+    except PresetError as exc:
+        raise GridError(f"{where}: {exc}") from None
+    for dotted, value in fixed.items():
+        data = _assign(data, dotted, value)
+    return data
+
+
+def build_configuration(base: dict[str, Any], assignments: list[tuple[str, Any]],
+                        overrides: list[dict[str, Any]], description: str) -> RunConfig:
+    """``base`` with each (dotted field, value) assigned, then ``overrides`` merged, validated
+    (ValidationError): one configuration of a grid, or one trial of a search space."""
+    data = base
+    for dotted, value in assignments:
+        data = _assign(data, dotted, value)
+    for override in overrides:
+        data = deep_merge(data, override)
+    return RunConfig.model_validate({**data, "description": description})
+
+
 def configurations(grid: Grid, overrides: list[dict[str, Any]] = ()) -> list[Configuration]:
     """Every configuration of the grid, validated; ``overrides`` (``--set``, ``--episodes``)
     come last. Raises GridError naming the configuration and the field."""
-    try:
-        base = load_preset(grid.base) if grid.base else {}
-    except PresetError as exc:
-        raise GridError(f"grid base: {exc}") from None
-    for dotted, value in grid.set.items():
-        base = _assign(base, dotted, value)
+    base = base_data(grid.base, grid.set)
     combos = list(itertools.product(*(list(zip(a.value_labels, a.values)) for a in grid.axes)))
     if len(combos) * grid.seeds > MAX_TRIALS:
         raise GridError(f"{len(combos)} configurations x {grid.seeds} seeds is more than {MAX_TRIALS:,} trials")
     out = []
     for combo in combos:
-        data = base
-        for axis, (_, value) in zip(grid.axes, combo):
-            data = _assign(data, axis.field, value)
-        for override in overrides:
-            data = deep_merge(data, override)
         name = "-".join(label for label, _ in combo) or "base"
-        data = {**data, "description": f"{name}: {grid.description}" if grid.description else name}
+        assignments = [(axis.field, value) for axis, (_, value) in zip(grid.axes, combo)]
         try:
-            out.append(Configuration(name, RunConfig.model_validate(data)))
+            config = build_configuration(base, assignments, list(overrides),
+                                         f"{name}: {grid.description}" if grid.description else name)
         except ValidationError as exc:
             raise GridError(f"configuration {name!r}: " + "; ".join(describe_errors(exc))) from None
+        out.append(Configuration(name, config))
     return out
 
 

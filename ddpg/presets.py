@@ -87,6 +87,17 @@ def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]
     return out
 
 
+def flat_fields(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested tables as dotted fields: ``{"agent": {"tau": 0.01}}`` -> ``{"agent.tau": 0.01}``."""
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            out.update(flat_fields(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
 def field_overrides(*, env: str | None = None, strategy_params: dict[str, Any] | None = None,
                     buffer_size: Any = None, budget: tuple[str, Any] | None = None,
                     seed: Any = None) -> dict[str, Any]:
