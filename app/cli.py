@@ -23,6 +23,7 @@ from rich.table import Table
 from ddpg import __version__, strategies
 from ddpg.config import AgentConfig, RunConfig
 from ddpg.grids import grid_names
+from ddpg.spaces import space_names
 from ddpg.presets import (PresetError, build_config, describe_errors, field_overrides, list_presets, parse_set,
                           preset_names)
 
@@ -88,6 +89,11 @@ def complete_run_ids(ctx: typer.Context) -> list[tuple[str, str]]:
 def complete_sweep_ids(ctx: typer.Context) -> list[tuple[str, str]]:
     """Shell completion: the store's sweep ids, each described by its grid."""
     return _store_rows(ctx, "SELECT sweep_id, grid FROM sweeps ORDER BY created_at")
+
+
+def complete_study_ids(ctx: typer.Context) -> list[tuple[str, str]]:
+    """Shell completion: the store's study ids, each described by its space and status."""
+    return _store_rows(ctx, "SELECT study_id, space || ' ' || status FROM studies ORDER BY created_at")
 
 
 def complete_compare_targets(ctx: typer.Context) -> list[tuple[str, str]]:
@@ -534,6 +540,124 @@ def sweeps(
         from app.tui.app import make_app
 
         make_app(root, sweep=watch).run()
+
+
+class Pruner(str, enum.Enum):
+    median = "median"
+    none = "none"
+
+
+def _given(**options) -> list[str]:
+    """The names of the options given (not None, not empty), as ``--seeds, --set``."""
+    return [f"--{name.replace('_', '-')}" for name, value in options.items() if value not in (None, [])]
+
+
+@app.command()
+def tune(
+    space: Optional[str] = typer.Argument(None, metavar="SPACE", autocompletion=space_names,
+                                          help="A shipped search space's name (`presets/spaces/`) or a TOML path."),
+    resume_id: Optional[str] = typer.Option(None, "--resume", metavar="STUDY_ID", autocompletion=complete_study_ids,
+                                            help="Continue a study: its unfinished trial from its runs' checkpoints, "
+                                                 "then new trials."),
+    trials: Optional[int] = typer.Option(None, "--trials", min=1, max=100_000, metavar="N",
+                                         help="Trials to run [the space's]; with --resume, trials to add."),
+    seeds: Optional[int] = typer.Option(None, "--seeds", min=1, max=1_000, metavar="K",
+                                        help="Runs per trial, seeds 0..K-1 [the space's]."),
+    episodes: Optional[int] = typer.Option(None, "--episodes", metavar="N", help="Budget of every run, in episodes."),
+    steps: Optional[int] = typer.Option(None, "--steps", metavar="N", help="Budget of every run, in env steps."),
+    set_: list[str] = typer.Option([], "--set", metavar="FIELD=VALUE",
+                                   help="Override a field of every run: dotted.field=value (repeatable)."),
+    metric: Optional[CompareMetric] = typer.Option(None, "--metric",
+                                                   help="A trial's value: the IQM over its seeds of the final or AUC "
+                                                        "training return, or of the last evaluation, as in compare "
+                                                        "[final]."),
+    pruner: Optional[Pruner] = typer.Option(None, "--pruner",
+                                            help="median: stop trials whose curve falls below the median of earlier "
+                                                 "trials at the same episode; none [median]."),
+    seed: Optional[int] = typer.Option(None, "--seed", min=0, max=2**31 - 1, metavar="N",
+                                       help="Seed of the sampler (TPE) [the space's]; runs' seeds are 0..K-1."),
+    workers: Optional[int] = typer.Option(None, "--workers", metavar="N", help="Processes at once [one per core]."),
+    population: int = typer.Option(1, "--population", min=1, max=256, metavar="K",
+                                   help="Train a trial's fresh runs K to a process, as one population with batched "
+                                        "networks."),
+    best_preset: Optional[Path] = typer.Option(None, "--best-preset", metavar="FILE",
+                                               help="Write the best configuration as a preset "
+                                                    "[RUNS_DIR/STUDY_ID-best.toml]."),
+    runs_dir: Optional[Path] = RUNS_DIR,
+    no_ui: bool = typer.Option(False, "--no-ui", help="Headless, as every study driver runs: a progress bar a trial, "
+                               "a line as each trial ends."),
+    json_out: bool = typer.Option(False, "--json", help="On stdout, a JSON line as each trial ends, then one for the "
+                                  "study; nothing else."),
+    tensorboard: Optional[Path] = TENSORBOARD,
+    no_tensorboard: bool = NO_TENSORBOARD,
+) -> None:
+    """Search a space of hyperparameters with Optuna: each trial a few seeded runs, its value their IQM; pruning, resume, the best as a preset."""
+    from app.compare import CompareError, check_output_path
+    from app.store import StoreError
+    from app.sweeps.errors import SweepError
+    from app.sweeps.start import make_backend
+    from app.tuning.report import seeds as seeds_words, trial_line, trial_record
+    from app.tuning.start import conclude, plan_study, resume_study, start_study
+    from ddpg.spaces import SpaceError
+
+    if (space is None) == (resume_id is None):
+        fail("invalid study", ["give a SPACE to start a study, or --resume STUDY_ID to continue one (not both)"])
+    tensorboard = tensorboard_option(tensorboard, no_tensorboard)
+    root = runs_dir_option(runs_dir)
+
+    def on_trial(trial) -> None:
+        if json_out:
+            typer.echo(json.dumps(trial_record(study_id[0], trial)))
+        else:
+            err.print(trial_line(trial), markup=False)
+
+    study_id = [resume_id]
+    try:
+        if best_preset is not None:
+            check_output_path(best_preset, "--best-preset")
+        if resume_id is not None:
+            given = _given(seeds=seeds, episodes=episodes, steps=steps, set=set_, metric=metric, pruner=pruner, seed=seed)
+            if given:
+                raise SweepError(f"{', '.join(given)}: a resumed study keeps its space, budget and settings")
+            runner = make_backend("local", workers, None, population)
+            session = resume_study(root, resume_id, runner, more=trials, on_trial=on_trial, tensorboard=tensorboard)
+        else:
+            flags = _flag_overrides(None, None, None, None, None, episodes, steps, None)
+            overrides = [o for o in [flags, *(parse_set(s) for s in set_)] if o]
+            plan = plan_study(space, overrides, seeds=seeds, trials=trials, seed=seed,
+                              metric=(metric or CompareMetric.final).value, pruner=(pruner or Pruner.median).value)
+            for config in {c.model_dump_json(exclude={"description"}): c for c in plan.checked}.values():
+                check_preflight(config)
+            runner = make_backend("local", workers, None, population)
+
+            def on_start(new_id: str) -> None:
+                study_id[0] = new_id
+                err.print(f"study {new_id} · {plan.space.trials} trials of {seeds_words(plan.space.seeds)}", markup=False)
+
+            _, session = start_study(root, plan, runner, on_trial=on_trial, on_start=on_start, tensorboard=tensorboard)
+    except (SpaceError, SweepError, PresetError, CompareError) as exc:
+        fail("invalid study", getattr(exc, "lines", [str(exc)]))
+    except StoreError as exc:
+        fail("cannot run the study", [str(exc)])
+    if session.message:
+        err.print(f"study {session.status}: {session.message}", markup=False)
+    conclude(root, study_id[0], best_preset=best_preset, json_out=json_out, out=Console(), err=err)
+    if session.status == "failed" or any(t.state == "failed" for t in session.ended):
+        raise typer.Exit(EXIT_FAILED)
+    if session.status != "finished":
+        raise typer.Exit(EXIT_INTERRUPTED)
+
+
+@app.command()
+def studies(runs_dir: Optional[Path] = RUNS_DIR, json_out: bool = JSON) -> None:
+    """List the studies in the store: trials done, complete, pruned and failed, and the best value."""
+    from app.store import StoreError
+    from app.tuning.listing import print_studies
+
+    try:
+        print_studies(runs_dir_option(runs_dir), json_out=json_out)
+    except StoreError as exc:
+        fail("cannot read the studies", [str(exc)])
 
 
 @app.command(context_settings={"allow_extra_args": True, "ignore_unknown_options": True},

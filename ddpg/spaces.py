@@ -35,6 +35,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, ValidationError, field_validator, model_validator
 
+from ddpg.config import RunConfig
 from ddpg.grids import (FIELD_PATTERN, GridError, Trial, base_data, build_configuration, toml_names,
                         toml_path)
 from ddpg.presets import PresetError, describe_errors, flat_fields, presets_dir, read_toml
@@ -259,9 +260,10 @@ def base_values(space: Space, base: dict[str, Any], overrides: list[dict[str, An
     return {p.field: fields.get(p.field) for p in space.params}
 
 
-def check_space(space: Space, base: dict[str, Any], overrides: list[dict[str, Any]]) -> None:
+def check_space(space: Space, base: dict[str, Any], overrides: list[dict[str, Any]]) -> list[RunConfig]:
     """Every trial the space can give must validate: raises SpaceError naming the parameter
-    (or ``--set`` field) and the rule. ``overrides`` may not touch a searched field."""
+    (or ``--set`` field) and the rule. ``overrides`` may not touch a searched field. Returns
+    the configs it checked (each parameter at its ends), for the checks of this machine."""
     for key in (k for override in overrides for k in flat_fields(override)):
         for i, p in enumerate(space.params):
             if overlaps(key, p.field):
@@ -271,13 +273,15 @@ def check_space(space: Space, base: dict[str, Any], overrides: list[dict[str, An
     except ValidationError as exc:
         raise SpaceError(*(f"the base with [set] and --set: {line}" for line in describe_errors(exc))) from None
     first = {p.field: p.sample_values()[0] for p in space.params}
+    checked = []
     for i, p in enumerate(space.params):
         for value in p.sample_values():
             try:
-                build_configuration(base, list({**first, p.field: value}.items()), overrides, "check")
+                checked.append(build_configuration(base, list({**first, p.field: value}.items()), overrides, "check"))
             except ValidationError as exc:
                 raise SpaceError(f"params[{i}] {p.field} = {value!r}: " + "; ".join(describe_errors(exc))) from None
     if space.base_first:
         for i, (p, value) in enumerate(zip(space.params, base_values(space, base, overrides).values())):
             if not p.contains(value):
                 raise SpaceError(f"base_first: the base's {p.field} = {value!r} is not in params[{i}] ({p.describe()})")
+    return checked

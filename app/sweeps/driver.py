@@ -28,14 +28,15 @@ Backend = Callable[[RunStore, list[TrialRow], Callable[[], bool]], Iterator[tupl
 
 
 @contextmanager
-def sweep_lock(store: RunStore, sweep_id: str):
-    """One driver per sweep: a second one (say, a --resume while the first still runs) is refused."""
-    path = store.runs_dir / f"{sweep_id}.lock"
+def driver_lock(store: RunStore, driven_id: str, what: str = "sweep"):
+    """One driver per sweep (or study): a second one (say, a --resume while the first still
+    runs) is refused."""
+    path = store.runs_dir / f"{driven_id}.lock"
     with open(path, "a+") as handle:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            raise StoreError(f"sweep {sweep_id} is being driven by another process") from None
+            raise StoreError(f"{what} {driven_id} is being driven by another process") from None
         yield
 
 
@@ -43,6 +44,7 @@ class SweepProgress:
     """One Rich progress bar for the whole sweep: trials ended of all, and what runs now."""
 
     def __init__(self, console: Console, sweep_id: str, trials: list[TrialRow], done: int):
+        """``sweep_id``: the bar's label (a study's trial, too)."""
         self.total = len(trials)
         self.done = done
         self.fraction: dict[int, float] = {}
@@ -79,7 +81,7 @@ def drive_sweep(store: RunStore, sweep_id: str, backend: Backend, *, json_out: b
     The driver also writes each trial's run for TensorBoard, as ``tensorboard`` says
     (``app.recording.tensorboard_writer``), the trial's place in the sweep among its hparams."""
     records = SweepRecords(store)
-    with sweep_lock(store, sweep_id):
+    with driver_lock(store, sweep_id):
         rows = records.trials(sweep_id)
         # Seed-major: a sweep stopped early has about as many seeds of every configuration.
         todo = sorted((t for t in rows if t.status != "finished"), key=lambda t: (t.seed, t.trial))

@@ -6,7 +6,10 @@ puts this folder on PYTHONPATH; a sweep's spawned trials inherit it):
 - ``ExplodingPendulum-v0``: Pendulum whose simulator raises on its EXPLODE_AT-th step, so a
   run or a sweep's trial fails for real;
 - ``GatedPendulum-v0``: Pendulum that holds at its GATE_AT-th step until the file named by
-  ``$DDPG_TUI_TEST_GATE`` exists, so a test decides when a trial may go on.
+  ``$DDPG_TUI_TEST_GATE`` exists, so a test decides when a trial may go on;
+- ``PenalizedPendulum-v0``: Pendulum whose every step costs PENALTY more, so each of its
+  episodes returns less than any Pendulum episode can (at worst about -16.3 a step): a region
+  of a search space that cannot win, whatever is learned.
 """
 
 import os
@@ -20,6 +23,7 @@ HUGE_OBSERVATION = 100_000
 EXPLODE_AT = 300
 GATE_AT = 250  # mid-way through the second 200-step episode
 GATE_PATIENCE_S = 300  # an abandoned gate lets go at last: no trial waits forever
+PENALTY = 100.0
 
 
 class HugeObservationEnv(gymnasium.Env):
@@ -62,6 +66,13 @@ class GatedPendulumEnv(CountingPendulumEnv):
             time.sleep(0.05)
 
 
+class PenalizedPendulumEnv(PendulumEnv):
+    def step(self, action):
+        observation, reward, terminated, truncated, info = super().step(action)
+        return observation, reward - PENALTY, terminated, truncated, info
+
+
 gymnasium.register(id="HugeObservation-v0", entry_point=HugeObservationEnv, max_episode_steps=200)
 gymnasium.register(id="ExplodingPendulum-v0", entry_point=ExplodingPendulumEnv, max_episode_steps=200)
 gymnasium.register(id="GatedPendulum-v0", entry_point=GatedPendulumEnv, max_episode_steps=200)
+gymnasium.register(id="PenalizedPendulum-v0", entry_point=PenalizedPendulumEnv, max_episode_steps=200)

@@ -1,0 +1,90 @@
+"""Starting and resuming studies, for the CLI: the space and options are checked before
+anything is written (no run store, no Optuna storage)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+
+from app.store import RunStore, StoreError
+from app.sweeps.driver import Backend
+from app.tuning.driver import Session, StudyDriver
+from app.tuning.records import StudyRecords, new_study_id
+from app.tuning.report import best_trial, finished_record, print_result, write_best_preset
+from app.tuning.study import OptunaStudy, storage_path
+from ddpg.config import RunConfig
+from ddpg.spaces import Space, base_values, check_space, load_space, space_base, space_from_json, space_to_json
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A study checked and ready to start."""
+
+    space_name: str
+    space: Space
+    base: dict[str, Any]
+    overrides: list[dict[str, Any]]
+    metric: str
+    pruner: str
+    checked: list[RunConfig]  # the configs the space's checks built: for the machine's checks
+
+
+def plan_study(space_name: str, overrides: list[dict[str, Any]], *, seeds: int | None, trials: int | None,
+               seed: int | None, metric: str, pruner: str) -> Plan:
+    """Raises SpaceError naming the parameter or field and the rule."""
+    space = load_space(space_name)
+    given = {"seeds": seeds, "trials": trials, "seed": seed}
+    space = space.model_copy(update={k: v for k, v in given.items() if v is not None})
+    base = space_base(space)
+    checked = check_space(space, base, overrides)
+    return Plan(space_name, space, base, overrides, metric, pruner, checked)
+
+
+def start_study(runs_dir: Path, plan: Plan, backend: Backend, *, on_trial: Callable, on_start: Callable[[str], None],
+                tensorboard: Path | bool = True) -> tuple[str, Session]:
+    with RunStore(runs_dir) as store:
+        study_id = new_study_id()
+        first = base_values(plan.space, plan.base, plan.overrides) if plan.space.base_first else None
+        optuna_study = OptunaStudy.create(runs_dir, study_id, plan.space, plan.pruner, plan.space.seed, first)
+        StudyRecords(store).create(study_id, plan.space_name, space_to_json(plan.space), plan.base, plan.overrides,
+                                   plan.metric, plan.pruner, plan.space.seed, plan.space.trials)
+        on_start(study_id)
+        driver = StudyDriver(store, study_id, backend, on_trial=on_trial, tensorboard=tensorboard)
+        return study_id, driver.run(optuna_study)
+
+
+def resume_study(runs_dir: Path, study_id: str, backend: Backend, *, more: int | None, on_trial: Callable,
+                 tensorboard: Path | bool = True) -> Session:
+    """Continue the study's unfinished trial, then run trials up to its target, or ``more``
+    trials beyond those ended. StoreError for an unknown study or one with nothing to do."""
+    with RunStore(runs_dir, create=False) as store:
+        driver = StudyDriver(store, study_id, backend, on_trial=on_trial, tensorboard=tensorboard)
+        try:
+            optuna_study = OptunaStudy.load(runs_dir, study_id, driver.space, driver.row.pruner, driver.row.sampler_seed)
+        except KeyError:
+            raise StoreError(f"study {study_id} is not in {storage_path(runs_dir)}") from None
+        return driver.run(optuna_study, more=more)
+
+
+def conclude(runs_dir: Path, study_id: str, *, best_preset: Path | None, json_out: bool, out: Console,
+             err: Console) -> None:
+    """After a session: the result (or the ``study_finished`` JSON line) and the best preset."""
+    with RunStore(runs_dir, create=False) as store:
+        records = StudyRecords(store)
+        study, trials = records.get(study_id), records.trials(study_id)
+        path = best_preset or Path(runs_dir) / f"{study_id}-best.toml"
+        written = write_best_preset(store, study, trials, path)
+    if json_out:
+        out.file.write(json.dumps(finished_record(study, best_trial(trials))) + "\n")
+        out.file.flush()
+    else:
+        space = space_from_json(study.space_json)
+        importances = OptunaStudy.load(runs_dir, study_id, space, study.pruner, study.sampler_seed).importances()
+        print_result(out, study, trials, importances)
+    if written is not None:
+        err.print(f"best configuration: {written} (`ddpg-tui run --preset {written}` trains it)", markup=False)
