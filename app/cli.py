@@ -572,8 +572,9 @@ def tune(
                                                         "training return, or of the last evaluation, as in compare "
                                                         "[final]."),
     pruner: Optional[Pruner] = typer.Option(None, "--pruner",
-                                            help="median: stop trials whose curve falls below the median of earlier "
-                                                 "trials at the same episode; none [median]."),
+                                            help="median: stop a trial whose curve falls below the median of the "
+                                                 "complete trials at the same episode (the space's [pruner] sets its "
+                                                 "patience); none [median]."),
     seed: Optional[int] = typer.Option(None, "--seed", min=0, max=2**31 - 1, metavar="N",
                                        help="Seed of the sampler (TPE) [the space's]; runs' seeds are 0..K-1."),
     workers: Optional[int] = typer.Option(None, "--workers", metavar="N", help="Processes at once [one per core]."),
