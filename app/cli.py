@@ -597,7 +597,7 @@ def tune(
     from app.store import StoreError
     from app.sweeps.errors import SweepError
     from app.sweeps.start import make_backend
-    from app.tuning.report import seeds as seeds_words, trial_line, trial_record
+    from app.tuning.report import TrialPrinter
     from app.tuning.start import conclude, plan_study, resume_study, start_study
     from ddpg.spaces import SpaceError
 
@@ -605,23 +605,17 @@ def tune(
         fail("invalid study", ["give a SPACE to start a study, or --resume STUDY_ID to continue one (not both)"])
     tensorboard = tensorboard_option(tensorboard, no_tensorboard)
     root = runs_dir_option(runs_dir)
-
-    def on_trial(trial) -> None:
-        if json_out:
-            typer.echo(json.dumps(trial_record(study_id[0], trial)))
-        else:
-            err.print(trial_line(trial), markup=False)
-
-    study_id = [resume_id]
+    printer = TrialPrinter(resume_id, json_out=json_out, err=err)
     try:
         if best_preset is not None:
             check_output_path(best_preset, "--best-preset")
         if resume_id is not None:
-            given = _given(seeds=seeds, episodes=episodes, steps=steps, set=set_, metric=metric, pruner=pruner, seed=seed)
+            given = _given(seeds=seeds, episodes=episodes, steps=steps, set=set_, metric=metric, pruner=pruner,
+                           seed=seed)
             if given:
                 raise SweepError(f"{', '.join(given)}: a resumed study keeps its space, budget and settings")
             runner = make_backend("local", workers, None, population)
-            session = resume_study(root, resume_id, runner, more=trials, on_trial=on_trial, tensorboard=tensorboard)
+            session = resume_study(root, resume_id, runner, more=trials, on_trial=printer, tensorboard=tensorboard)
         else:
             flags = _flag_overrides(None, None, None, None, None, episodes, steps, None)
             overrides = [o for o in [flags, *(parse_set(s) for s in set_)] if o]
@@ -630,19 +624,14 @@ def tune(
             for config in {c.model_dump_json(exclude={"description"}): c for c in plan.checked}.values():
                 check_preflight(config)
             runner = make_backend("local", workers, None, population)
-
-            def on_start(new_id: str) -> None:
-                study_id[0] = new_id
-                err.print(f"study {new_id} · {plan.space.trials} trials of {seeds_words(plan.space.seeds)}", markup=False)
-
-            _, session = start_study(root, plan, runner, on_trial=on_trial, on_start=on_start, tensorboard=tensorboard)
+            session = start_study(root, plan, runner, printer, tensorboard=tensorboard)
     except (SpaceError, SweepError, PresetError, CompareError) as exc:
         fail("invalid study", getattr(exc, "lines", [str(exc)]))
     except StoreError as exc:
         fail("cannot run the study", [str(exc)])
     if session.message:
         err.print(f"study {session.status}: {session.message}", markup=False)
-    conclude(root, study_id[0], best_preset=best_preset, json_out=json_out, out=Console(), err=err)
+    conclude(root, printer.study_id, best_preset=best_preset, json_out=json_out, out=Console(), err=err)
     if session.status == "failed" or any(t.state == "failed" for t in session.ended):
         raise typer.Exit(EXIT_FAILED)
     if session.status != "finished":

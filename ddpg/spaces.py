@@ -125,7 +125,8 @@ class Param(BaseModel):
         if self.step is not None:
             return ends + [self.low + self.step]
         for share in (0.382, 0.618):
-            inside = self.low * (self.high / self.low) ** share if self.log else self.low + (self.high - self.low) * share
+            span = self.high - self.low
+            inside = self.low * (self.high / self.low) ** share if self.log else self.low + span * share
             if not float(inside).is_integer():
                 break
         return ends + [inside]
@@ -217,7 +218,8 @@ def _named_errors(exc: ValidationError, params: list[Any]) -> list[str]:
             entry = params[loc[1]] if loc[1] < len(params) else None
             field = entry.get("field") if isinstance(entry, dict) else None
             rest = line[len(f"params.{loc[1]}"):].removeprefix(".")
-            line = f"params[{loc[1]}]" + (f" {field}" if isinstance(field, str) else "") + (": " if rest[:1] != ":" else "") + rest
+            name = f"params[{loc[1]}]" + (f" {field}" if isinstance(field, str) else "")
+            line = name + (": " if rest[:1] != ":" else "") + rest
         lines.append(line.removeprefix("(config): "))
     return lines
 
@@ -267,7 +269,8 @@ def check_space(space: Space, base: dict[str, Any], overrides: list[dict[str, An
     for key in (k for override in overrides for k in flat_fields(override)):
         for i, p in enumerate(space.params):
             if overlaps(key, p.field):
-                raise SpaceError(f"--set {key}: params[{i}] {p.field} is searched; each trial's value comes from the study")
+                raise SpaceError(f"--set {key}: params[{i}] {p.field} is searched; "
+                                 "each trial's value comes from the study")
     try:
         build_configuration(base, [], overrides, "base")
     except ValidationError as exc:

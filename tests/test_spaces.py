@@ -74,7 +74,8 @@ def test_the_shipped_spaces_search_the_issues_ranges_from_the_reports_settings()
     ({"base": "pendulum-uniform", "params": [{"field": "agent.tau", "low": 0.1, "high": 0.5},
                                              {"field": "agent", "choices": ["x"]}]},
      "params[1] agent: params[0] searches agent.tau already"),
-    ({"base": "pendulum-uniform", "set": {"agent.tau": 0.1}, "params": [{"field": "agent.tau", "low": 0.1, "high": 0.5}]},
+    ({"base": "pendulum-uniform", "set": {"agent.tau": 0.1},
+      "params": [{"field": "agent.tau", "low": 0.1, "high": 0.5}]},
      "params[0] agent.tau: [set] fixes agent.tau"),
     ({"base": "pendulum-uniform", "params": []}, "params: List should have at least 1 item"),
     ({"base": "pendulum-uniform", "params": [{"low": 0.1, "high": 0.5}]}, "params[0]: field: Field required"),
@@ -158,7 +159,8 @@ def test_the_pruners_curve_is_the_mean_over_seeds_of_their_rolling_means_once_ev
 
 
 def test_a_seeded_study_proposes_the_same_trials_and_a_resumed_one_goes_on_drawing(tmp_path):
-    space = parse_space({"base": "pendulum-softmax", "params": [BETA, {"field": "agent.tau", "choices": [0.005, 0.01]}]})
+    tau = {"field": "agent.tau", "choices": [0.005, 0.01]}
+    space = parse_space({"base": "pendulum-softmax", "params": [BETA, tau]})
 
     def proposals(runs_dir, study_id: str, count: int, load: bool = False) -> list[dict]:
         runs_dir.mkdir(exist_ok=True)
@@ -173,6 +175,8 @@ def test_a_seeded_study_proposes_the_same_trials_and_a_resumed_one_goes_on_drawi
     first = proposals(tmp_path / "a", "study-a", 3)
     assert proposals(tmp_path / "b", "study-b", 3) == first
     assert all(0.1 <= p["buffer.strategy.beta"] <= 100 and p["agent.tau"] in (0.005, 0.01) for p in first)
+    importances = OptunaStudy.load(tmp_path / "a", "study-a", space, "median", 7).importances()
+    assert set(importances) <= {"buffer.strategy.beta", "agent.tau"} and sum(importances.values()) == pytest.approx(1)
     later = proposals(tmp_path / "a", "study-a", 2, load=True)
     assert later == proposals(tmp_path / "b", "study-b", 2, load=True)
     assert not any(p in first for p in later)  # the resumed sampler does not replay the first draws

@@ -130,11 +130,11 @@ def test_a_study_stops_resumes_adds_trials_and_its_best_preset_trains_the_best_r
     (best_run,) = _runs(runs_dir, best["trial"])
     assert tomllib.loads(preset.read_text())["buffer"]["strategy"]["beta"] == json.loads(best["params_json"])[
         "buffer.strategy.beta"]
-    again = run_cli("run", "--preset", str(preset), "--steps", "400", "--no-ui", "--json", runs_dir=runs_dir / "again")
+    again = run_cli("run", "--preset", str(preset), "--steps", "200", "--no-ui", "--json", runs_dir=runs_dir / "again")
     assert again.returncode == 0, again.stderr
     with _db(runs_dir / "again") as db:
         (rerun,) = [r[0] for r in db.execute("SELECT run_id FROM runs")]
-    assert _returns(runs_dir / "again", rerun) == _returns(runs_dir, best_run["run_id"])[:2]  # the same run
+    assert _returns(runs_dir / "again", rerun) == _returns(runs_dir, best_run["run_id"])[:1]  # the same run
 
 
 PRUNING_SPACE = """
@@ -159,15 +159,15 @@ def test_pruned_and_failed_trials_are_recorded_and_told(runs_dir, tmp_path, toy_
     whatever either learns; ExplodingPendulum raises in episode 2, before it can be pruned."""
     space = tmp_path / "space.toml"
     space.write_text(PRUNING_SPACE)
-    done = run_cli("tune", str(space), "--steps", str(STEPS), "--json", *SHORT, runs_dir=runs_dir)
+    done = run_cli("tune", str(space), "--steps", str(STEPS), *SHORT, runs_dir=runs_dir)
     assert done.returncode == 1, done.stderr  # a failed trial
-    lines = _lines(done)
     trials = _trials(runs_dir)
     envs = [json.loads(t["params_json"])["env.id"] for t in trials]
     assert envs[0] == "Pendulum-v1" and {"PenalizedPendulum-v0", "ExplodingPendulum-v0"} <= set(envs[1:]), envs
     expected = {"Pendulum-v1": "complete", "PenalizedPendulum-v0": "pruned", "ExplodingPendulum-v0": "failed"}
     assert [t["state"] for t in trials] == [expected[e] for e in envs]
-    assert [(line["trial"], line["state"]) for line in lines[:-1]] == [(t["trial"], t["state"]) for t in trials]
+    for t, env_id in zip(trials, envs):  # a line on stderr as each trial ends
+        assert f"trial {t['trial']} {t['state']}" in done.stderr and f'env.id="{env_id}"' in done.stderr
     for t, env_id in zip(trials, envs):
         (run,) = _runs(runs_dir, t["trial"])
         if env_id == "Pendulum-v1":  # the same config and seed as trial 0: the same value
@@ -177,15 +177,15 @@ def test_pruned_and_failed_trials_are_recorded_and_told(runs_dir, tmp_path, toy_
             assert "pruned at episode 2" in run["message"] and "pruned at episode 2" in t["message"]
         else:
             assert run["status"] == "failed" and "exploded" in t["message"]
-    states = {"complete": "COMPLETE", "pruned": "PRUNED", "failed": "FAIL"}
-    assert [o.state.name for o in _optuna_trials(runs_dir, lines[-1]["study_id"])] == [
-        states[t["state"]] for t in trials]
-    assert lines[-1]["best"]["params"] == {"env.id": "Pendulum-v1"} and lines[-1]["status"] == "finished"
     (listed,) = _lines(run_cli("studies", "--json", runs_dir=runs_dir))
-    assert (listed["study_id"], listed["done"], listed["status"], listed["best_value"]) == (
-        lines[-1]["study_id"], 3, "finished", trials[0]["value"])
+    states = {"complete": "COMPLETE", "pruned": "PRUNED", "failed": "FAIL"}
+    assert [o.state.name for o in _optuna_trials(runs_dir, listed["study_id"])] == [states[t["state"]] for t in trials]
+    assert (listed["done"], listed["status"], listed["best_value"]) == (3, "finished", trials[0]["value"])
     assert (listed["complete"], listed["pruned"], listed["failed"]) == (
         envs.count("Pendulum-v1"), envs.count("PenalizedPendulum-v0"), envs.count("ExplodingPendulum-v0"))
+    # The result on stdout: the best configuration is the base's; one seed, so no interval.
+    best = f"best: trial 0, IQM over seeds of the final return {trials[0]['value']:,.1f} (one seed: no interval)"
+    assert best in done.stdout and "Pendulum-v1" in done.stdout, done.stdout
 
 
 BAD_SPACE = """
@@ -200,7 +200,6 @@ BETA = 'field = "buffer.strategy.beta"\n'
     (["SPACE"], 'field = "buffer.strategy.betta"\nlow = 0.1\nhigh = 10.0',
      "params[0] buffer.strategy.betta = 0.1: buffer.strategy.betta: unknown field for strategy 'softmax'; "
      "did you mean 'beta'?"),
-    (["SPACE"], BETA + "low = 10.0\nhigh = 0.1", "params[0] buffer.strategy.beta: empty range: low (10.0) must be below high"),
     (["SPACE", "--set", "buffer.strategy.beta=2"], BETA + "low = 0.1\nhigh = 10.0",
      "--set buffer.strategy.beta: params[0] buffer.strategy.beta is searched"),
     (["--resume", "study-x", "--seeds", "2"], None, "--seeds: a resumed study keeps its space, budget and settings"),

@@ -85,15 +85,16 @@ class StudyDriver:
                         session.ended.append(ended)
                         self.on_trial(ended)
                 except KeyboardInterrupt:
-                    session.status, session.message = "interrupted", "aborted by a second interrupt; runs keep their last checkpoints"
+                    session.status = "interrupted"
+                    session.message = "aborted by a second interrupt; runs keep their last checkpoints"
                 except Exception as exc:  # the backend itself broke: runs keep their checkpoints
                     session.status, session.message = "failed", f"{type(exc).__name__}: {exc}"
-                if stop() and session.status == "running":
-                    session.status = "interrupted"
-                    session.message = f"stopped; `ddpg-tui tune --resume {self.study_id}` continues it"
             self._interrupt_running_runs(session.message)
-            if session.status == "running":
-                session.status = "finished" if self._ended() >= self.records.get(self.study_id).target else "interrupted"
+            if session.status == "running" and self._ended() >= self.records.get(self.study_id).target:
+                session.status = "finished"
+            elif session.status == "running":
+                session.status = "interrupted"
+                session.message = f"stopped; `ddpg-tui tune --resume {self.study_id}` continues it"
             self.records.set_status(self.study_id, session.status, session.message)
         return session
 
@@ -129,8 +130,8 @@ class StudyDriver:
         curve = SeedMeanCurve(len(rows), trial.reported)
         for r in rows:
             curve.restart(r.trial, self._returns(r.run_id))
-        tags = {"study_id": self.study_id, "trial": trial.number}
-        recorders = {r.trial: RunRecorder(self.store, r.run_id, tensorboard=self.tensorboard, tags=tags | {"seed": r.seed})
+        recorders = {r.trial: RunRecorder(self.store, r.run_id, tensorboard=self.tensorboard,
+                                          tags={"study_id": self.study_id, "trial": trial.number, "seed": r.seed})
                      for r in todo}
         pruned: list[tuple[int, float]] = []
         failed: list[str] = []
@@ -179,9 +180,8 @@ class StudyDriver:
             episode, value = pruned[0]
             message = (f"pruned at episode {episode}: its mean rolling return {value:,.1f} was below the median "
                        "of the complete trials at that episode")
-            for r in rows:
-                if r.status != "finished":
-                    self.store.set_status(r.run_id, PRUNED_STATUS, f"study {self.study_id} trial {trial.number} {message}")
+            for r in (r for r in rows if r.status != "finished"):
+                self.store.set_status(r.run_id, PRUNED_STATUS, f"study {self.study_id} trial {trial.number} {message}")
             return self._end(trial.number, "pruned", message=message)
         if failed:
             return self._end(trial.number, "failed", message="; ".join(failed))

@@ -68,6 +68,24 @@ def trial_line(trial: StudyTrial) -> str:
     return f"{head} · {fmt_params(trial.params)}{tail}"
 
 
+class TrialPrinter:
+    """A session's news as it comes: the study's id at its start, then each trial as it ends,
+    as a JSON line on stdout (``json_out``) or a line on ``err``."""
+
+    def __init__(self, study_id: str | None, *, json_out: bool, err: Console):
+        self.study_id, self.json_out, self.err = study_id, json_out, err
+
+    def started(self, study_id: str, trials: int, runs: int) -> None:
+        self.study_id = study_id
+        self.err.print(f"study {study_id} · {trials} trials of {seeds(runs)}", markup=False, highlight=False)
+
+    def __call__(self, trial: StudyTrial) -> None:
+        if self.json_out:
+            print(json.dumps(trial_record(self.study_id, trial)), flush=True)
+        else:
+            self.err.print(trial_line(trial), markup=False, highlight=False)
+
+
 def metric_words(study: StudyRow) -> str:
     return f"IQM over seeds of the {study.metric} return"
 
@@ -79,8 +97,8 @@ def result_lines(study: StudyRow, trials: list[StudyTrial]) -> list[str]:
     best = best_trial(trials)
     if best is None:
         return lines + ["no complete trial yet"]
-    interval = ("one seed: no interval" if best.ci_low is None else
-                f"95% bootstrap interval over its {seeds(len(best.run_ids))} {fmt_value(best.ci_low)} .. {fmt_value(best.ci_high)}")
+    interval = ("one seed: no interval" if best.ci_low is None else f"95% bootstrap interval over its "
+                f"{seeds(len(best.run_ids))} {fmt_value(best.ci_low)} .. {fmt_value(best.ci_high)}")
     return lines + [f"best: trial {best.trial}, {metric_words(study)} {fmt_value(best.value)} ({interval})"]
 
 

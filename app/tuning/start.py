@@ -15,7 +15,7 @@ from app.store import RunStore, StoreError
 from app.sweeps.driver import Backend
 from app.tuning.driver import Session, StudyDriver
 from app.tuning.records import StudyRecords, new_study_id
-from app.tuning.report import best_trial, finished_record, print_result, write_best_preset
+from app.tuning.report import TrialPrinter, best_trial, finished_record, print_result, write_best_preset
 from app.tuning.study import OptunaStudy, storage_path
 from ddpg.config import RunConfig
 from ddpg.spaces import Space, base_values, check_space, load_space, space_base, space_from_json, space_to_json
@@ -45,17 +45,16 @@ def plan_study(space_name: str, overrides: list[dict[str, Any]], *, seeds: int |
     return Plan(space_name, space, base, overrides, metric, pruner, checked)
 
 
-def start_study(runs_dir: Path, plan: Plan, backend: Backend, *, on_trial: Callable, on_start: Callable[[str], None],
-                tensorboard: Path | bool = True) -> tuple[str, Session]:
+def start_study(runs_dir: Path, plan: Plan, backend: Backend, printer: TrialPrinter, *,
+                tensorboard: Path | bool = True) -> Session:
     with RunStore(runs_dir) as store:
         study_id = new_study_id()
         first = base_values(plan.space, plan.base, plan.overrides) if plan.space.base_first else None
         optuna_study = OptunaStudy.create(runs_dir, study_id, plan.space, plan.pruner, plan.space.seed, first)
         StudyRecords(store).create(study_id, plan.space_name, space_to_json(plan.space), plan.base, plan.overrides,
                                    plan.metric, plan.pruner, plan.space.seed, plan.space.trials)
-        on_start(study_id)
-        driver = StudyDriver(store, study_id, backend, on_trial=on_trial, tensorboard=tensorboard)
-        return study_id, driver.run(optuna_study)
+        printer.started(study_id, plan.space.trials, plan.space.seeds)
+        return StudyDriver(store, study_id, backend, on_trial=printer, tensorboard=tensorboard).run(optuna_study)
 
 
 def resume_study(runs_dir: Path, study_id: str, backend: Backend, *, more: int | None, on_trial: Callable,
@@ -65,7 +64,8 @@ def resume_study(runs_dir: Path, study_id: str, backend: Backend, *, more: int |
     with RunStore(runs_dir, create=False) as store:
         driver = StudyDriver(store, study_id, backend, on_trial=on_trial, tensorboard=tensorboard)
         try:
-            optuna_study = OptunaStudy.load(runs_dir, study_id, driver.space, driver.row.pruner, driver.row.sampler_seed)
+            row = driver.row
+            optuna_study = OptunaStudy.load(runs_dir, study_id, driver.space, row.pruner, row.sampler_seed)
         except KeyError:
             raise StoreError(f"study {study_id} is not in {storage_path(runs_dir)}") from None
         return driver.run(optuna_study, more=more)
@@ -80,8 +80,7 @@ def conclude(runs_dir: Path, study_id: str, *, best_preset: Path | None, json_ou
         path = best_preset or Path(runs_dir) / f"{study_id}-best.toml"
         written = write_best_preset(store, study, trials, path)
     if json_out:
-        out.file.write(json.dumps(finished_record(study, best_trial(trials))) + "\n")
-        out.file.flush()
+        print(json.dumps(finished_record(study, best_trial(trials))), flush=True)
     else:
         space = space_from_json(study.space_json)
         importances = OptunaStudy.load(runs_dir, study_id, space, study.pruner, study.sampler_seed).importances()
