@@ -63,6 +63,8 @@ def resume_study(runs_dir: Path, study_id: str, backend: Backend, *, more: int |
     trials beyond those ended. StoreError for an unknown study or one with nothing to do."""
     with RunStore(runs_dir, create=False) as store:
         driver = StudyDriver(store, study_id, backend, on_trial=on_trial, tensorboard=tensorboard)
+        if not storage_path(runs_dir).exists():  # opening it would create an empty one
+            raise StoreError(f"study {study_id} is not in {storage_path(runs_dir)}: there is no such file")
         try:
             row = driver.row
             optuna_study = OptunaStudy.load(runs_dir, study_id, driver.space, row.pruner, row.sampler_seed)
