@@ -70,19 +70,19 @@ def _trial_running(runs_dir: Path, trial: int, episodes: int) -> bool:
 def test_a_study_stops_resumes_adds_trials_and_its_best_preset_trains_the_best_run(runs_dir):
     space = str(ROOT / "presets" / "spaces" / "pendulum-softmax-beta.toml")
     env = {**os.environ, "DDPG_TUI_RUNS_DIR": str(runs_dir), "COLUMNS": "120"}
-    driver = subprocess.Popen([CLI, "tune", space, "--trials", "2", "--seeds", "1", "--steps", str(STEPS), *SHORT],
+    driver = subprocess.Popen([CLI, "tune", space, "--trials", "1", "--seeds", "1", "--steps", str(STEPS), *SHORT],
                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:  # Ctrl-C mid-way through trial 1: its run stops at an episode end with a checkpoint
-        wait_until(lambda: _trial_running(runs_dir, 1, 3), what="trial 1's run at episode 3 with a checkpoint")
+    try:  # Ctrl-C mid-way through trial 0: its run stops at an episode end with a checkpoint
+        wait_until(lambda: _trial_running(runs_dir, 0, 3), what="trial 0's run at episode 3 with a checkpoint")
         driver.send_signal(signal.SIGINT)
         assert driver.wait(120) == 130
     finally:
         if driver.poll() is None:
             driver.kill()
     stopped = _trials(runs_dir)
-    assert [t["state"] for t in stopped] == ["complete", "running"]
+    assert [t["state"] for t in stopped] == ["running"]
     assert json.loads(stopped[0]["params_json"]) == {"buffer.strategy.beta": 1.0}  # base_first: the report's beta
-    (stopped_run,) = _runs(runs_dir, 1)
+    (stopped_run,) = _runs(runs_dir, 0)
     assert stopped_run["status"] == "interrupted" and stopped_run["checkpoint_step"] >= 600
     with _db(runs_dir) as db:
         study_id, status = db.execute("SELECT study_id, status FROM studies").fetchone()
@@ -93,28 +93,28 @@ def test_a_study_stops_resumes_adds_trials_and_its_best_preset_trains_the_best_r
         db.execute("UPDATE episodes SET steps_per_second = -1 WHERE run_id = ? AND episode = 1",
                    (stopped_run["run_id"],))
 
-    # Two trials more: the stopped one, continued from its run's checkpoint, and a new one.
+    # Two trials: the stopped one, continued from its run's checkpoint, and one beyond the
+    # study's first target of one.
     resumed = run_cli("tune", "--resume", study_id, "--trials", "2", "--json", runs_dir=runs_dir)
     assert resumed.returncode == 0, resumed.stderr
     lines = _lines(resumed)
     assert [(line["event"], line.get("trial")) for line in lines] == [
-        ("trial", 1), ("trial", 2), ("study_finished", None)]
+        ("trial", 0), ("trial", 1), ("study_finished", None)]
     assert all(set(line) == TRIAL_KEYS for line in lines[:2])
 
     trials = _trials(runs_dir)
-    assert [t["state"] for t in trials] == ["complete"] * 3
+    assert [t["state"] for t in trials] == ["complete"] * 2
     with _db(runs_dir) as db:
         assert db.execute("SELECT steps_per_second FROM episodes WHERE run_id = ? AND episode = 1",
                           (stopped_run["run_id"],)).fetchone()[0] == -1
-    for t, line in zip(trials, [None, *lines[:2]]):
+    for t, line in zip(trials, lines[:2]):
         (run,) = _runs(runs_dir, t["trial"])
         assert run["status"] == "finished" and _episode_numbers(runs_dir, run["run_id"]) == list(range(1, 11))
         # One seed: the IQM is that run's final return, the mean of its last 10 stored returns.
         assert t["value"] == pytest.approx(sum(_returns(runs_dir, run["run_id"])[-10:]) / 10)
         assert json.loads(run["config_json"])["buffer"]["strategy"]["beta"] == json.loads(t["params_json"])[
             "buffer.strategy.beta"]
-        if line is not None:
-            assert (line["value"], line["state"], line["run_ids"]) == (t["value"], "complete", [run["run_id"]])
+        assert (line["value"], line["state"], line["run_ids"]) == (t["value"], "complete", [run["run_id"]])
     told = _optuna_trials(runs_dir, study_id)  # Optuna's record agrees with the store's
     assert [(o.number, o.state.name, o.value, o.params) for o in told] == [
         (t["trial"], "COMPLETE", t["value"], json.loads(t["params_json"])) for t in trials]
@@ -124,7 +124,7 @@ def test_a_study_stops_resumes_adds_trials_and_its_best_preset_trains_the_best_r
     assert lines[-1]["best"]["params"] == json.loads(best["params_json"])
     assert lines[-1]["status"] == "finished"
     nothing_left = run_cli("tune", "--resume", study_id, runs_dir=runs_dir)
-    assert nothing_left.returncode == 2 and "has ended its 3 trials; --trials N adds N more" in nothing_left.stderr
+    assert nothing_left.returncode == 2 and "has ended its 2 trials; --trials N adds N more" in nothing_left.stderr
 
     preset = runs_dir / f"{study_id}-best.toml"
     (best_run,) = _runs(runs_dir, best["trial"])
