@@ -58,7 +58,8 @@ def studies_table(summaries: list[StudySummary], title: str) -> Table:
     table = Table(title=title, title_justify="left")
     table.add_column("study id", no_wrap=True)  # the id to copy: never wrapped
     for name in ("space", "status", "done", "complete", "pruned", "failed", "best value", "created"):
-        table.add_column(name, justify="left" if name in ("space", "status", "created") else "right")
+        table.add_column(name, justify="left" if name in ("space", "status", "created") else "right",
+                         no_wrap=name == "created")
     for s in reversed(summaries):  # newest first, as `ddpg-tui runs`
         table.add_row(s.study.study_id, grid_name(s.study.space), s.study.status, f"{s.done}/{s.study.target}",
                       str(s.count("complete")), str(s.count("pruned")), str(s.count("failed")), fmt_value(s.best),
