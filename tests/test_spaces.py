@@ -181,3 +181,28 @@ def test_a_seeded_study_proposes_the_same_trials_and_a_resumed_one_goes_on_drawi
     assert later == proposals(tmp_path / "b", "study-b", 2, load=True)
     assert not any(p in first for p in later)  # the resumed sampler does not replay the first draws
     assert (tmp_path / "a" / "optuna.sqlite").exists()
+
+
+def test_studies_are_listed_and_completed_from_the_store_without_writing_it(runs_dir):
+    from types import SimpleNamespace
+
+    from app.cli import complete_study_ids
+    from app.tuning.listing import read_studies, study_records
+    from app.tuning.records import StudyRecords
+
+    space = load_space("pendulum-softmax-beta")
+    with RunStore(runs_dir) as store:
+        records = StudyRecords(store)
+        records.create("study-20260101-000000-test", "pendulum-softmax-beta", "{}", {}, [], "final", "median", 0, 4)
+        for trial, (state, value) in enumerate([("complete", -900.0), ("pruned", None), ("complete", -700.0)]):
+            runs = trial_configs(space, space_base(space), [], {"buffer.strategy.beta": 1.0 + trial}, f"trial {trial}")
+            records.add_trial("study-20260101-000000-test", trial, {"buffer.strategy.beta": 1.0 + trial}, runs)
+            records.end_trial("study-20260101-000000-test", trial, state, value, (math.nan, math.nan))
+    before = (runs_dir / "runs.sqlite").read_bytes()
+    (listed,) = study_records(read_studies(runs_dir))
+    assert {k: listed[k] for k in ("study_id", "trials", "done", "complete", "pruned", "failed", "best_value")} == {
+        "study_id": "study-20260101-000000-test", "trials": 4, "done": 3, "complete": 2, "pruned": 1, "failed": 0,
+        "best_value": -700.0}
+    ctx = SimpleNamespace(params={"runs_dir": runs_dir})
+    assert complete_study_ids(ctx) == [("study-20260101-000000-test", "pendulum-softmax-beta running")]
+    assert (runs_dir / "runs.sqlite").read_bytes() == before
