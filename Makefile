@@ -3,8 +3,8 @@ PYTHON ?= python3
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 RUN_ARGS ?= run --preset pendulum-uniform --no-ui
-# pytest-xdist processes for `make test`: the suite waits on its subprocesses much of the time.
-TEST_WORKERS ?= 2
+# pytest-xdist processes for `make test` (3 on 2 cores: a test often waits on its subprocesses).
+TEST_WORKERS ?= 3
 
 .PHONY: install run test test-fast soak soak-short clean
 

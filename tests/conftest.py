@@ -19,6 +19,11 @@ settings.load_profile("ddpg-tui")
 # (train.threads): torch's one thread per core crawls beside the suite's subprocesses.
 torch.set_num_threads(1)
 
+# Ray runs its workers at nice 15 by default: behind the suite's other processes on 2 cores a
+# Ray trial crawls (a 10-episode trial took minutes). The tests' Ray workers run at the
+# priority of everything else; the CLI's subprocesses, and the Rays they start, inherit it.
+os.environ.setdefault("RAY_worker_niceness", "0")
+
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
