@@ -120,16 +120,22 @@ def grid_names() -> list[str]:
     return toml_names(grids_dir())
 
 
+def load_shipped_or_path(name_or_path: str, folder: Path, what: str, shipped: str, parse, error: type[Exception]):
+    """``parse`` of a TOML file named by a path or by its name in ``folder`` (the shipped
+    ones); ``error`` where there is no such file or it cannot be read."""
+    path = toml_path(name_or_path, folder)
+    if path is None:
+        known = ", ".join(toml_names(folder)) or "none"
+        raise error(f"no {what} {name_or_path!r} (shipped {shipped}: {known})")
+    try:
+        return parse(read_toml(path), where=str(path))
+    except PresetError as exc:
+        raise error(str(exc)) from None
+
+
 def load_grid(name_or_path: str) -> Grid:
     """A shipped grid's name or a TOML path -> a validated Grid (GridError otherwise)."""
-    path = toml_path(name_or_path, grids_dir())
-    if path is None:
-        known = ", ".join(grid_names()) or "none"
-        raise GridError(f"no grid {name_or_path!r} (shipped grids: {known})")
-    try:
-        return parse_grid(read_toml(path), where=str(path))
-    except PresetError as exc:
-        raise GridError(str(exc)) from None
+    return load_shipped_or_path(name_or_path, grids_dir(), "grid", "grids", parse_grid, GridError)
 
 
 def parse_grid(data: dict[str, Any], where: str = "grid") -> Grid:

@@ -36,9 +36,9 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, ValidationError, field_validator, model_validator
 
 from ddpg.config import RunConfig
-from ddpg.grids import (FIELD_PATTERN, GridError, Trial, base_data, build_configuration, toml_names,
-                        toml_path)
-from ddpg.presets import PresetError, describe_errors, flat_fields, presets_dir, read_toml
+from ddpg.grids import (FIELD_PATTERN, GridError, Trial, base_data, build_configuration, load_shipped_or_path,
+                        toml_names)
+from ddpg.presets import describe_errors, flat_fields, presets_dir
 
 
 
@@ -192,13 +192,7 @@ def space_names() -> list[str]:
 
 def load_space(name_or_path: str) -> Space:
     """A shipped space's name or a TOML path -> a validated Space (SpaceError otherwise)."""
-    path = toml_path(name_or_path, spaces_dir())
-    if path is None:
-        raise SpaceError(f"no search space {name_or_path!r} (shipped spaces: {', '.join(space_names()) or 'none'})")
-    try:
-        return parse_space(read_toml(path), where=str(path))
-    except PresetError as exc:
-        raise SpaceError(str(exc)) from None
+    return load_shipped_or_path(name_or_path, spaces_dir(), "search space", "spaces", parse_space, SpaceError)
 
 
 def parse_space(data: dict[str, Any], where: str = "space") -> Space:

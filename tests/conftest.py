@@ -2,9 +2,7 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
-from typing import Callable, TypeVar
 
 import pytest
 import torch
@@ -38,6 +36,8 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # bench/, whose fault helpers the tests share
+from bench.faults import wait_until  # noqa: E402,F401  (polls for an event with a generous timeout)
 CLI = shutil.which("ddpg-tui", path=str(Path(sys.executable).parent)) or "ddpg-tui"
 
 # A run small enough for CI: tiny networks, short warm-up, frequent evaluation.
@@ -60,23 +60,6 @@ def run_cli(*args: str, runs_dir: Path | None = None, timeout: float = 300, env:
         env["DDPG_TUI_RUNS_DIR"] = str(runs_dir)
     return subprocess.run([CLI, *args], capture_output=True, text=True, timeout=timeout, env=env, **kwargs)
 
-
-T = TypeVar("T")
-
-
-def wait_until(predicate: Callable[[], T], timeout: float = 240, what: str = "the condition",
-               every: float = 0.2) -> T:
-    """Poll ``predicate()`` until it is true and return its value, or fail after ``timeout``
-    seconds (generous: the machine may be busy). Wait for an event with it, e.g. an episode
-    row in the store, rather than sleep a guessed time."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = predicate()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
-        time.sleep(every)
 
 
 @pytest.fixture
