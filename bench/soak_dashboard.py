@@ -156,7 +156,7 @@ def soak_dashboard(work: Path, steps: int, kills: int, max_delay_s: float, unint
         try:
             run_id = kill_in_the_dashboard(runs, steps, victim, max_delay_s, rng)
         except TooLate as late:
-            say(f"  dashboard kill {n + 1}/{kills}: run {late} finished before its kill; again, with no delay")
+            say(f"  (dashboard run {late} finished before its kill {n + 1}/{kills}: a new run, killed with no delay)")
             run_id = kill_in_the_dashboard(runs, steps, victim, 0.0, rng)
         result.kills[victim] = result.kills.get(victim, 0) + 1
         say(f"  dashboard kill {n + 1}/{kills}: its {victim}, with {stored_episodes(runs, run_id)} episodes stored; "
