@@ -23,7 +23,6 @@ torch.set_num_threads(1)
 os.environ.setdefault("RAY_worker_niceness", "0")
 
 
-
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Under `pytest -n N --dist loadgroup` (make test) the tests of a module with a
     module-scoped fixture (a reference run, a built wheel) stay on one worker, so that
