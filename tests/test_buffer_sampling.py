@@ -350,7 +350,12 @@ def test_a_tree_that_computes_its_leaves_matches_one_that_stores_them(capacity, 
             assert computed.total(channel) == pytest.approx(stored.total(channel), rel=1e-12)
         channels = rng.integers(0, 2, 5_000)
         prefix = rng.random(5_000) * np.array([stored.total(0), stored.total(1)])[channels]
-        assert np.array_equal(computed.find(prefix, channels), stored.find(prefix, channels))
+        found = stored.find(prefix, channels)
+        assert np.array_equal(computed.find(prefix, channels), found)
+        for channel in (0, 1):  # one descent for both channels finds what each channel's own does
+            mine = channels == channel
+            assert np.array_equal(stored.find(prefix[mine], channel), found[mine])
+            assert np.array_equal(computed.find(prefix[mine], channel), found[mine])
         assert np.array_equal(computed.get(np.arange(capacity), 1), weights[1])
         slots = rng.integers(0, capacity, 1 + change * 40)  # some weights change, some become 0
         weights[0, slots] = rng.exponential(size=slots.size) * (change != 1)

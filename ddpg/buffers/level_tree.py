@@ -13,7 +13,10 @@ themselves for a small capacity). Nothing above it is stored; owners read the to
 in one ``np.searchsorted`` call instead of a numpy call per level).
 
 ``channels`` independent trees share one layout, in one array (``_nodes``; ``level(c, k)`` are
-views into it). With ``leaves`` (a function of slots and channel) the leaf level is not stored:
+views into it). Each stored level holds channel 0's nodes, then channel 1's, and so on, each
+channel's run twice as long as the level above's: so node ``g`` of a whole level (``_rows``:
+every channel's nodes in turn) has its children at ``2g`` and ``2g + 1`` of the next, and one
+descent serves queries of every channel at once. With ``leaves`` (a function of slots and channel) the leaf level is not stored:
 the tree computes leaves when it needs them, and its owner calls ``refresh`` for slots whose
 weight changed, ``refresh_all`` when every weight did.
 """
@@ -68,15 +71,18 @@ class LevelTree:
         # which rounding may reach) has both children: sizes[top] complete subtrees, whose
         # slots past ``capacity`` are pads (fewer than capacity / sizes[top] of them).
         allocated = {k: sizes[self.top] << (k - self.top) for k in range(self.top, len(sizes))}
+        self.allocated = allocated
         last = self.depth if leaves is None else self.depth - 1
         stored = range(self.top, last + 1)
         offsets, total = {}, 0
-        for c in range(channels):
-            for k in stored:
+        for k in stored:
+            for c in range(channels):
                 offsets[c, k] = total
                 total += allocated[k]
         self._nodes = np.full(total, self.identity, dtype=self.dtype)
         self._levels = {key: self._nodes[at : at + allocated[key[1]]] for key, at in offsets.items()}
+        # Per stored level below the top, every channel's nodes in turn (what a descent reads).
+        self._rows = [self._nodes[offsets[0, k] : offsets[0, k] + channels * allocated[k]] for k in stored][1:]
         # Per channel, the stored levels from the top down (what a walk up the tree reads).
         self._stack = [[self._levels[c, k] for k in stored] for c in range(channels)]
         self._top_dirty = [True] * channels

@@ -19,9 +19,11 @@ grow or close. Rounding (or
 ``u >= total``) can land on a zero-weight slot; callers that must never return one check
 ``get(slots, channel) > 0``.
 
-Cost: a descent is one search of at most ``TOP_NODES`` prefix sums and then ~5 numpy calls per
-level below the top (8 levels for 10^6 slots, 12 for 10^7), where a binary heap walked from its
-root takes 6 calls for each of its 20 or 24 levels.
+Cost: a descent is one search of at most ``TOP_NODES`` prefix sums a channel and then ~5 numpy
+calls per level below the top (10 levels for 10^6 slots, 14 for 10^7), where a binary heap
+walked from its root takes 6 calls for each of its 20 or 24 levels. Queries of several channels
+share one descent (the channels' nodes sit side by side in each level, see LevelTree), so
+softmax's two channels cost one descent's numpy calls, not two.
 """
 
 from __future__ import annotations
@@ -117,35 +119,45 @@ class SumTree(LevelTree):
     def find(self, prefix: np.ndarray, channel: int | np.ndarray = 0) -> np.ndarray:
         """For each prefix ``u`` in ``[0, total)``, the slot ``i`` with
         ``sum(leaves[:i]) <= u < sum(leaves[:i+1])`` (see the module's docstring for why that
-        is exact). ``channel`` may be an array aligned with ``prefix``."""
+        is exact). ``channel`` may be an array aligned with ``prefix``: one descent serves
+        every channel's queries."""
         u = np.array(prefix, dtype=np.float64, copy=True).reshape(-1)
         if np.ndim(channel) == 0:
-            return self._find(u, self._channel(int(channel)))
-        channel = np.asarray(channel).reshape(-1)
-        if channel.size != u.size or (channel.size and not 0 <= channel.min() <= channel.max() < self.channels):
-            raise IndexError(f"channels must be one per prefix, in [0, {self.channels})")
-        slots = np.empty(u.size, dtype=np.int64)
-        for c in range(self.channels):
-            mine = np.flatnonzero(channel == c)
-            if mine.size:
-                slots[mine] = self._find(u[mine], c)
-        return slots
+            channel = self._channel(int(channel))
+            node = self._top_node(u, channel)
+        else:
+            channel = np.asarray(channel, dtype=np.int64).reshape(-1)
+            if channel.size != u.size or (channel.size and not 0 <= channel.min() <= channel.max() < self.channels):
+                raise IndexError(f"channels must be one per prefix, in [0, {self.channels})")
+            node = np.empty(u.size, dtype=np.int64)
+            for c in range(self.channels):
+                mine = np.flatnonzero(channel == c)
+                if mine.size:
+                    part = u[mine]
+                    node[mine] = self._top_node(part, c)
+                    u[mine] = part
+        return self._descend(u, node, channel)
 
-    def _find(self, u: np.ndarray, channel: int) -> np.ndarray:
+    def _top_node(self, u: np.ndarray, channel: int) -> np.ndarray:
+        """Each ``u``'s node in ``channel``'s top level, as an index into the whole top level;
+        ``u`` becomes its remainder inside that node."""
         prefix = self._prefix_sums(channel)
         node = np.searchsorted(prefix[1:], u, side="right")
         np.minimum(node, prefix.size - 2, out=node)  # u >= total: the last node
         np.subtract(u, prefix.take(node), out=u)
+        return np.add(node, channel * self.allocated[self.top], out=node)
+
+    def _descend(self, u: np.ndarray, node: np.ndarray, channel: int | np.ndarray) -> np.ndarray:
         left = np.empty(u.size)
         go_right = np.empty(u.size, dtype=bool)
-        below_top = self._stack[channel][1:]  # the stored levels under the top, in order
         for k in range(self.top + 1, self.depth + 1):
             np.left_shift(node, 1, out=node)
-            if k - self.top <= len(below_top):
-                below_top[k - self.top - 1].take(node, out=left)
+            if k - self.top <= len(self._rows):
+                self._rows[k - self.top - 1].take(node, out=left)
             else:  # the leaves, computed
-                left[:] = self.children(channel, k, node)
+                left[:] = self.children(channel, k, node - channel * self.allocated[k])
             np.greater_equal(u, left, out=go_right)
             np.subtract(u, left, out=u, where=go_right)
             np.add(node, go_right, out=node)
+        np.subtract(node, channel * self.allocated[self.depth], out=node)
         return np.minimum(node, self.capacity - 1, out=node)
