@@ -253,6 +253,18 @@ def test_softmax_lazy_updates_with_interleaved_sampling(tree_top):
     assert chi_square_pvalue(slot_counts(buf, 100), weights) > P_MIN
 
 
+def test_softmax_one_slot_leaf_is_its_batch_leaf():
+    """The one-slot leaf a step's refresh uses is the batch leaves' value (0 past the stored)."""
+    rewards = np.random.default_rng(4).normal(-3.0, 2.0, 50)
+    sampler = filled_buffer({"kind": "softmax", "beta": 0.7}, rewards, capacity=64)._sampler
+    sampler.sample_indices(1, np.random.default_rng(0))  # anchors set
+    slots = np.arange(64)
+    for channel in (0, 1):
+        batch = sampler._leaf_weights(slots, channel)
+        one = [sampler._leaf_weight(int(slot), channel) for slot in slots]
+        assert one == pytest.approx(batch, rel=1e-15, abs=0) and batch[50:].max() == 0.0 < batch[:50].min()
+
+
 def test_softmax_equal_rewards_is_uniform():
     buf = filled_buffer({"kind": "softmax", "beta": 0.01}, np.full(40, -0.5), capacity=40)
     assert chi_square_pvalue(slot_counts(buf, 30), np.ones(40)) > P_MIN
@@ -341,10 +353,14 @@ def test_a_tree_that_computes_its_leaves_matches_one_that_stores_them(capacity, 
     stored = SumTree(capacity, channels=2, top_nodes=top_nodes)
     computed = SumTree(capacity, channels=2, leaves=lambda slots, channel: weights[channel, slots],
                        top_nodes=top_nodes)
+    # and one that refreshes a few slots from their leaves one by one, in Python floats
+    scalar = SumTree(capacity, channels=2, leaves=lambda slots, channel: weights[channel, slots],
+                     leaf=lambda slot, channel: float(weights[channel, slot]), top_nodes=top_nodes)
     assert computed._nodes.size < stored._nodes.size or capacity == 1
     for channel in (0, 1):
         stored.set_all(weights[channel], channel)
         computed.refresh_all(channel)
+        scalar.refresh_all(channel)
     for change in range(3):
         for channel in (0, 1):
             assert computed.total(channel) == pytest.approx(stored.total(channel), rel=1e-12)
@@ -361,5 +377,8 @@ def test_a_tree_that_computes_its_leaves_matches_one_that_stores_them(capacity, 
         weights[0, slots] = rng.exponential(size=slots.size) * (change != 1)
         stored.set(slots, weights[0, slots], 0)
         computed.refresh(slots, 0)
+        scalar.refresh(slots, 0)
+        assert np.array_equal(scalar._nodes, computed._nodes)
+        assert scalar.total(0) == computed.total(0)
     with pytest.raises(TypeError, match="refresh"):
         computed.set([0], [1.0])

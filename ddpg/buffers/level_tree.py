@@ -18,7 +18,9 @@ channel's run twice as long as the level above's: so node ``g`` of a whole level
 every channel's nodes in turn) has its children at ``2g`` and ``2g + 1`` of the next, and one
 descent serves queries of every channel at once. With ``leaves`` (a function of slots and channel) the leaf level is not stored:
 the tree computes leaves when it needs them, and its owner calls ``refresh`` for slots whose
-weight changed, ``refresh_all`` when every weight did.
+weight changed, ``refresh_all`` when every weight did. ``leaf`` (one slot and channel to a
+Python float, the same values) lets a refresh of a few slots run without numpy's cost per call,
+which is most of a one-slot refresh.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ TOP_NODES = 1024
 SCALAR_UPDATE_LIMIT = 16
 
 Leaves = Callable[[np.ndarray, "int | np.ndarray"], np.ndarray]
+Leaf = Callable[[int, int], float]
 
 
 def level_sizes(capacity: int) -> list[int]:
@@ -54,7 +57,7 @@ class LevelTree:
     dtype: type
 
     def __init__(self, capacity: int, channels: int = 1, leaves: Leaves | None = None,
-                 top_nodes: int | None = None) -> None:
+                 top_nodes: int | None = None, leaf: Leaf | None = None) -> None:
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
         if channels < 1:
@@ -62,6 +65,7 @@ class LevelTree:
         self.capacity = capacity
         self.channels = channels
         self._leaves = leaves
+        self._leaf = leaf if leaves is not None else None
         sizes = level_sizes(capacity)
         self.depth = len(sizes) - 1  # the leaves' level
         top_nodes = TOP_NODES if top_nodes is None else top_nodes
@@ -130,6 +134,16 @@ class LevelTree:
     def check(self, values: np.ndarray) -> None:
         """Raise ValueError for leaf values the tree cannot hold (subclasses narrow it)."""
 
+    def check_scalar(self, value: float) -> None:
+        """``check`` for one value."""
+
+    def _leaf_value(self, slot: int, channel: int) -> float:
+        if slot >= self.capacity:
+            return self.identity
+        value = self._leaf(slot, channel)
+        self.check_scalar(value)
+        return value
+
     # -- writing ---------------------------------------------------------------------------
     def _pair_up(self, channel: int, k: int, parents: np.ndarray) -> None:
         """Level ``k``'s ``parents`` from their two children one level down."""
@@ -154,9 +168,13 @@ class LevelTree:
         levels = self._stack[channel]
         tops = sorted({p >> (k - self.top) for p in parents.tolist()})
         before = [levels[0][t] for t in tops]
-        self._pair_up(channel, k, parents)
+        from_leaf = self._leaf is not None and k + 1 == self.depth
+        if not from_leaf:
+            self._pair_up(channel, k, parents)
         combine = self.combine_scalar
         for i in sorted(set(parents.tolist())):
+            if from_leaf:
+                levels[k - self.top][i] = combine(self._leaf_value(2 * i, channel), self._leaf_value(2 * i + 1, channel))
             for level in range(k - self.top, 0, -1):
                 i >>= 1
                 below = levels[level]

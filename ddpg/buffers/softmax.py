@@ -55,7 +55,7 @@ class SoftmaxSampler:
         self._storage = storage
         self._capacity = capacity = storage.capacity
         self._beta = float(beta)
-        self._tree = SumTree(capacity, channels=2, leaves=self._leaf_weights)
+        self._tree = SumTree(capacity, channels=2, leaves=self._leaf_weights, leaf=self._leaf_weight)
         self._count = 0
         self._reward_sum = 0.0
         self._writes_since_resum = 0
@@ -116,6 +116,18 @@ class SoftmaxSampler:
             weights = np.exp(np.where(channel == _HIGH, rewards - high, low - rewards) / beta)
         weights[slots >= self._count] = 0.0
         return weights
+
+    def _leaf_weight(self, slot: int, channel: int) -> float:
+        """``_leaf_weights`` of one slot, in Python floats: a refresh of the one slot a step
+        writes without numpy's cost per call. math.exp and numpy's exp agree bit for bit on
+        this machine's float64 (10^6 random arguments); where a build's differ, a node and
+        the leaves under it disagree in the last bit, moving one draw's boundary by ~1e-16."""
+        if slot >= self._count:
+            return 0.0
+        reward = float(self._storage.reward[slot])
+        if channel == _HIGH:
+            return math.exp((reward - self._anchor_high) / self._beta)
+        return math.exp((self._anchor_low - reward) / self._beta)
 
     def _rebuild(self) -> None:
         rewards = self._stored_rewards()

@@ -32,7 +32,7 @@ import operator
 
 import numpy as np
 
-from ddpg.buffers.level_tree import SCALAR_UPDATE_LIMIT, LevelTree, Leaves
+from ddpg.buffers.level_tree import SCALAR_UPDATE_LIMIT, LevelTree, Leaf, Leaves
 
 _INF = float("inf")
 _RESUM_EVERY = 1024
@@ -51,8 +51,8 @@ class SumTree(LevelTree):
     dtype = np.float64
 
     def __init__(self, capacity: int, channels: int = 1, leaves: Leaves | None = None,
-                 top_nodes: int | None = None) -> None:
-        super().__init__(capacity, channels, leaves, top_nodes)
+                 top_nodes: int | None = None, leaf: Leaf | None = None) -> None:
+        super().__init__(capacity, channels, leaves, top_nodes, leaf)
         # Per channel: 0 then the top level's inclusive prefix sums, rebuilt when dirty.
         self._prefix = [np.zeros(self.sizes[self.top] + 1) for _ in range(channels)]
         self._shifts = [0] * channels
@@ -60,6 +60,10 @@ class SumTree(LevelTree):
 
     def check(self, values: np.ndarray) -> None:
         _check_weights(values)
+
+    def check_scalar(self, value: float) -> None:
+        if not 0.0 <= value < _INF:  # NaN fails both
+            raise ValueError("sum tree weights must be finite and >= 0")
 
     def _top_changed(self, channel: int, nodes: list[int], before: list[float]) -> None:
         # A few changed nodes shift the prefix sums after them instead of a new cumsum. Each
