@@ -16,11 +16,13 @@ in one ``np.searchsorted`` call instead of a numpy call per level).
 views into it). Each stored level holds channel 0's nodes, then channel 1's, and so on, each
 channel's run twice as long as the level above's: so node ``g`` of a whole level (``_rows``:
 every channel's nodes in turn) has its children at ``2g`` and ``2g + 1`` of the next, and one
-descent serves queries of every channel at once. With ``leaves`` (a function of slots and channel) the leaf level is not stored:
-the tree computes leaves when it needs them, and its owner calls ``refresh`` for slots whose
-weight changed, ``refresh_all`` when every weight did. ``leaf`` (one slot and channel to a
-Python float, the same values) lets a refresh of a few slots run without numpy's cost per call,
-which is most of a one-slot refresh.
+descent serves queries of every channel at once.
+
+With ``leaves`` (a function of slots and channel) the leaf level is not stored: the tree
+computes leaves when it needs them, and its owner calls ``refresh`` for slots whose weight
+changed, ``refresh_all`` when every weight did. ``leaf`` (one slot and channel to a Python
+float, the same values) lets a refresh of a few slots run without numpy's cost per call, which
+is most of a one-slot refresh.
 """
 
 from __future__ import annotations
@@ -174,7 +176,8 @@ class LevelTree:
         combine = self.combine_scalar
         for i in sorted(set(parents.tolist())):
             if from_leaf:
-                levels[k - self.top][i] = combine(self._leaf_value(2 * i, channel), self._leaf_value(2 * i + 1, channel))
+                pair = self._leaf_value(2 * i, channel), self._leaf_value(2 * i + 1, channel)
+                levels[k - self.top][i] = combine(*pair)
             for level in range(k - self.top, 0, -1):
                 i >>= 1
                 below = levels[level]

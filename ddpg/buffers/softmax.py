@@ -119,9 +119,10 @@ class SoftmaxSampler:
 
     def _leaf_weight(self, slot: int, channel: int) -> float:
         """``_leaf_weights`` of one slot, in Python floats: a refresh of the one slot a step
-        writes without numpy's cost per call. math.exp and numpy's exp agree bit for bit on
-        this machine's float64 (10^6 random arguments); where a build's differ, a node and
-        the leaves under it disagree in the last bit, moving one draw's boundary by ~1e-16."""
+        writes without numpy's cost per call. math.exp and numpy's exp agreed bit for bit on
+        10^6 random float64 arguments where this was written (x86-64, numpy 2.4); where a
+        build's differ, a node and the leaves under it disagree in the last bit, which moves
+        one draw's boundary by ~1e-16 of its weight."""
         if slot >= self._count:
             return 0.0
         reward = float(self._storage.reward[slot])
