@@ -154,14 +154,15 @@ class SumTree(LevelTree):
     def _descend(self, u: np.ndarray, node: np.ndarray, channel: int | np.ndarray) -> np.ndarray:
         left = np.empty(u.size)
         go_right = np.empty(u.size, dtype=bool)
-        for k in range(self.top + 1, self.depth + 1):
+        for row in self._rows:  # the stored levels below the top, every channel's nodes in turn
             np.left_shift(node, 1, out=node)
-            if k - self.top <= len(self._rows):
-                self._rows[k - self.top - 1].take(node, out=left)
-            else:  # the leaves, computed
-                left[:] = self.children(channel, k, node - channel * self.allocated[k])
+            row.take(node, out=left)
             np.greater_equal(u, left, out=go_right)
             np.subtract(u, left, out=u, where=go_right)
             np.add(node, go_right, out=node)
+        if self.top + len(self._rows) < self.depth:  # the leaves, computed
+            np.left_shift(node, 1, out=node)
+            left = self.children(channel, self.depth, node - channel * self.allocated[self.depth])
+            np.add(node, u >= left, out=node)
         np.subtract(node, channel * self.allocated[self.depth], out=node)
         return np.minimum(node, self.capacity - 1, out=node)
