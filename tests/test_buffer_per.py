@@ -117,6 +117,24 @@ def test_an_evicted_slot_gets_the_max_priority_and_leaves_the_minimum(tree_top):
     assert chi_square_pvalue(np.bincount(batch.indices, minlength=4), p) > P_MIN
 
 
+def test_one_slot_writes_leave_both_trees_as_a_rebuild_would(tree_top):
+    """add() refreshes its slot's ancestors in Python floats; a batch of priorities takes
+    numpy. Node for node, both trees then equal trees rebuilt from the leaves."""
+    rng = np.random.default_rng(5)
+    buf = filled(per(alpha=0.6), 300, 128)  # wraps around: evicted slots are written again
+    for _ in range(20):
+        slots = rng.integers(0, 128, int(rng.integers(1, 40)))
+        buf.update_priorities(slots, rng.exponential(size=slots.size))
+        buf.add(np.zeros(OBS), np.zeros(ACT), 0.0, np.zeros(OBS), False)
+    sampler = buf._sampler
+    tree, low = sampler._tree._nodes.copy(), sampler._min._nodes.copy()
+    sampler._tree.refresh_all()
+    sampler._min.refresh_all()
+    np.testing.assert_array_equal(sampler._tree._nodes, tree)
+    np.testing.assert_array_equal(sampler._min._nodes, low)
+    assert sampler._min.min() == leaves(buf).min()
+
+
 # -- importance weights and beta ------------------------------------------------------------------
 
 

@@ -356,11 +356,14 @@ def test_a_tree_that_computes_its_leaves_matches_one_that_stores_them(capacity, 
     # and one that refreshes a few slots from their leaves one by one, in Python floats
     scalar = SumTree(capacity, channels=2, leaves=lambda slots, channel: weights[channel, slots],
                      leaf=lambda slot, channel: float(weights[channel, slot]), top_nodes=top_nodes)
+    one = SumTree(capacity, channels=2, leaves=lambda slots, channel: weights[channel, slots],
+                  leaf=lambda slot, channel: float(weights[channel, slot]), top_nodes=top_nodes)
     assert computed._nodes.size < stored._nodes.size or capacity == 1
     for channel in (0, 1):
         stored.set_all(weights[channel], channel)
         computed.refresh_all(channel)
         scalar.refresh_all(channel)
+        one.refresh_all(channel)
     for change in range(3):
         for channel in (0, 1):
             assert computed.total(channel) == pytest.approx(stored.total(channel), rel=1e-12)
@@ -378,7 +381,14 @@ def test_a_tree_that_computes_its_leaves_matches_one_that_stores_them(capacity, 
         stored.set(slots, weights[0, slots], 0)
         computed.refresh(slots, 0)
         scalar.refresh(slots, 0)
+        for slot in slots.tolist():  # the one-slot refresh of an env step's write
+            one.refresh_slot(slot, 0)
         assert np.array_equal(scalar._nodes, computed._nodes)
+        assert np.array_equal(one._nodes, computed._nodes)
         assert scalar.total(0) == computed.total(0)
+        # one slot at a time shifts the prefix sums slot by slot: the same nodes, rounded apart
+        assert one.total(0) == pytest.approx(computed.total(0), rel=1e-12)
     with pytest.raises(TypeError, match="refresh"):
         computed.set([0], [1.0])
+    with pytest.raises(IndexError):
+        one.refresh_slot(capacity, 0)

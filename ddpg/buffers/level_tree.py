@@ -166,15 +166,18 @@ class LevelTree:
                 levels[level - 1][parents] = self.combine(pairs[:, 0], pairs[:, 1])
             self._top_dirty[channel] = True
             return
-        # A Python walk up beats numpy's per-call cost.
+        self._walk_up(channel, k, parents.tolist())
+
+    def _walk_up(self, channel: int, k: int, parents: list[int]) -> None:
+        """``_update_from`` for a few ``parents``: a Python walk up beats numpy's cost per call."""
         levels = self._stack[channel]
-        tops = sorted({p >> (k - self.top) for p in parents.tolist()})
+        tops = sorted({p >> (k - self.top) for p in parents})
         before = [levels[0][t] for t in tops]
         from_leaf = self._leaf is not None and k + 1 == self.depth
         if not from_leaf:
-            self._pair_up(channel, k, parents)
+            self._pair_up(channel, k, np.array(parents, dtype=np.int64))
         combine = self.combine_scalar
-        for i in sorted(set(parents.tolist())):
+        for i in sorted(set(parents)):
             if from_leaf:
                 pair = self._leaf_value(2 * i, channel), self._leaf_value(2 * i + 1, channel)
                 levels[k - self.top][i] = combine(*pair)
@@ -201,6 +204,17 @@ class LevelTree:
             self._top_dirty[channel] = True
             return
         self._update_from(channel, self.depth - 1, slots >> 1)
+
+    def refresh_slot(self, slot: int, channel: int = 0) -> None:
+        """``refresh`` of one slot, a Python int: the write of one env step, without the
+        numpy calls that checking an array of slots costs."""
+        if not 0 <= slot < self.capacity:
+            raise IndexError(f"slot {slot} outside [0, {self.capacity})")
+        self._channel(channel)
+        if self.top == self.depth:
+            self._top_dirty[channel] = True
+            return
+        self._walk_up(channel, self.depth - 1, [slot >> 1])
 
     def refresh_all(self, channel: int = 0) -> None:
         """Recompute every node of ``channel`` from the ``leaves`` function; O(capacity)."""

@@ -44,8 +44,8 @@ class MinTree(LevelTree):
     identity = _INF
     dtype = np.float32
 
-    def __init__(self, capacity: int, leaves, top_nodes: int | None = None) -> None:
-        super().__init__(capacity, leaves=leaves, top_nodes=top_nodes)
+    def __init__(self, capacity: int, leaves, top_nodes: int | None = None, leaf=None) -> None:
+        super().__init__(capacity, leaves=leaves, top_nodes=top_nodes, leaf=leaf)
         self._min = _INF
 
     def min(self) -> float:
@@ -66,8 +66,10 @@ class PerSampler:
         # of the leaves. Both trees read it and keep their internal nodes alone, which holds
         # the sampler to 16 bytes a slot.
         self._leaf = np.zeros(capacity, dtype=np.float32)
-        self._tree = SumTree(capacity, leaves=lambda slots, channel: self._leaf[slots].astype(np.float64))
-        self._min = MinTree(capacity, leaves=self._stored_leaf)  # +inf for slots never written
+        # Both trees also read one leaf as a Python float, for the one slot each add() writes.
+        self._tree = SumTree(capacity, leaves=lambda slots, channel: self._leaf[slots].astype(np.float64),
+                             leaf=lambda slot, channel: float(self._leaf[slot]))
+        self._min = MinTree(capacity, leaves=self._stored_leaf, leaf=self._stored_leaf_scalar)  # +inf if never written
         self._count = 0
         self._adds = 0  # transitions added since creation: beta's clock
         self._set_max_priority(1.0)
@@ -82,6 +84,9 @@ class PerSampler:
 
     def _stored_leaf(self, slots: np.ndarray, channel: int = 0) -> np.ndarray:
         return np.where(slots < self._count, self._leaf[slots], np.float32(_INF))
+
+    def _stored_leaf_scalar(self, slot: int, channel: int = 0) -> float:
+        return float(self._leaf[slot]) if slot < self._count else _INF
 
     @property
     def alpha(self) -> float:
@@ -105,9 +110,8 @@ class PerSampler:
             self._count += 1
         self._adds += 1
         self._leaf[slot] = self._max_leaf
-        slots = np.array([slot], dtype=np.int64)
-        self._tree.refresh(slots)
-        self._min.refresh(slots)
+        self._tree.refresh_slot(slot)
+        self._min.refresh_slot(slot)
 
     def on_episode_end(self) -> None:
         pass
