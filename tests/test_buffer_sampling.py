@@ -176,7 +176,7 @@ REWARDS = np.random.default_rng(7).uniform(-1.0, 1.0, 60) + 0.3 * np.linspace(0,
 @pytest.mark.parametrize("beta", [0.05, 0.3, 1.0, 10.0])
 def test_softmax_matches_formula(beta, tree_top):
     buf = filled_buffer({"kind": "softmax", "beta": beta}, REWARDS, capacity=64)
-    counts = slot_counts(buf, 100)
+    counts = slot_counts(buf, 300)
     assert counts[len(REWARDS):].sum() == 0
     counts = counts[: len(REWARDS)]
     assert chi_square_pvalue(counts, softmax_weights(REWARDS, beta)) > P_MIN
@@ -226,9 +226,9 @@ def test_softmax_mean_is_over_stored_transitions_only():
 
 
 def test_softmax_exact_through_anchor_rebuilds(tree_top):
-    """Rising records force re-anchoring. Later rewards stay inside the anchors, but evicting
-    the high ones leaves the upper anchor far above every stored reward: only the drift rule
-    can re-anchor it then."""
+    """Rising records force rebuilds (a reward beyond the tree's reach). Later rewards stay
+    within reach, and evicting the high ones leaves the reach far beyond every stored reward's
+    distance from the centre, which the drift and recentring rules must repair."""
     capacity, beta = 300, 0.05
     rng = np.random.default_rng(5)
     first = rng.uniform(-1.0, 1.0, capacity)
@@ -238,8 +238,9 @@ def test_softmax_exact_through_anchor_rebuilds(tree_top):
     rewards = np.concatenate([first, later])
     buf = filled_buffer({"kind": "softmax", "beta": beta}, rewards, capacity, sample_every=13)
     buf.sample(1)
-    # White box: the upper anchor (once 10 + MARGIN*beta) sits MARGIN*beta above the stored max.
-    assert buf._sampler._anchor_high <= 1.0 + 32 * beta
+    # White box: the reach (once beyond 9) is again MARGIN*beta beyond the stored rewards'
+    # distance from the centre, which lies within their range [-1, 1].
+    assert buf._sampler._reach <= 2.0 + 32 * beta
     weights = softmax_weights(stored_rewards(rewards, capacity), beta)
     assert chi_square_pvalue(slot_counts(buf, 100), weights) > P_MIN
 
@@ -253,16 +254,36 @@ def test_softmax_lazy_updates_with_interleaved_sampling(tree_top):
     assert chi_square_pvalue(slot_counts(buf, 100), weights) > P_MIN
 
 
+def test_softmax_exact_while_the_mean_drifts_from_the_centre(tree_top):
+    """Writes after the tree was built move the mean off the tree's centre, within the
+    recentring tolerance: rejection makes the draws follow the softmax around the mean, which
+    the softmax around the centre does not fit."""
+    rng = np.random.default_rng(2)
+    rewards = np.concatenate([rng.normal(0.0, 1.0, 300), np.full(15, 0.8)])
+    buf = filled_buffer({"kind": "softmax", "beta": 1.0}, rewards[:300], capacity=400, seed=3)
+    buf.sample(1)  # the tree, centred on the mean of the first 300
+    for r in rewards[300:]:
+        buf.add([0.0], [0.0], float(r), [0.0], False)
+    sampler = buf._sampler
+    centre = sampler._center
+    assert 0.02 < abs(sampler.mean_reward() - centre) < 0.05  # inside the tolerance: no rebuild
+    counts = slot_counts(buf, 100)[: len(rewards)]
+    assert sampler._center == centre
+    stored = rewards.astype(np.float32).astype(np.float64)
+    assert chi_square_pvalue(counts, softmax_weights(stored, 1.0)) > P_MIN
+    assert chi_square_pvalue(counts, softmax_weights(stored, 1.0, mu=centre)) < P_WRONG
+    assert sampler._accept_rate > 0.9
+
+
 def test_softmax_one_slot_leaf_is_its_batch_leaf():
     """The one-slot leaf a step's refresh uses is the batch leaves' value (0 past the stored)."""
     rewards = np.random.default_rng(4).normal(-3.0, 2.0, 50)
     sampler = filled_buffer({"kind": "softmax", "beta": 0.7}, rewards, capacity=64)._sampler
-    sampler.sample_indices(1, np.random.default_rng(0))  # anchors set
+    sampler.sample_indices(1, np.random.default_rng(0))  # centre and reach set
     slots = np.arange(64)
-    for channel in (0, 1):
-        batch = sampler._leaf_weights(slots, channel)
-        one = [sampler._leaf_weight(int(slot), channel) for slot in slots]
-        assert one == pytest.approx(batch, rel=1e-15, abs=0) and batch[50:].max() == 0.0 < batch[:50].min()
+    batch = sampler._leaf_weights(slots)
+    one = [sampler._leaf_weight(int(slot)) for slot in slots]
+    assert one == pytest.approx(batch, rel=1e-15, abs=0) and batch[50:].max() == 0.0 < batch[:50].min()
 
 
 def test_softmax_equal_rewards_is_uniform():

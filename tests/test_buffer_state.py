@@ -120,7 +120,31 @@ def test_softmax_continues_exactly(beta, tmp_path):
     assert any(not s["stale"] and len(s["dirty"]) for s in samplers)  # pending tree updates
     assert len({s["accept_rate"] for s in samplers}) > 2
     assert any(s["sampler"]["writes_since_resum"] < 100 for s in wrapped)  # re-summed lately
-    assert len({(s["anchor_high"], s["anchor_low"]) for s in samplers if not s["stale"]}) > 1
+    assert len({(s["center"], s["reach"]) for s in samplers if not s["stale"]}) > 1
+
+
+def test_softmax_state_of_the_two_anchor_sampler_loads_and_rebuilds(tmp_path):
+    """A checkpoint written before the sampler had one centred tree holds two anchors instead
+    of a centre and a reach: it loads, keeps its counts and rewards, and rebuilds the tree, so
+    sampling goes on from the same distribution."""
+    from test_buffer_sampling import P_MIN, chi_square_pvalue, softmax_weights
+
+    buf = make_buffer({"kind": "softmax", "beta": 0.5}, 100, OBS, ACT, seed=0)
+    for op in script(4, 80, max_len=15):
+        step(buf, op)
+    state = buf.state_dict()
+    sampler = {k: v for k, v in state["sampler"].items() if k not in ("center", "reach")}
+    rewards = state["storage"]["reward"][: len(buf)].double().numpy()
+    sampler.update(anchor_high=float(rewards.max()) + 16.0, anchor_low=float(rewards.min()) - 16.0)
+    restored = make_buffer({"kind": "softmax", "beta": 0.5}, 100, OBS, ACT, seed=1)
+    restored.load_state_dict(roundtrip({**state, "sampler": sampler}, tmp_path / "old.pt"))
+    assert len(restored) == len(buf) and restored.state_dict()["sampler"]["stale"]
+    assert restored._sampler.mean_reward() == buf._sampler.mean_reward()
+    counts = np.zeros(100, dtype=np.int64)
+    for _ in range(50):
+        counts += np.bincount(restored.sample(2_000).indices, minlength=100)
+    assert counts[len(buf):].sum() == 0
+    assert chi_square_pvalue(counts[: len(buf)], softmax_weights(rewards, 0.5)) > P_MIN
 
 
 @pytest.mark.parametrize("capacity, max_len", [(300, 60), (50, 80)])  # 80 > 50: self-wrapping
@@ -190,10 +214,11 @@ BAD_STATES = [
     (UNIFORM, _set("sampler.count", lambda n: n + 1), "count"),
     (SOFTMAX, _set("sampler.beta", 0.25), "beta"),
     (SOFTMAX, _set("sampler.rewards", torch.zeros(3, dtype=torch.float64)), "rewards"),  # the old layout
-    (SOFTMAX, _set("storage.reward", lambda t: t.fill_(1e6)), "anchors must be finite and enclose"),
+    (SOFTMAX, _set("storage.reward", lambda t: t.fill_(1e6)), "reach must be finite and cover"),
     (SOFTMAX, _set("sampler.dirty", torch.tensor([0, 400])), "dirty"),
-    (SOFTMAX, _set("sampler.anchor_high", -1e9), "anchors"),
-    (SOFTMAX, _set("sampler.anchor_low", float("nan")), "anchor_low"),
+    (SOFTMAX, _set("sampler.reach", -1e9), "reach"),
+    (SOFTMAX, _set("sampler.center", float("nan")), "center"),
+    (SOFTMAX, _set("sampler.anchor_high", 1.0), "unexpected keys"),
     (SOFTMAX, _set("sampler.accept_rate", 0.1), "accept_rate"),
     (SOFTMAX, _set("sampler.stale", 1), "stale must be a bool"),
     (STRATIFIED, _set("sampler.ratio", 0.5), "ratio"),

@@ -1,27 +1,29 @@
 """Softmax sampling: p_i = exp(|r_i - mu| / beta) / sum_j exp(|r_j - mu| / beta), exactly.
 
 ``mu`` is the mean reward of the transitions stored now, so every weight changes with every
-write; recomputing them per batch costs O(capacity). Instead we sample by rejection from
+write; recomputing them per batch costs O(capacity). Instead we sample by rejection from the
+same softmax around a centre ``c`` fixed when the tree was last built (``mu`` then):
 
-    g(r) = exp((r - mu)/beta) + exp((mu - r)/beta),
-    exp(|r - mu|/beta) <= g(r) <= 2 exp(|r - mu|/beta),
+    L_i = exp((|r_i - c| - D) / beta),   D >= max |r_i - c|,
 
-a two-component mixture whose within-component weights do not depend on mu:
+so the leaves L_i sit in (0, 1] in a sum tree, updated only for written slots. With
+``delta = |mu - c|``, a proposal i drawn with probability L_i / sum(L) is accepted with
 
-    A_i = exp((r_i - a)/beta),  B_i = exp((b - r_i)/beta),  anchors a >= max r >= min r >= b,
+    a_i = exp((|r_i - mu| - |r_i - c| - delta) / beta),
 
-so A and B sit in (0, 1] in a two-channel sum tree, updated only for written slots. The mixture
-weights are wA = exp((a - mu)/beta) * sum(A) and wB = exp((mu - b)/beta) * sum(B) (taken in log
-space). A proposal i is accepted with probability exp(|r_i - mu|/beta) / g(r_i)
-= 1 / (1 + exp(-2|r_i - mu|/beta)) >= 1/2, which makes the accepted slots i.i.d. from p.
+which is at most 1 (triangle inequality) and at least exp(-2 delta / beta). The accepted slots
+are i.i.d. with probability proportional to L_i a_i = exp((|r_i - mu| - D - delta) / beta),
+that is to exp(|r_i - mu| / beta): p, exactly. The tree is rebuilt around the current mean
+once ``delta`` exceeds _RECENTER * beta, so at least exp(-2 _RECENTER) of the proposals are
+accepted; the mean moves by O(1 / size) a write, so in a large buffer that is rare.
 
 The rewards are the storage's own float32 column (no copy), and the tree stores no leaves: it
-computes A_i and B_i from the rewards when a descent reaches them, so the sampler adds only
-the tree's internal nodes (2 x 8 bytes per slot) to the storage's memory. Tree nodes are
-brought up to date lazily, for the slots written since the last sample.
-The one approximation is float64 underflow: a leaf far below its channel's largest one
-(under ~1e-260 of it, see _DRIFT) becomes 0. Such a slot's probability is smaller still,
-far below anything float64 resolves.
+computes L_i from the rewards when a descent reaches them, so the sampler adds only the tree's
+internal nodes (8 bytes per slot) to the storage's memory. Tree nodes are brought up to date
+lazily, for the slots written since the last sample.
+The one approximation is float64 underflow: a leaf far below the largest one (under ~1e-260
+of it, see _DRIFT) becomes 0. Such a slot's probability is smaller still (p_i / L_i varies by
+at most exp(2 delta / beta) over the slots), far below anything float64 resolves.
 """
 
 from __future__ import annotations
@@ -33,18 +35,20 @@ import torch
 
 from ddpg.buffers.state_checks import array, check, check_keys, flag, integer, number, same_params
 from ddpg.buffers.storage import RingStorage
+from ddpg.buffers.level_tree import SCALAR_UPDATE_LIMIT
 from ddpg.buffers.sumtree import SumTree
 
-_HIGH, _LOW = 0, 1  # tree channels: A (anchored above the rewards) and B (anchored below)
-
-# On a rebuild the anchors sit MARGIN*beta beyond the extreme rewards, so the largest leaf
-# is e^-MARGIN and a new reward must beat the old extreme by MARGIN*beta to force a rebuild.
+# On a rebuild D sits MARGIN*beta beyond the reward farthest from the centre, so the largest
+# leaf is e^-MARGIN and a new reward must beat that distance by MARGIN*beta to force a rebuild.
 _MARGIN = 32.0
-# Once an extreme reward has been evicted the anchor can sit far beyond the stored rewards
-# and every leaf shrinks toward underflow. Rebuild when log(sum of a channel) < -_DRIFT: up
-# to then the largest leaf is >= e^-(DRIFT + ln capacity), so a leaf that underflows (< e^-745)
-# is below e^-(745 - 128 - 19) ~ 1e-260 of the largest one.
+# Once an extreme reward has been evicted D can sit far beyond the stored rewards and every
+# leaf shrinks toward underflow. Rebuild when log(sum of the leaves) < -_DRIFT: up to then the
+# largest leaf is >= e^-(DRIFT + ln capacity), so a leaf that underflows (< e^-745) is below
+# e^-(745 - 128 - 19) ~ 1e-260 of the largest one.
 _DRIFT = 128.0
+# Rebuild around the current mean once it is this many betas from the centre: every proposal
+# is then accepted with probability at least e^-0.1 (0.905).
+_RECENTER = 0.05
 
 
 class SoftmaxSampler:
@@ -55,16 +59,16 @@ class SoftmaxSampler:
         self._storage = storage
         self._capacity = capacity = storage.capacity
         self._beta = float(beta)
-        self._tree = SumTree(capacity, channels=2, leaves=self._leaf_weights, leaf=self._leaf_weight)
+        self._tree = SumTree(capacity, leaves=self._leaf_weights, leaf=self._leaf_weight)
         self._count = 0
         self._reward_sum = 0.0
         self._writes_since_resum = 0
-        self._anchor_high = -math.inf  # a
-        self._anchor_low = math.inf  # b
+        self._center = 0.0  # c
+        self._reach = -math.inf  # D: no reward lies within it until the first rebuild
         self._dirty: list[int] = []  # slots written since the tree was last brought up to date
         self._dirty_limit = max(64, capacity // 8)  # past this a full rebuild is cheaper
-        self._stale = True  # True: rebuild anchors and tree before the next sample
-        self._accept_rate = 0.5  # running estimate, sizes each round of proposals
+        self._stale = True  # True: rebuild the tree before the next sample
+        self._accept_rate = 1.0  # running estimate, sizes each round of proposals
 
     def on_write(self, slot: int, reward: float, evicted: float | None) -> None:
         reward = float(self._storage.reward[slot])  # as stored: float32
@@ -81,7 +85,7 @@ class SoftmaxSampler:
             self._writes_since_resum = 0
         if self._stale:
             return
-        if reward > self._anchor_high or reward < self._anchor_low:
+        if abs(reward - self._center) > self._reach:
             self._stale = True
             self._dirty.clear()
         else:
@@ -105,19 +109,14 @@ class SoftmaxSampler:
     def _stored_rewards(self) -> np.ndarray:
         return self._storage.reward[: self._count]
 
-    def _leaf_weights(self, slots: np.ndarray, channel) -> np.ndarray:
-        """A_i (channel _HIGH) or B_i (_LOW) of ``slots``; ``channel`` may be an array. Slots
-        not yet stored weigh 0."""
+    def _leaf_weights(self, slots: np.ndarray, channel: int = 0) -> np.ndarray:
+        """L_i of ``slots``; slots not yet stored weigh 0."""
         rewards = self._storage.reward[slots].astype(np.float64)
-        beta, high, low = self._beta, self._anchor_high, self._anchor_low
-        if np.ndim(channel) == 0:
-            weights = np.exp((rewards - high) / beta if channel == _HIGH else (low - rewards) / beta)
-        else:
-            weights = np.exp(np.where(channel == _HIGH, rewards - high, low - rewards) / beta)
+        weights = np.exp((np.abs(rewards - self._center) - self._reach) / self._beta)
         weights[slots >= self._count] = 0.0
         return weights
 
-    def _leaf_weight(self, slot: int, channel: int) -> float:
+    def _leaf_weight(self, slot: int, channel: int = 0) -> float:
         """``_leaf_weights`` of one slot, in Python floats: a refresh of the one slot a step
         writes without numpy's cost per call. math.exp and numpy's exp agreed bit for bit on
         10^6 random float64 arguments where this was written (x86-64, numpy 2.4); where a
@@ -126,58 +125,51 @@ class SoftmaxSampler:
         if slot >= self._count:
             return 0.0
         reward = float(self._storage.reward[slot])
-        if channel == _HIGH:
-            return math.exp((reward - self._anchor_high) / self._beta)
-        return math.exp((self._anchor_low - reward) / self._beta)
+        return math.exp((abs(reward - self._center) - self._reach) / self._beta)
 
     def _rebuild(self) -> None:
         rewards = self._stored_rewards()
-        margin = _MARGIN * self._beta
-        self._anchor_high = float(rewards.max()) + margin
-        self._anchor_low = float(rewards.min()) - margin
-        self._tree.refresh_all(_HIGH)
-        self._tree.refresh_all(_LOW)
         self._reward_sum = float(rewards.sum(dtype=np.float64))
         self._writes_since_resum = 0
+        self._center = center = self.mean_reward()
+        self._reach = max(float(rewards.max()) - center, center - float(rewards.min())) + _MARGIN * self._beta
+        self._tree.refresh_all()
         self._dirty.clear()
         self._stale = False
 
     def _bring_tree_up_to_date(self) -> None:
         if not self._stale and self._dirty:
-            slots = np.array(self._dirty, dtype=np.int64)
+            if len(self._dirty) <= SCALAR_UPDATE_LIMIT:
+                for slot in self._dirty:
+                    self._tree.refresh_slot(slot)
+            else:
+                self._tree.refresh(np.array(self._dirty, dtype=np.int64))
             self._dirty.clear()
-            self._tree.refresh(slots, _HIGH)
-            self._tree.refresh(slots, _LOW)
-            floor = math.exp(-_DRIFT)
-            if self._tree.total(_HIGH) < floor or self._tree.total(_LOW) < floor:
+            if self._tree.total() < math.exp(-_DRIFT):
                 self._stale = True
+        if not self._stale and abs(self.mean_reward() - self._center) > _RECENTER * self._beta:
+            self._stale = True
         if self._stale:
             self._rebuild()
 
     def sample_indices(self, n: int, rng: np.random.Generator) -> np.ndarray:
         self._bring_tree_up_to_date()
-        beta, mu = self._beta, self.mean_reward()
-        totals = np.array([self._tree.total(_HIGH), self._tree.total(_LOW)])
-        log_w_high = (self._anchor_high - mu) / beta + math.log(totals[_HIGH])
-        log_w_low = (mu - self._anchor_low) / beta + math.log(totals[_LOW])
-        p_low = _logistic(log_w_low - log_w_high)
-
+        beta, mu, center = self._beta, self.mean_reward(), self._center
+        delta, total = abs(mu - center), self._tree.total()
         accepted: list[np.ndarray] = []
         need = n
         while need > 0:
-            # Enough proposals that one round nearly always suffices: a round costs ~6 numpy
+            # Enough proposals that one round nearly always suffices: a round costs ~5 numpy
             # calls per tree level, an extra proposal only a little memory traffic.
             m = int((need + 3.0 * math.sqrt(need) + 4.0) / self._accept_rate) + 1
-            if 0.0 < p_low < 1.0:
-                channel = (rng.random(m) < p_low).astype(np.int64)
-                prefix = rng.random(m) * totals.take(channel)
-            else:  # one component holds all the mass (e.g. tiny beta): skip the coin flips
-                channel = _LOW if p_low == 1.0 else _HIGH
-                prefix = rng.random(m) * totals[channel]
-            slots = self._tree.find(prefix, channel)
-            excess = np.abs(self._storage.reward[slots].astype(np.float64) - mu) / beta  # |r - mu| / beta
-            keep = rng.random(m) * (1.0 + np.exp(-2.0 * excess)) < 1.0
-            keep &= self._tree.get(slots, channel) > 0.0  # rounding may land on a zero leaf
+            slots = self._tree.find(rng.random(m) * total)
+            rewards = self._storage.reward[slots].astype(np.float64)
+            if delta > 0.0:
+                log_accept = (np.abs(rewards - mu) - np.abs(rewards - center) - delta) / beta
+                keep = rng.random(m) < np.exp(log_accept)
+            else:  # the proposal is p itself
+                keep = np.ones(m, dtype=bool)
+            keep &= self._tree.get(slots) > 0.0  # rounding may land on a zero leaf
             got = slots[keep]
             self._accept_rate = min(1.0, max(0.5, 0.8 * self._accept_rate + 0.2 * got.size / m))
             accepted.append(got[:need])
@@ -186,15 +178,15 @@ class SoftmaxSampler:
 
     def state_dict(self) -> dict:
         """Everything but the rewards (the storage saves them) and the tree. Its nodes are sums
-        of the weights of the stored rewards under the current anchors, except for dirty
+        of the leaves of the stored rewards around the saved centre and reach, except for dirty
         slots, which the next sample refreshes anyway: so loading rebuilds the tree from the
-        storage's rewards and the saved anchors, exactly."""
+        storage's rewards, exactly."""
         return {
             "beta": self._beta,
             "reward_sum": float(self._reward_sum),
             "writes_since_resum": self._writes_since_resum,
-            "anchor_high": self._anchor_high,
-            "anchor_low": self._anchor_low,
+            "center": self._center,
+            "reach": self._reach,
             "dirty": torch.tensor(self._dirty, dtype=torch.int64),
             "stale": self._stale,
             "accept_rate": self._accept_rate,
@@ -202,42 +194,45 @@ class SoftmaxSampler:
 
     def load_state_dict(self, state: dict, storage: RingStorage) -> None:
         where = "buffer state['sampler']"
+        if isinstance(state, dict) and _TWO_ANCHOR_KEYS <= set(state):
+            state = _from_two_anchors(state)
         check_keys(state, self.state_dict().keys(), where)
         same_params(state, {"beta": self._beta}, where)
-        beta = self._beta
         stored = storage.size
         rewards = storage.reward[:stored].astype(np.float64)
         reward_sum = number(state, "reward_sum", where)
         writes = integer(state, "writes_since_resum", where, 0, self._capacity - 1)
-        high = number(state, "anchor_high", where, finite=False)
-        low = number(state, "anchor_low", where, finite=False)
+        center = number(state, "center", where)
+        reach = number(state, "reach", where, finite=False)
         dirty = array(state, "dirty", where, torch.int64, (None,))
         stale = flag(state, "stale", where)
         accept_rate = number(state, "accept_rate", where)
         check(0.5 <= accept_rate <= 1.0, where, f"accept_rate {accept_rate} outside [0.5, 1]")
         if stale:  # the tree is rebuilt before the next sample
             check(dirty.size == 0, where, "a stale sampler has no dirty slots")
-        else:  # every stored reward lies within the anchors, as the tree's leaves assume
-            check(stored > 0 and math.isfinite(high) and math.isfinite(low)
-                  and low <= rewards.min() and rewards.max() <= high,
-                  where, "anchors must be finite and enclose the stored rewards")
+        else:  # every stored reward lies within reach of the centre, as the tree's leaves assume
+            distance = np.abs(rewards - center)
+            check(stored > 0 and math.isfinite(reach) and distance.max() <= reach,
+                  where, "reach must be finite and cover the stored rewards' distance from the centre")
             check(dirty.size <= self._dirty_limit
                   and (dirty.size == 0 or (0 <= dirty.min() and dirty.max() < stored)),
                   where, "dirty slots out of range")
-            check(np.exp((rewards - high) / beta).sum() > 0 and np.exp((low - rewards) / beta).sum() > 0,
-                  where, "anchors too far from the rewards: the tree would hold no weight")
+            check(np.exp((distance - reach) / self._beta).sum() > 0,
+                  where, "reach too far beyond the rewards: the tree would hold no weight")
         self._storage, self._count = storage, stored
         self._reward_sum, self._writes_since_resum = reward_sum, writes
-        self._anchor_high, self._anchor_low = high, low
+        self._center, self._reach = center, reach
         self._dirty, self._stale, self._accept_rate = dirty.tolist(), stale, accept_rate
         if not stale:
-            self._tree.refresh_all(_HIGH)
-            self._tree.refresh_all(_LOW)
+            self._tree.refresh_all()
 
 
-def _logistic(z: float) -> float:
-    """1 / (1 + e^-z) without overflow."""
-    if z >= 0:
-        return 1.0 / (1.0 + math.exp(-z))
-    e = math.exp(z)
-    return e / (1.0 + e)
+# The state of the sampler before its single centred tree (two anchored channels): loading it
+# keeps the counts and rebuilds the tree, which draws from the same distribution.
+_TWO_ANCHOR_KEYS = {"anchor_high", "anchor_low"}
+
+
+def _from_two_anchors(state: dict) -> dict:
+    state = {k: v for k, v in state.items() if k not in _TWO_ANCHOR_KEYS}
+    state.update(center=0.0, reach=-math.inf, dirty=torch.zeros(0, dtype=torch.int64), stale=True)
+    return state
