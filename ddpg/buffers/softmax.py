@@ -164,12 +164,12 @@ class SoftmaxSampler:
             m = int((need + 3.0 * math.sqrt(need) + 4.0) / self._accept_rate) + 1
             slots = self._tree.find(rng.random(m) * total)
             rewards = self._storage.reward[slots].astype(np.float64)
-            if delta > 0.0:
-                log_accept = (np.abs(rewards - mu) - np.abs(rewards - center) - delta) / beta
-                keep = rng.random(m) < np.exp(log_accept)
-            else:  # the proposal is p itself
-                keep = np.ones(m, dtype=bool)
-            keep &= self._tree.get(slots) > 0.0  # rounding may land on a zero leaf
+            from_centre = np.abs(rewards - center)
+            # Rounding may land on a zero leaf: one not stored yet, or one that underflows.
+            keep = np.exp((from_centre - self._reach) / beta) > 0.0
+            keep &= slots < self._count
+            if delta > 0.0:  # else the proposal is p itself
+                keep &= rng.random(m) < np.exp((np.abs(rewards - mu) - from_centre - delta) / beta)
             got = slots[keep]
             self._accept_rate = min(1.0, max(0.5, 0.8 * self._accept_rate + 0.2 * got.size / m))
             accepted.append(got[:need])
