@@ -204,3 +204,18 @@ def test_float32_profile_splits_a_step_into_its_update_and_the_products_floor():
     step, update, products, gflops, share = map(float, found.groups())
     assert 0 < products < update < step and gflops > 1  # the floor lies inside the update inside the step
     assert abs(share - 100 * products / update) <= 1  # printed from unrounded times
+
+
+def test_descent_floor_splits_a_find_into_its_numpy_calls_against_uniform():
+    proc = subprocess.run([sys.executable, "-m", "bench.descent_floor", "--capacity", "50000", "--reps", "200"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    found = re.search(r"find\(290\) ([\d.]+) us = top search ([\d.]+) \+ (\d+) levels x ([\d.]+) us .* leaves "
+                      r"([\d.]+) -> ([\d.]+) us of numpy calls; uniform's sample\(256\) ([\d.]+) us: .* at least "
+                      r"([\d.]+)x", proc.stdout)
+    assert found, proc.stdout
+    find, top, levels, level, leaves, floor, uniform, ratio = map(float, found.groups())
+    assert levels == 5  # 50,000 leaves: a top of 782 nodes, then five stored levels
+    assert 0 < top and 0 < level and 0 < leaves and uniform > 0
+    assert floor == pytest.approx(top + levels * level + leaves, abs=0.2)
+    assert ratio == pytest.approx((uniform + floor) / uniform, abs=0.02)
