@@ -37,7 +37,7 @@ def _median_us(call, reps: int) -> float:
 def profile(capacity: int, reps: int) -> dict[str, float]:
     rng = np.random.default_rng(0)
     weights = rng.exponential(size=capacity).astype(np.float32)
-    tree = SumTree(capacity, leaves=lambda slots, channel: weights[slots].astype(np.float64))
+    tree = SumTree(capacity, leaves=lambda slots: weights[slots].astype(np.float64))
     tree.refresh_all()
     total = tree.total()
     levels = len(tree._rows)  # stored levels below the top: one step of the descent each
@@ -56,7 +56,7 @@ def profile(capacity: int, reps: int) -> dict[str, float]:
         np.subtract(u, left, out=rest, where=go_right)
         np.add(child, go_right, out=child)
 
-    prefix = tree._prefix_sums(0)[1:]
+    prefix = tree._prefix_sums()[1:]
     leaf_nodes = rng.integers(0, capacity, QUERIES)
     storage = RingStorage(capacity, 24, 4)
     for column in (storage.obs, storage.action, storage.next_obs):
@@ -67,7 +67,7 @@ def profile(capacity: int, reps: int) -> dict[str, float]:
         "find": _median_us(lambda: tree.find(fresh()), reps),
         "top": _median_us(lambda: np.searchsorted(prefix, fresh(), side="right"), reps),
         "level": _median_us(one_level, reps),
-        "leaves": _median_us(lambda: tree.children(0, tree.depth, leaf_nodes), reps),
+        "leaves": _median_us(lambda: tree.children(tree.depth, leaf_nodes), reps),
         "uniform": _median_us(lambda: storage.gather(rng.integers(0, capacity, BATCH)), reps),
     }
 

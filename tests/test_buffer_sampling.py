@@ -321,19 +321,11 @@ def test_sumtree_find_matches_prefix_sums(leaves, data, top_nodes):
 
 
 @pytest.mark.parametrize("top_nodes", TOPS)
-def test_sumtree_channels_are_independent(top_nodes):
-    tree = SumTree(5, channels=2, top_nodes=top_nodes)
-    tree.set_all(np.array([1.0, 0, 0, 0, 2.0]), 0)
-    tree.set_all(np.array([0, 3.0, 0, 1e-200, 0]), 1)
-    assert (tree.total(0), tree.total(1)) == (3.0, 3.0)  # 1e-200 vanishes next to 3
-    slots = tree.find(np.array([0.5, 2.5, 0.0, 2.9]), np.array([0, 0, 1, 1]))
-    np.testing.assert_array_equal(slots, [0, 4, 1, 1])
-    with pytest.raises(IndexError):
-        tree.find(np.array([0.5, 0.5]), np.array([0, 2]))
-    tiny = SumTree(5, channels=2, top_nodes=top_nodes)  # a channel of tiny weights is not swamped by the other
-    tiny.set_all(np.array([1e10, 0, 0, 0, 1e10]), 0)
-    tiny.set_all(np.array([0, 1e-200, 0, 3e-200, 0]), 1)
-    np.testing.assert_array_equal(tiny.find(np.array([0.5e-200, 2e-200]), 1), [1, 3])
+def test_sumtree_tiny_weights_keep_their_own_intervals(top_nodes):
+    tiny = SumTree(5, top_nodes=top_nodes)
+    tiny.set_all(np.array([0, 1e-200, 0, 3e-200, 0]))
+    assert tiny.total() == pytest.approx(4e-200, rel=1e-12)
+    np.testing.assert_array_equal(tiny.find(np.array([0.5e-200, 2e-200, 3.9e-200])), [1, 3, 3])
 
 
 @pytest.mark.parametrize("top_nodes", TOPS)
@@ -370,46 +362,36 @@ def test_sumtree_rejects_bad_weights():
 @pytest.mark.parametrize("capacity", [1, 2, 3, 1000])
 def test_a_tree_that_computes_its_leaves_matches_one_that_stores_them(capacity, top_nodes):
     rng = np.random.default_rng(capacity)
-    weights = rng.exponential(size=(2, capacity))
-    stored = SumTree(capacity, channels=2, top_nodes=top_nodes)
-    computed = SumTree(capacity, channels=2, leaves=lambda slots, channel: weights[channel, slots],
-                       top_nodes=top_nodes)
+    weights = rng.exponential(size=capacity)
+    stored = SumTree(capacity, top_nodes=top_nodes)
+    computed = SumTree(capacity, leaves=lambda slots: weights[slots], top_nodes=top_nodes)
     # and one that refreshes a few slots from their leaves one by one, in Python floats
-    scalar = SumTree(capacity, channels=2, leaves=lambda slots, channel: weights[channel, slots],
-                     leaf=lambda slot, channel: float(weights[channel, slot]), top_nodes=top_nodes)
-    one = SumTree(capacity, channels=2, leaves=lambda slots, channel: weights[channel, slots],
-                  leaf=lambda slot, channel: float(weights[channel, slot]), top_nodes=top_nodes)
+    scalar = SumTree(capacity, leaves=lambda slots: weights[slots], leaf=lambda slot: float(weights[slot]),
+                     top_nodes=top_nodes)
+    one = SumTree(capacity, leaves=lambda slots: weights[slots], leaf=lambda slot: float(weights[slot]),
+                  top_nodes=top_nodes)
     assert computed._nodes.size < stored._nodes.size or capacity == 1
-    for channel in (0, 1):
-        stored.set_all(weights[channel], channel)
-        computed.refresh_all(channel)
-        scalar.refresh_all(channel)
-        one.refresh_all(channel)
+    stored.set_all(weights)
+    for tree in (computed, scalar, one):
+        tree.refresh_all()
     for change in range(3):
-        for channel in (0, 1):
-            assert computed.total(channel) == pytest.approx(stored.total(channel), rel=1e-12)
-        channels = rng.integers(0, 2, 5_000)
-        prefix = rng.random(5_000) * np.array([stored.total(0), stored.total(1)])[channels]
-        found = stored.find(prefix, channels)
-        assert np.array_equal(computed.find(prefix, channels), found)
-        for channel in (0, 1):  # one descent for both channels finds what each channel's own does
-            mine = channels == channel
-            assert np.array_equal(stored.find(prefix[mine], channel), found[mine])
-            assert np.array_equal(computed.find(prefix[mine], channel), found[mine])
-        assert np.array_equal(computed.get(np.arange(capacity), 1), weights[1])
+        assert computed.total() == pytest.approx(stored.total(), rel=1e-12)
+        prefix = rng.random(5_000) * stored.total()
+        assert np.array_equal(computed.find(prefix), stored.find(prefix))
+        assert np.array_equal(computed.get(np.arange(capacity)), weights)
         slots = rng.integers(0, capacity, 1 + change * 40)  # some weights change, some become 0
-        weights[0, slots] = rng.exponential(size=slots.size) * (change != 1)
-        stored.set(slots, weights[0, slots], 0)
-        computed.refresh(slots, 0)
-        scalar.refresh(slots, 0)
+        weights[slots] = rng.exponential(size=slots.size) * (change != 1)
+        stored.set(slots, weights[slots])
+        computed.refresh(slots)
+        scalar.refresh(slots)
         for slot in slots.tolist():  # the one-slot refresh of an env step's write
-            one.refresh_slot(slot, 0)
+            one.refresh_slot(slot)
         assert np.array_equal(scalar._nodes, computed._nodes)
         assert np.array_equal(one._nodes, computed._nodes)
-        assert scalar.total(0) == computed.total(0)
+        assert scalar.total() == computed.total()
         # one slot at a time shifts the prefix sums slot by slot: the same nodes, rounded apart
-        assert one.total(0) == pytest.approx(computed.total(0), rel=1e-12)
+        assert one.total() == pytest.approx(computed.total(), rel=1e-12)
     with pytest.raises(TypeError, match="refresh"):
         computed.set([0], [1.0])
     with pytest.raises(IndexError):
-        one.refresh_slot(capacity, 0)
+        one.refresh_slot(capacity)

@@ -35,7 +35,7 @@ _INF = float("inf")
 
 
 class MinTree(LevelTree):
-    """Minimum over leaves that it reads through ``leaves(slots, channel)`` instead of storing
+    """Minimum over leaves that it reads through ``leaves(slots)`` instead of storing
     them (+inf past ``capacity``); internal nodes only, float32, which holds a minimum of float32
     leaves exactly."""
 
@@ -49,9 +49,9 @@ class MinTree(LevelTree):
         self._min = _INF
 
     def min(self) -> float:
-        if self._top_dirty[0]:
-            self._min = float(self.top_values(0).min())
-            self._top_dirty[0] = False
+        if self._top_dirty:
+            self._min = float(self.top_values().min())
+            self._top_dirty = False
         return self._min
 
 
@@ -67,8 +67,8 @@ class PerSampler:
         # the sampler to 16 bytes a slot.
         self._leaf = np.zeros(capacity, dtype=np.float32)
         # Both trees also read one leaf as a Python float, for the one slot each add() writes.
-        self._tree = SumTree(capacity, leaves=lambda slots, channel: self._leaf[slots].astype(np.float64),
-                             leaf=lambda slot, channel: float(self._leaf[slot]))
+        self._tree = SumTree(capacity, leaves=lambda slots: self._leaf[slots].astype(np.float64),
+                             leaf=lambda slot: float(self._leaf[slot]))
         self._min = MinTree(capacity, leaves=self._stored_leaf, leaf=self._stored_leaf_scalar)  # +inf if never written
         self._count = 0
         self._adds = 0  # transitions added since creation: beta's clock
@@ -82,10 +82,10 @@ class PerSampler:
         # One code path for every leaf, so a reloaded state reproduces them bit for bit.
         return np.power(priorities, self._alpha).astype(np.float32)
 
-    def _stored_leaf(self, slots: np.ndarray, channel: int = 0) -> np.ndarray:
+    def _stored_leaf(self, slots: np.ndarray) -> np.ndarray:
         return np.where(slots < self._count, self._leaf[slots], np.float32(_INF))
 
-    def _stored_leaf_scalar(self, slot: int, channel: int = 0) -> float:
+    def _stored_leaf_scalar(self, slot: int) -> float:
         return float(self._leaf[slot]) if slot < self._count else _INF
 
     @property

@@ -109,14 +109,14 @@ class SoftmaxSampler:
     def _stored_rewards(self) -> np.ndarray:
         return self._storage.reward[: self._count]
 
-    def _leaf_weights(self, slots: np.ndarray, channel: int = 0) -> np.ndarray:
+    def _leaf_weights(self, slots: np.ndarray) -> np.ndarray:
         """L_i of ``slots``; slots not yet stored weigh 0."""
         rewards = self._storage.reward[slots].astype(np.float64)
         weights = np.exp((np.abs(rewards - self._center) - self._reach) / self._beta)
         weights[slots >= self._count] = 0.0
         return weights
 
-    def _leaf_weight(self, slot: int, channel: int = 0) -> float:
+    def _leaf_weight(self, slot: int) -> float:
         """``_leaf_weights`` of one slot, in Python floats: a refresh of the one slot a step
         writes without numpy's cost per call. math.exp and numpy's exp agreed bit for bit on
         10^6 random float64 arguments where this was written (x86-64, numpy 2.4); where a

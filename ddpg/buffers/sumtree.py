@@ -1,8 +1,7 @@
 """Sum tree: prefix-sum sampling over non-negative leaf weights, vectorized with numpy.
 
-Generic on purpose: softmax replay and prioritized replay both use it, with ``channels``
-independent trees over the same slots (``LevelTree`` has the layout; each query of a descent
-starts at its own channel, so no precision is lost to another channel's total).
+Generic on purpose: softmax replay and prioritized replay both use it (``LevelTree`` has the
+layout).
 
 Why it is exact. ``find(u)`` must return slot ``i`` with ``S_i <= u < S_i + w_i``, ``S_i`` the
 sum of the weights before ``i``: then a uniform ``u`` in ``[0, total)`` draws ``i`` with
@@ -14,16 +13,14 @@ So every slot owns one interval of ``[0, total)`` as long as its weight, and a s
 owns none. The only departure is float64 rounding of those sums: ``total`` is ``P``'s last
 value, and ``P`` (a cumsum, or shifted by single changes between cumsums, see _top_changed)
 stays within about 1,024 ulps of twice the total, so a slot whose weight is below about
-``2^-42`` of its channel's total (one draw in 10^12) gets an interval that rounding may shrink,
-grow or close. Rounding (or
-``u >= total``) can land on a zero-weight slot; callers that must never return one check
-``get(slots, channel) > 0``.
+``2^-42`` of the total (one draw in 10^12) gets an interval that rounding may shrink, grow or
+close. Rounding (or ``u >= total``) can land on a zero-weight slot; callers that must never
+return one check ``get(slots) > 0``.
 
-Cost: a descent is one search of at most ``TOP_NODES`` prefix sums a channel and then ~5 numpy
-calls per level below the top (10 levels for 10^6 slots, 14 for 10^7), where a binary heap
-walked from its root takes 6 calls for each of its 20 or 24 levels. Queries of several channels
-share one descent (the channels' nodes sit side by side in each level, see LevelTree), so
-softmax's two channels cost one descent's numpy calls, not two.
+Cost: a descent is one search of at most ``TOP_NODES`` prefix sums and then ~5 numpy calls per
+level below the top (10 levels for 10^6 slots, 14 for 10^7), where a binary heap walked from
+its root takes 6 calls for each of its 20 or 24 levels (``python -m bench.descent_floor``
+times the parts).
 """
 
 from __future__ import annotations
@@ -50,13 +47,12 @@ class SumTree(LevelTree):
     identity = 0.0
     dtype = np.float64
 
-    def __init__(self, capacity: int, channels: int = 1, leaves: Leaves | None = None,
-                 top_nodes: int | None = None, leaf: Leaf | None = None) -> None:
-        super().__init__(capacity, channels, leaves, top_nodes, leaf)
-        # Per channel: 0 then the top level's inclusive prefix sums, rebuilt when dirty.
-        self._prefix = [np.zeros(self.sizes[self.top] + 1) for _ in range(channels)]
-        self._shifts = [0] * channels
-        self._peak = [0.0] * channels
+    def __init__(self, capacity: int, leaves: Leaves | None = None, top_nodes: int | None = None,
+                 leaf: Leaf | None = None) -> None:
+        super().__init__(capacity, leaves, top_nodes, leaf)
+        self._prefix = np.zeros(self.sizes[self.top] + 1)  # 0, then the top level's inclusive prefix sums
+        self._shifts = 0
+        self._peak = 0.0
 
     def check(self, values: np.ndarray) -> None:
         _check_weights(values)
@@ -65,37 +61,37 @@ class SumTree(LevelTree):
         if not 0.0 <= value < _INF:  # NaN fails both
             raise ValueError("sum tree weights must be finite and >= 0")
 
-    def _top_changed(self, channel: int, nodes: list[int], before: list[float]) -> None:
+    def _top_changed(self, nodes: list[int], before: list[float]) -> None:
         # A few changed nodes shift the prefix sums after them instead of a new cumsum. Each
         # shift rounds at the scale of the largest total since the last cumsum, so a cumsum is
         # redone after _RESUM_EVERY shifts, or once the total has fallen to half that largest
         # one: the sums then stay within _RESUM_EVERY ulps of (twice) the current total.
-        if self._top_dirty[channel] or self._shifts[channel] >= _RESUM_EVERY:
-            self._top_dirty[channel] = True
+        if self._top_dirty or self._shifts >= _RESUM_EVERY:
+            self._top_dirty = True
             return
-        top, prefix = self.level(channel, self.top), self._prefix[channel]
+        top, prefix = self.level(self.top), self._prefix
         for node, old in zip(nodes, before):
             change = top[node] - old
             if change:
                 prefix[node + 1 :] += change
-        self._shifts[channel] += 1
-        self._peak[channel] = max(self._peak[channel], prefix[-1])
-        if not prefix[-1] >= 0.5 * self._peak[channel]:
-            self._top_dirty[channel] = True
+        self._shifts += 1
+        self._peak = max(self._peak, prefix[-1])
+        if not prefix[-1] >= 0.5 * self._peak:
+            self._top_dirty = True
 
-    def _prefix_sums(self, channel: int) -> np.ndarray:
-        prefix = self._prefix[channel]
-        if self._top_dirty[channel]:
-            np.cumsum(self.top_values(channel), out=prefix[1:])
-            self._top_dirty[channel] = False
-            self._shifts[channel] = 0
-            self._peak[channel] = prefix[-1]
+    def _prefix_sums(self) -> np.ndarray:
+        prefix = self._prefix
+        if self._top_dirty:
+            np.cumsum(self.top_values(), out=prefix[1:])
+            self._top_dirty = False
+            self._shifts = 0
+            self._peak = prefix[-1]
         return prefix
 
-    def total(self, channel: int = 0) -> float:
-        return float(self._prefix_sums(self._channel(channel))[-1])
+    def total(self) -> float:
+        return float(self._prefix_sums()[-1])
 
-    def set(self, slots: np.ndarray, values: np.ndarray, channel: int = 0) -> None:
+    def set(self, slots: np.ndarray, values: np.ndarray) -> None:
         """Set leaves and refresh their ancestors. A repeated slot keeps its last value."""
         if self._leaves is not None:
             raise TypeError("this tree computes its leaves: refresh() the changed slots instead")
@@ -108,7 +104,7 @@ class SumTree(LevelTree):
         _check_weights(values)
         if slots.min() < 0 or slots.max() >= self.capacity:
             raise IndexError(f"slots must lie in [0, {self.capacity})")
-        leaves = self.level(channel, self.depth)
+        leaves = self.level(self.depth)
         if slots.size <= SCALAR_UPDATE_LIMIT:
             for slot, value in zip(slots.tolist(), values.tolist()):
                 leaves[slot] = value
@@ -116,45 +112,29 @@ class SumTree(LevelTree):
             slots, first = np.unique(slots[::-1], return_index=True)
             leaves[slots] = values[::-1][first]
         if self.top == self.depth:
-            self._top_dirty[channel] = True
+            self._top_dirty = True
         else:
-            self._update_from(channel, self.depth - 1, slots >> 1)
+            self._update_from(self.depth - 1, slots >> 1)
 
-    def find(self, prefix: np.ndarray, channel: int | np.ndarray = 0) -> np.ndarray:
+    def find(self, prefix: np.ndarray) -> np.ndarray:
         """For each prefix ``u`` in ``[0, total)``, the slot ``i`` with
         ``sum(leaves[:i]) <= u < sum(leaves[:i+1])`` (see the module's docstring for why that
-        is exact). ``channel`` may be an array aligned with ``prefix``: one descent serves
-        every channel's queries."""
+        is exact)."""
         u = np.array(prefix, dtype=np.float64, copy=True).reshape(-1)
-        if np.ndim(channel) == 0:
-            channel = self._channel(int(channel))
-            node = self._top_node(u, channel)
-        else:
-            channel = np.asarray(channel, dtype=np.int64).reshape(-1)
-            if channel.size != u.size or (channel.size and not 0 <= channel.min() <= channel.max() < self.channels):
-                raise IndexError(f"channels must be one per prefix, in [0, {self.channels})")
-            node = np.empty(u.size, dtype=np.int64)
-            for c in range(self.channels):
-                mine = np.flatnonzero(channel == c)
-                if mine.size:
-                    part = u[mine]
-                    node[mine] = self._top_node(part, c)
-                    u[mine] = part
-        return self._descend(u, node, channel)
+        return self._descend(u, self._top_node(u))
 
-    def _top_node(self, u: np.ndarray, channel: int) -> np.ndarray:
-        """Each ``u``'s node in ``channel``'s top level, as an index into the whole top level;
-        ``u`` becomes its remainder inside that node."""
-        prefix = self._prefix_sums(channel)
+    def _top_node(self, u: np.ndarray) -> np.ndarray:
+        """Each ``u``'s node in the top level; ``u`` becomes its remainder inside that node."""
+        prefix = self._prefix_sums()
         node = np.searchsorted(prefix[1:], u, side="right")
         np.minimum(node, prefix.size - 2, out=node)  # u >= total: the last node
         np.subtract(u, prefix.take(node), out=u)
-        return np.add(node, channel * self.allocated[self.top], out=node)
+        return node
 
-    def _descend(self, u: np.ndarray, node: np.ndarray, channel: int | np.ndarray) -> np.ndarray:
+    def _descend(self, u: np.ndarray, node: np.ndarray) -> np.ndarray:
         left = np.empty(u.size)
         go_right = np.empty(u.size, dtype=bool)
-        for row in self._rows:  # the stored levels below the top, every channel's nodes in turn
+        for row in self._rows:  # the stored levels below the top
             np.left_shift(node, 1, out=node)
             row.take(node, out=left)
             np.greater_equal(u, left, out=go_right)
@@ -162,7 +142,5 @@ class SumTree(LevelTree):
             np.add(node, go_right, out=node)
         if self.top + len(self._rows) < self.depth:  # the leaves, computed
             np.left_shift(node, 1, out=node)
-            left = self.children(channel, self.depth, node - channel * self.allocated[self.depth])
-            np.add(node, u >= left, out=node)
-        np.subtract(node, channel * self.allocated[self.depth], out=node)
+            np.add(node, u >= self.children(self.depth, node), out=node)
         return np.minimum(node, self.capacity - 1, out=node)

@@ -15,9 +15,9 @@ class SoftmaxStrategy(StrategyModel):
     kind: Literal["softmax"] = Field("softmax", description="sampling strategy")
     beta: float = Field(1.0, gt=0, description="temperature; larger is closer to uniform")
 
-    # The rewards are the storage's own column; the sampler adds a two-channel float64 sum
-    # tree of internal nodes only: about one node per channel and slot (ddpg.buffers.level_tree).
-    bytes_per_slot = 2 * 8
+    # The rewards are the storage's own column; the sampler adds a float64 sum tree of
+    # internal nodes only: about one node per slot (ddpg.buffers.level_tree).
+    bytes_per_slot = 8
     form_fields = {"beta": "β"}
 
     def make_sampler(self, storage, run_steps):
