@@ -6,8 +6,8 @@ and per's are, and ``QUERIES`` fresh prefixes a call (about what softmax propose
 256): the whole ``find``, then its parts alone (the top level's ``searchsorted``, one level's
 five numpy calls, the computed leaves at the bottom). Uniform's part of a sample, which every
 strategy pays as well: 256 indices and the rows gathered from a storage of that capacity
-(BipedalWalker's 24 + 4 floats). Medians of ``--reps`` calls in wall time, the queries' paths
-out of cache as in training.
+(BipedalWalker's 24 + 4 floats). Wall time: of ``ROUNDS`` interleaved rounds of ``--reps``
+calls in all, the least median; the queries' paths out of cache as in training.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ from ddpg.buffers.sumtree import SumTree
 
 QUERIES = 290
 BATCH = 256
+ROUNDS = 5
 
 
 def _median_us(call, reps: int) -> float:
@@ -62,14 +63,20 @@ def profile(capacity: int, reps: int) -> dict[str, float]:
     for column in (storage.obs, storage.action, storage.next_obs):
         column[:] = 1.0  # touch every page, as a full buffer has
     storage.size = capacity
-    return {
-        "levels": levels,
-        "find": _median_us(lambda: tree.find(fresh()), reps),
-        "top": _median_us(lambda: np.searchsorted(prefix, fresh(), side="right"), reps),
-        "level": _median_us(one_level, reps),
-        "leaves": _median_us(lambda: tree.children(tree.depth, leaf_nodes), reps),
-        "uniform": _median_us(lambda: storage.gather(rng.integers(0, capacity, BATCH)), reps),
+    calls = {
+        "find": lambda: tree.find(fresh()),
+        "top": lambda: np.searchsorted(prefix, fresh(), side="right"),
+        "level": one_level,
+        "leaves": lambda: tree.children(tree.depth, leaf_nodes),
+        "uniform": lambda: storage.gather(rng.integers(0, capacity, BATCH)),
     }
+    # Interleaved rounds, the least median of each: a round the machine slowed down weighs on
+    # every part alike, and the least is the one it disturbed least.
+    medians = {name: [] for name in calls}
+    for _ in range(ROUNDS):
+        for name, call in calls.items():
+            medians[name].append(_median_us(call, max(1, reps // ROUNDS)))
+    return {"levels": levels, **{name: min(values) for name, values in medians.items()}}
 
 
 def main(argv: list[str] | None = None) -> int:
