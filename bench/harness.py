@@ -180,7 +180,7 @@ def measure_populations(mode: Mode, threads: int, log) -> list[dict]:
 def parse_args(argv: list[str], prog: str) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog=prog, description="Training steps/s of ddpg-tui, SB3 DDPG and a "
                                 "CleanRL-style loop on identical settings; writes BENCHMARKS.md.")
-    p.add_argument("--quick", action="store_true", help="a short version (Pendulum only, ~2 minutes)")
+    p.add_argument("--quick", action="store_true", help="a short version (Pendulum only, ~4 minutes)")
     p.add_argument("--json", action="store_true", help="print one JSON object per measured row on stdout")
     p.add_argument("--out", type=Path, help="the report to (over)write [BENCHMARKS.md; --only big: "
                    "BENCHMARKS-big.md; --only store: none]")
