@@ -93,6 +93,16 @@ def plan(mode: Mode, impls: list[str], strategies: list[str]) -> list[Row]:
     return rows
 
 
+def float32_stand_ins(impls: list[str]) -> dict[str, str]:
+    """{"ddpg-tui-float32": "ddpg-tui"} where both are asked for and "auto" means float32 here
+    (no native bfloat16 products): the two would time the same path."""
+    from ddpg.device import bf16_products_available
+
+    if {"ddpg-tui", "ddpg-tui-float32"} <= set(impls) and not bf16_products_available():
+        return {"ddpg-tui-float32": "ddpg-tui"}
+    return {}
+
+
 def run_job(job: dict) -> dict:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
     proc = subprocess.run([sys.executable, "-m", "bench.worker", json.dumps(job)], cwd=ROOT, env=env,
@@ -246,6 +256,8 @@ def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
         return store_only(args, log)
     impls = [i for i in (args.impl or list(IMPLS)) if available(i)]
     skipped = [i for i in (args.impl or list(IMPLS)) if i not in impls]
+    stand_ins = float32_stand_ins(impls)
+    impls = [i for i in impls if i not in stand_ins]
     strategies = args.strategy or list(STRATEGIES)
 
     started = time.time()
@@ -253,14 +265,15 @@ def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
     rows, memory, populations = [], [], []
     if args.only is None:
         rows = plan(mode, impls, strategies)
-        log(f"{len(rows)} rows x {mode.repeats} repeats" + (f"; not installed: {', '.join(skipped)}" if skipped else ""))
+        log(f"{len(rows)} rows x {mode.repeats} repeats" + (f"; not installed: {', '.join(skipped)}" if skipped else "")
+            + "".join(f"; {impl}: the {source} rows (float32 products on this CPU)" for impl, source in stand_ins.items()))
         measure_rows(rows, mode, settings, args.threads, log)
         memory = measure_memory(mode, strategies, args.threads, log) if mode.memory_size else []
         populations = measure_populations(mode, args.threads, log)
     big_rows = big.measure_all(mode.big_size, strategies, args.threads, run_job, log) if mode.big_size else []
     store = store_scale.run_from_args(args, log=log) if args.only is None else None
     report = Report(rows, memory, mode, settings, info, " ".join([prog, *map(shlex.quote, argv)]),
-                    started, time.time(), skipped, populations, big_rows, store)
+                    started, time.time(), skipped, populations, big_rows, store, stand_ins)
     args.out.write_text(report.markdown(), encoding="utf-8")
     log(f"wrote {args.out}")
     for line in report.ratio_lines():

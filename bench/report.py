@@ -84,6 +84,9 @@ class Report:
     populations: list[dict] = None
     big: list[dict] = None  # bench.big rows
     store: object = None  # store_scale.Result: the run store at scale
+    # impl -> the impl whose rows stand for it: "ddpg-tui-float32" -> "ddpg-tui" where "auto"
+    # is float32 (no native bfloat16 products), so the same path is not timed twice.
+    stand_ins: dict = None
 
     def _row(self, env: str, strategy: str, buffer: int, impl: str):
         for row in self.rows:
@@ -170,10 +173,13 @@ class Report:
         lines = []
         pairs = sorted({(r.env, r.buffer) for r in self.rows}, key=lambda p: (p[0] != TARGET_ENV, p))
         for num, den, limits in SPEED_TARGETS:
+            source = (self.stand_ins or {}).get(num, num)
             for env, buffer in pairs:
-                ratio = self._ratio((env, "uniform", buffer, num), (env, "uniform", buffer, den))
+                ratio = self._ratio((env, "uniform", buffer, source), (env, "uniform", buffer, den))
                 if ratio:
                     value, detail = ratio
+                    if source != num:
+                        detail += f"; the {source} rows, float32 on this CPU"
                     limit = limits.get(env)
                     target = f"target >= {limit}x: {_mark(value, limit, True)}" if limit else "no target"
                     lines.append(f"steps/s {num} / {den}, {env}, uniform, buffer {buffer:,}: "
@@ -259,6 +265,9 @@ class Report:
         if self.skipped:
             out += ["", f"Not installed, so not measured: {', '.join(self.skipped)} "
                     "(`pip install -e '.[bench]'`)."]
+        for impl, source in (self.stand_ins or {}).items():
+            out += ["", f"This CPU has no native bfloat16 products, so {source}'s \"auto\" products are float32: "
+                    f"its rows stand for {impl}, which is not timed again."]
         if self.memory:
             out += ["", "## Replay memory", "",
                     "Raw: capacity x 4 bytes x (obs + action + reward + next_obs + done). Arrays: every numpy "

@@ -133,6 +133,20 @@ def test_ratio_lines_mark_each_target():
     assert "memory uniform" in lines[6] and "PASS" in lines[6]
 
 
+def test_where_auto_is_float32_the_default_rows_stand_for_the_float32_ones():
+    from bench.harness import float32_stand_ins
+    from ddpg.device import bf16_products_available
+
+    both = float32_stand_ins(["ddpg-tui", "ddpg-tui-float32", "sb3"])
+    assert both == ({} if bf16_products_available() else {"ddpg-tui-float32": "ddpg-tui"})
+    assert float32_stand_ins(["ddpg-tui-float32", "sb3"]) == {}  # asked for alone, it runs
+    rows = [_row("uniform", "ddpg-tui", 200.0), _row("uniform", "sb3", 100.0)]
+    report = Report(rows, [], FULL, Settings(), {}, "x", 0.0, 1.0, [], stand_ins={"ddpg-tui-float32": "ddpg-tui"})
+    (float32,) = [line for line in report.ratio_lines() if line.startswith("steps/s ddpg-tui-float32 / sb3")]
+    assert "2.00x (target >= 2.2x: FAIL" in float32 and "the ddpg-tui rows, float32 on this CPU" in float32
+    assert "its rows stand for ddpg-tui-float32, which is not timed again" in report.markdown()
+
+
 def test_array_bytes_counts_storage_and_sampler():
     from ddpg.replay import make_buffer
 
