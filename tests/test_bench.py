@@ -231,5 +231,6 @@ def test_descent_floor_splits_a_find_into_its_numpy_calls_against_uniform():
     find, top, levels, level, leaves, floor, uniform, ratio = map(float, found.groups())
     assert levels == 5  # 50,000 leaves: a top of 782 nodes, then five stored levels
     assert 0 < top and 0 < level and 0 < leaves and uniform > 0
-    assert floor == pytest.approx(top + levels * level + leaves, abs=0.2)
+    # from the printed parts, each rounded to 0.05: the level's rounding counts once a level
+    assert floor == pytest.approx(top + levels * level + leaves, abs=0.05 * (levels + 2) + 0.01)
     assert ratio == pytest.approx((uniform + floor) / uniform, abs=0.02)
