@@ -265,8 +265,9 @@ def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
     rows, memory, populations = [], [], []
     if args.only is None:
         rows = plan(mode, impls, strategies)
-        log(f"{len(rows)} rows x {mode.repeats} repeats" + (f"; not installed: {', '.join(skipped)}" if skipped else "")
-            + "".join(f"; {impl}: the {source} rows (float32 products on this CPU)" for impl, source in stand_ins.items()))
+        notes = [f"not installed: {', '.join(skipped)}"] if skipped else []
+        notes += [f"{impl}: the {source} rows (float32 products on this CPU)" for impl, source in stand_ins.items()]
+        log("; ".join([f"{len(rows)} rows x {mode.repeats} repeats", *notes]))
         measure_rows(rows, mode, settings, args.threads, log)
         memory = measure_memory(mode, strategies, args.threads, log) if mode.memory_size else []
         populations = measure_populations(mode, args.threads, log)
