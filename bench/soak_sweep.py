@@ -43,6 +43,7 @@ labels = ["uniform", "softmax"]
 '''
 STARTUP_KILL = 0.2  # the share of kills at a random moment of a driver's start-up, before its first episode
 GRACE_S = 1800.0  # for any awaited event: generous, as a machine busy with other work is slow
+NEAR_THE_END = 2  # episodes of the whole sweep still to train when a kill stops waiting
 
 
 def grid_text(seeds: int) -> str:
@@ -133,16 +134,20 @@ def started_from(json_lines: str) -> list[tuple[str, int]]:
     return started
 
 
-def random_moment(driver: Driver, rng: random.Random, max_delay_s: float) -> None:
+def random_moment(driver: Driver, rng: random.Random, max_delay_s: float, episodes_left) -> None:
     """Mostly a random time after one of the driver's first checkpoints (so that a resume
-    has one to continue from); sometimes in its start-up."""
+    has one to continue from); sometimes in its start-up. Never later than NEAR_THE_END
+    episodes before the sweep's last (``episodes_left()`` counts them): a kill after a child
+    has stored its last episode would find nothing left to lose or to resume."""
     if rng.random() < STARTUP_KILL:
         time.sleep(rng.uniform(0, max_delay_s))
         return
     checkpoints = rng.randint(1, 2)
-    wait_until(lambda: driver.count("checkpoint") >= checkpoints or driver.process.poll() is not None,
-               f"checkpoint {checkpoints} of a sweep driver", timeout=GRACE_S)
-    time.sleep(rng.uniform(0, max_delay_s))
+    wait_until(lambda: driver.count("checkpoint") >= checkpoints or driver.process.poll() is not None
+               or episodes_left() <= NEAR_THE_END, f"checkpoint {checkpoints} of a sweep driver", timeout=GRACE_S)
+    deadline = time.monotonic() + rng.uniform(0, max_delay_s)
+    while time.monotonic() < deadline and episodes_left() > NEAR_THE_END:
+        time.sleep(0.02)
 
 
 def kill_a_child(driver: Driver, rng: random.Random) -> str:
@@ -193,8 +198,13 @@ def soak_sweep(work: Path, seeds: int, steps: int, workers: int, kills: int, max
     try:
         sweep_id = wait_until(lambda: [r["sweep_id"] for r in trial_rows(runs)][:1], "the sweep's rows",
                               timeout=GRACE_S)[0]
+        total = 2 * seeds * (steps // EPISODE_LENGTH)
+
+        def episodes_left() -> int:
+            return total - sum(r["episodes"] for r in trial_rows(runs))
+
         for n, victim in enumerate(victims(kills, rng), 1):
-            random_moment(driver, rng, max_delay_s)
+            random_moment(driver, rng, max_delay_s, episodes_left)
             driver.check_running()
             if victim == "driver":
                 kill9(driver.pid)
