@@ -169,27 +169,30 @@ class LevelTree:
         derive from the top level instead of redoing it."""
         self._top_dirty = True
 
-    def refresh(self, slots: np.ndarray) -> None:
-        """Recompute the ancestors of ``slots`` from the ``leaves`` function."""
-        slots = np.asarray(slots, dtype=np.int64).reshape(-1)
-        if slots.size == 0:
+    def refresh(self, slots: np.ndarray | list[int]) -> None:
+        """Recompute the ancestors of ``slots`` from the ``leaves`` function. A short list of
+        Python ints (the writes of a step or a few) is checked and walked up without numpy."""
+        if isinstance(slots, list) and len(slots) <= SCALAR_UPDATE_LIMIT:
+            if not all(0 <= slot < self.capacity for slot in slots):
+                raise IndexError(f"slots must lie in [0, {self.capacity})")
+            parents = [slot >> 1 for slot in slots]
+        else:
+            slots = np.asarray(slots, dtype=np.int64).reshape(-1)
+            if slots.size and (slots.min() < 0 or slots.max() >= self.capacity):
+                raise IndexError(f"slots must lie in [0, {self.capacity})")
+            parents = slots >> 1
+        if len(parents) == 0:
             return
-        if slots.min() < 0 or slots.max() >= self.capacity:
-            raise IndexError(f"slots must lie in [0, {self.capacity})")
         if self.top == self.depth:  # the leaves are the top level
             self._top_dirty = True
-            return
-        self._update_from(self.depth - 1, slots >> 1)
+        elif isinstance(parents, list):
+            self._walk_up(self.depth - 1, parents)
+        else:
+            self._update_from(self.depth - 1, parents)
 
     def refresh_slot(self, slot: int) -> None:
-        """``refresh`` of one slot, a Python int: the write of one env step, without the
-        numpy calls that checking an array of slots costs."""
-        if not 0 <= slot < self.capacity:
-            raise IndexError(f"slot {slot} outside [0, {self.capacity})")
-        if self.top == self.depth:
-            self._top_dirty = True
-            return
-        self._walk_up(self.depth - 1, [slot >> 1])
+        """``refresh`` of one slot: the write of one env step."""
+        self.refresh([slot])
 
     def refresh_all(self) -> None:
         """Recompute every node from the ``leaves`` function; O(capacity)."""

@@ -35,7 +35,6 @@ import torch
 
 from ddpg.buffers.state_checks import array, check, check_keys, flag, integer, number, same_params
 from ddpg.buffers.storage import RingStorage
-from ddpg.buffers.level_tree import SCALAR_UPDATE_LIMIT
 from ddpg.buffers.sumtree import SumTree
 
 # On a rebuild D sits MARGIN*beta beyond the reward farthest from the centre, so the largest
@@ -139,11 +138,7 @@ class SoftmaxSampler:
 
     def _bring_tree_up_to_date(self) -> None:
         if not self._stale and self._dirty:
-            if len(self._dirty) <= SCALAR_UPDATE_LIMIT:
-                for slot in self._dirty:
-                    self._tree.refresh_slot(slot)
-            else:
-                self._tree.refresh(np.array(self._dirty, dtype=np.int64))
+            self._tree.refresh(self._dirty)
             self._dirty.clear()
             if self._tree.total() < math.exp(-_DRIFT):
                 self._stale = True
