@@ -16,8 +16,9 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-from scipy.special import stdtr, stdtrit
-from scipy.stats import wilcoxon
+
+# scipy is imported where a test needs it: scipy.stats alone takes about a second to import,
+# and every process that records a run imports this module (for ROLLING_WINDOW).
 
 DEFAULT_RESAMPLES = 10_000
 CONFIDENCE = 0.95
@@ -107,6 +108,8 @@ def bootstrap_ci(
 def t_interval(values, confidence: float = CONFIDENCE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean and Student-t interval mean -+ t_{(1+confidence)/2, n-1} s / sqrt(n) along the last
     axis (s with ddof=1): the plot's band. Bounds are nan with fewer than two values."""
+    from scipy.special import stdtrit
+
     values = np.asarray(values, dtype=float)
     n = values.shape[-1]
     centre = values.mean(axis=-1)
@@ -178,6 +181,8 @@ def welch_test(x, y) -> WelchTest:
     p = 2 P(T_df > |t|). All nan when either side has fewer than two runs or both have zero
     variance (the test is undefined there).
     """
+    from scipy.special import stdtr
+
     x, y = np.asarray(x, float), np.asarray(y, float)
     n, m = len(x), len(y)
     if n < 2 or m < 2:
@@ -207,6 +212,8 @@ class PairedTests:
 def paired_t_test(x, y) -> tuple[float, float]:
     """Student's paired t-test, two-sided: t = mean(d) / (s_d / sqrt(n)) with d = x - y, s_d with
     ddof=1, df = n - 1, p = 2 P(T_df > |t|). (nan, nan) with fewer than two pairs or no spread."""
+    from scipy.special import stdtr
+
     d = np.asarray(x, float) - np.asarray(y, float)
     n = len(d)
     if n < 2:
@@ -223,6 +230,8 @@ def paired_tests(x, y) -> PairedTests:
     dropped, ``method="auto"``: the exact null distribution for up to 50 pairs without ties or
     zeros, exhaustive permutations for up to 13 with them, the normal approximation beyond)
     and the paired t-test beside it."""
+    from scipy.stats import wilcoxon
+
     d = np.asarray(x, float) - np.asarray(y, float)
     t, p_t = paired_t_test(x, y)
     if len(d) < 2 or not d.any():
