@@ -260,7 +260,7 @@ def _population(config: RunConfig, size: int, runs_dir: Path, json_out: bool,
                 tensorboard: Path | bool) -> tuple[str, float | None]:
     from app.headless import run_population_headless
     from app.store import StoreError
-    from ddpg.population import check_population
+    from ddpg.population_rules import check_population
 
     configs = [config.model_copy(update={"train": config.train.model_copy(update={"seed": config.train.seed + k})})
                for k in range(size)]
@@ -297,7 +297,7 @@ def resume(
     """Continue an interrupted or crashed run from its last checkpoint to its planned end."""
     from app.headless import resume_headless
     from app.store import RunStore, StoreError, check_run_id
-    from ddpg.checkpoint import CheckpointError
+    from ddpg.checkpoint_names import CheckpointError
     from ddpg.config import stored_config
     from ddpg.preflight import PreflightError, check_env
 
@@ -791,11 +791,10 @@ def view(
 ) -> None:
     """Watch a run's policy (latest checkpoint, no noise) in the terminal, or export a GIF."""
     from app.store import StoreError, check_run_id
-    from ddpg.checkpoint import LATEST, CheckpointError
+    from ddpg.checkpoint_names import LATEST, CheckpointError
     from ddpg.config import stored_config
     from ddpg.gl_platform import NoRenderer
     from ddpg.preflight import PreflightError, check_env
-    from ddpg.render import renderer_for
 
     with _open_store(runs_dir) as store:
         try:
@@ -805,6 +804,8 @@ def view(
         checkpoint = store.run_dir(run_id) / LATEST
     if not checkpoint.exists():
         fail("cannot view", [f"run {run_id} has no checkpoint yet"])
+    from ddpg.render import renderer_for  # torch: only for a run there is something to show of
+
     try:
         env_id = stored_config(config_json).env.id
         check_env(env_id)

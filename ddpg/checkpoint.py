@@ -20,24 +20,15 @@ import torch
 from ddpg import storage_chunks
 from ddpg.atomic import atomic_write
 from ddpg.buffers.storage import RingStorage
+from ddpg.checkpoint_names import LATEST, CheckpointError, CheckpointWriteError
 from ddpg.config import RunConfig, stored_config
 from ddpg.networks import Actor
 
 FORMAT = "ddpg-tui-checkpoint/2"  # the buffer's storage in chunk files
 INLINE_FORMAT = "ddpg-tui-checkpoint/1"  # the buffer's storage inside the file; still read
-LATEST = "latest.pt"
 # The key ``load_checkpoint`` adds to the state it returns: the chunk files it read the
 # buffer from (their folder and manifest), for a trainer that goes on checkpointing there.
 BUFFER_FILES = "buffer_files"
-
-
-class CheckpointError(Exception):
-    """A checkpoint that is missing, damaged or not ours; the message is for the user."""
-
-
-class CheckpointWriteError(OSError):
-    """A checkpoint could not be written (full disk, quota, file size limit); the previous
-    checkpoint is untouched."""
 
 
 def _write_failed(path: Path, exc: BaseException) -> CheckpointWriteError:

@@ -16,39 +16,8 @@ import torch
 from ddpg.config import RunConfig
 from ddpg.events import Event
 from ddpg.fused import FusedDDPG, MemberAgent
+from ddpg.population_rules import check_population
 from ddpg.trainer import Trainer, run_loop
-
-
-# What members stack or step together, so must share.
-_SHARED = {
-    "env.id": lambda c: c.env.id,
-    "agent.hidden": lambda c: tuple(c.agent.hidden),
-    "agent.critic_action_layer": lambda c: c.agent.critic_action_layer,
-    "agent.batch_size": lambda c: c.agent.batch_size,
-    "agent.target_networks": lambda c: c.agent.target_networks,
-    "agent.matmul": lambda c: c.agent.matmul,
-    "agent.device": lambda c: c.agent.device,
-    "train.warmup_steps": lambda c: c.train.warmup_steps,
-    "train.steps": lambda c: c.train.steps,
-}
-
-
-def population_key(config: RunConfig) -> tuple | None:
-    """Runs with equal keys can train as one population; None: this one cannot join any."""
-    if config.train.steps is None or config.agent.resolved_implementation != "fused":
-        return None
-    return tuple(get(config) for get in _SHARED.values())
-
-
-def check_population(configs: list[RunConfig]) -> None:
-    first = configs[0]
-    for name, get in _SHARED.items():
-        if any(get(c) != get(first) for c in configs):
-            raise ValueError(f"population members must share {name}")
-    if first.train.steps is None:
-        raise ValueError("a population needs a steps budget (train.steps), not episodes")
-    if first.agent.resolved_implementation != "fused":
-        raise ValueError("a population needs the fused update (no batch normalization)")
 
 
 class Population:

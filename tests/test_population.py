@@ -8,7 +8,8 @@ import torch
 from ddpg.checkpoint import BUFFER_FILES, LATEST, load_checkpoint
 from ddpg.config import RunConfig
 from ddpg.events import Episode, Eval, Finished
-from ddpg.population import Population, check_population, train_population
+from ddpg.population import Population, train_population
+from ddpg.population_rules import check_population
 from ddpg.trainer import resume, train
 
 

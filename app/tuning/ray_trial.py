@@ -35,7 +35,8 @@ def train_study_trial(config: dict, *, channel, study: dict) -> None:
     """``config``: the trial's parameters and number, the seeds to train and the episode its
     curve was reported up to; ``study``: its id, runs folder, space, base and overrides."""
     from ddpg.checkpoint import LATEST
-    from ddpg.population import population_key, train_population
+    from ddpg.population import train_population
+    from ddpg.population_rules import population_key
     from ddpg.process import prepare_training_process
 
     number, todo = config[TRIAL], config[SEEDS]
