@@ -4,10 +4,12 @@ import csv
 import json
 import signal
 import subprocess
+import sys
 
 import pytest
 
-from conftest import CLI, TINY, run_cli
+from app.store import RunStore
+from conftest import CLI, ROOT, TINY, run_cli
 
 pytestmark = pytest.mark.slow  # the CLI through its entry point
 
@@ -131,6 +133,22 @@ def test_export_and_runs_refuse_bad_ids(runs_dir, tmp_path):
         out = run_cli("export", bad, "--csv", str(target), runs_dir=runs_dir)
         assert out.returncode == 2, out.stderr
         assert not target.exists()
+
+
+@pytest.mark.parametrize("args", [
+    ["resume", "../../etc/passwd"], ["resume", "20990101-000000-abcdef"], ["view", "no-such-run"],
+    ["tune", "--confirm", "study-nope"], ["sweep", "no-such-grid"], ["compare", "no-such-run"],
+])
+def test_bad_ids_and_names_exit_2_before_torch_or_scipy_stats_is_imported(runs_dir, args):
+    """Refusing a bad id or name is quick: torch (~1.5 s to import) and scipy.stats (~1 s) load
+    only for a command that goes on to train, load or compare something."""
+    RunStore(runs_dir).close()
+    script = ("import sys\nfrom app.cli import entry\n"
+              f"sys.argv = ['ddpg-tui', *{args!r}, '--runs-dir', {str(runs_dir)!r}]\n"
+              "try:\n    entry()\nexcept SystemExit as exc:\n"
+              "    print(exc.code, [m for m in ('torch', 'scipy.stats') if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.stdout.strip() == "2 []", out.stdout + out.stderr
 
 
 def test_ctrl_c_finishes_the_episode_and_exits_130(runs_dir):
