@@ -20,6 +20,9 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/lint-imports --no-cache --no-logo
+	@# Bytecode for the checkout, once: where PYTHONDONTWRITEBYTECODE is set, each of the suite's
+	@# hundreds of processes would otherwise compile the project's modules again (~0.2 s each).
+	$(BIN)/python -m compileall -q -j 0 app ddpg bench tests
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup --durations=25 $(PYTEST_ARGS)
 
 test-fast: $(STAMP)  # the in-process tests: no CLI, training child, sweep, Ray, terminal or wheel (tests/README.md)
