@@ -157,7 +157,7 @@ def measure_memory(mode: Mode, strategies: list[str], threads: int, log) -> list
 def measure_populations(mode: Mode, threads: int, log) -> list[dict]:
     """Population rows: one process of K members (threads: the machine's cores) against K
     single-threaded processes at once; plus a GPU population where torch sees a GPU."""
-    from bench.population import measure_separate, population_case
+    from bench.population import batching_updates, measure_separate, population_case
 
     import torch
 
@@ -175,7 +175,8 @@ def measure_populations(mode: Mode, threads: int, log) -> list[dict]:
             if device == "cpu":
                 row["separate_sps"] = measure_separate(population_case(row["env"], mode.skip, mode.window),
                                                        members, str(ROOT))["sps"]
-                row.update(run_job({"kind": "batching", "threads": 1, "env": row["env"], "members": members}))
+                row.update(run_job({"kind": "batching", "threads": 1, "env": row["env"], "members": members,
+                                    "updates": batching_updates(mode.window)}))
         except (RuntimeError, subprocess.TimeoutExpired, ValueError) as exc:
             row["error"] = str(exc)
         out.append(row)

@@ -43,6 +43,12 @@ def measure_population(case: Case, members: int, threads: int, device: str) -> d
     return {"sps": one["sps"] * members, "cpu_sps": one["cpu_sps"] * members}
 
 
+def batching_updates(window: int) -> int:
+    """Updates a round of ``measure_batching`` times: 40, fewer only for a window of under 200
+    steps (a smoke run of the bench)."""
+    return max(5, min(40, window // 5))
+
+
 def measure_batching(env: str, members: int, rounds: int = 10, updates: int = 40) -> dict[str, float]:
     """What batching saves where the time goes: the fused update's wall time per member,
     alone (K = 1) and in a batch of ``members``, one thread, random batches, the two timed in
