@@ -41,11 +41,15 @@ class Mode:
     populations: tuple[int, ...] = (4,)  # members of the population rows (0: none); Pendulum-v1
     gpu_population: int = 32  # members of the GPU population row, where torch sees a GPU
     big_size: int = 0  # capacity of the big-buffer rows (bench.big; 0: none)
+    batching_rounds: int = 10  # alternating rounds of the population rows' batching measurement
 
 
 FULL = Mode(("Pendulum-v1", "BipedalWalker-v3"), (10_000, 1_000_000), (10_000, 1_000_000),
             1_000_000, 200, 1_500, 3, 1_000_000, big_size=10_000_000)
-QUICK = Mode(("Pendulum-v1",), (10_000, 1_000_000), (1_000_000,), 100_000, 100, 300, 2, 1_000_000)
+# About three minutes on 2 cores: five batching rounds and one store repeat (the memory rows stay
+# at 10^6, where their target is).
+QUICK = Mode(("Pendulum-v1",), (10_000, 1_000_000), (1_000_000,), 100_000, 100, 300, 2, 1_000_000,
+             batching_rounds=5)
 
 
 @dataclass
@@ -176,7 +180,7 @@ def measure_populations(mode: Mode, threads: int, log) -> list[dict]:
                 row["separate_sps"] = measure_separate(population_case(row["env"], mode.skip, mode.window),
                                                        members, str(ROOT))["sps"]
                 row.update(run_job({"kind": "batching", "threads": 1, "env": row["env"], "members": members,
-                                    "updates": batching_updates(mode.window)}))
+                                    "rounds": mode.batching_rounds, "updates": batching_updates(mode.window)}))
         except (RuntimeError, subprocess.TimeoutExpired, ValueError) as exc:
             row["error"] = str(exc)
         out.append(row)
@@ -191,7 +195,7 @@ def measure_populations(mode: Mode, threads: int, log) -> list[dict]:
 def parse_args(argv: list[str], prog: str) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog=prog, description="Training steps/s of ddpg-tui, SB3 DDPG and a "
                                 "CleanRL-style loop on identical settings; writes BENCHMARKS.md.")
-    p.add_argument("--quick", action="store_true", help="a short version (Pendulum only, ~4 minutes)")
+    p.add_argument("--quick", action="store_true", help="a short version (Pendulum only, ~3 minutes)")
     p.add_argument("--json", action="store_true", help="print one JSON object per measured row on stdout")
     p.add_argument("--out", type=Path, help="the report to (over)write [BENCHMARKS.md; --only big: "
                    "BENCHMARKS-big.md; --only store: none]")

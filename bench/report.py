@@ -248,7 +248,7 @@ class Report:
             "```",
             "pip install -c constraints.txt -e '.[bench]'   # SB3; its rows are skipped without it",
             "ddpg-tui bench            # full (python -m bench from the repo root works too)",
-            "ddpg-tui bench --quick    # about four minutes; --json prints one object per row",
+            "ddpg-tui bench --quick    # about three minutes; --json prints one object per row",
             "ddpg-tui bench --only big     # the 10^7-buffer rows alone, into BENCHMARKS-big.md",
             "ddpg-tui bench --only store   # only the run store at scale; prints its section",
             "```", "",

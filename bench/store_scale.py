@@ -314,7 +314,7 @@ def add_arguments(p: argparse.ArgumentParser, quick: bool) -> None:
     p.add_argument("--episodes", type=int, help=f"episodes a run [{EPISODES}; --quick {QUICK_EPISODES}]")
     p.add_argument("--seeds", type=int, default=SEEDS,
                    help=f"seeds of the compared sweep's 12 configurations [{SEEDS}]")
-    p.add_argument("--store-repeats", type=int, help="times each store command is timed [3; --quick 2]")
+    p.add_argument("--store-repeats", type=int, help="times each store command is timed [3; --quick 1]")
     if quick:
         p.add_argument("--quick", action="store_true", help=f"{QUICK_RUNS:,} runs x {QUICK_EPISODES} episodes")
 
@@ -326,7 +326,7 @@ def run_from_args(args: argparse.Namespace, runs_dir: Path | None = None, keep: 
     if runs == 0:
         return None
     episodes = args.episodes or (QUICK_EPISODES if args.quick else EPISODES)
-    repeats = args.store_repeats or (2 if args.quick else 3)
+    repeats = args.store_repeats or (1 if args.quick else 3)
     return run(runs, episodes, repeats, args.seeds, runs_dir, keep, log)
 
 
