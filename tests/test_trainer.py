@@ -135,7 +135,9 @@ def test_pendulum_uniform_preset_learns():
     """The shipped preset on a CI budget: noise-free evaluation better than -400."""
     from ddpg.presets import build_config
 
-    cfg = build_config("pendulum-uniform", {"train": {"steps": 7_000, "eval_every": 7_000, "eval_episodes": 10}})
+    # 5,000 steps: seed 0 evaluates at -515 after 3,000 steps, -251 after 4,000, -183 after
+    # 5,000 and -166 after 7,000 here, so the bar is cleared a phase of learning early.
+    cfg = build_config("pendulum-uniform", {"train": {"steps": 5_000, "eval_every": 5_000, "eval_episodes": 10}})
     (final,) = [e for e in train(cfg) if isinstance(e, Eval)]
     assert final.mean_return > -400, final
 
