@@ -219,6 +219,17 @@ def test_float32_profile_splits_a_step_into_its_update_and_the_products_floor():
     assert 0 < products < update < step and gflops > 1  # the floor lies inside the update inside the step
     assert abs(share - 100 * products / update) <= 1  # printed from unrounded times
 
+    found = re.search(r"products as it runs them ([\d.]+) ms \(the (\d+) large ([\d.]+) ms, the (\d+) small "
+                      r"([\d.]+) ms\), everything else (-?[\d.]+) ms: at most (\d+) steps/s", proc.stdout)
+    assert found, proc.stdout
+    in_situ, large_calls, large, small_calls, small, rest, steps_per_s = map(float, found.groups())
+    # Every update makes the ten large products (ddpg/fused.py) and the small first- and
+    # last-layer ones; they are the update's, timed where ddpg.stacked makes them.
+    assert large_calls == 10 and small_calls >= 10
+    assert 0 < small < large and in_situ == pytest.approx(large + small, abs=0.011)
+    assert rest == pytest.approx(update - in_situ, abs=0.011)
+    assert steps_per_s == pytest.approx(1e3 / (in_situ + step - update), rel=0.02)
+
 
 def test_descent_floor_splits_a_find_into_its_numpy_calls_against_uniform():
     proc = subprocess.run([sys.executable, "-m", "bench.descent_floor", "--capacity", "50000", "--reps", "200"],
