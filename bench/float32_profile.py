@@ -61,7 +61,7 @@ def timed_products(hidden: int, times: dict[str, float]):
         torch.bmm, torch.baddbmm = originals["bmm"], originals["baddbmm"]
 
 
-def trained_trainer(env: str, steps: int) -> tuple[Trainer, Case]:
+def bench_trainer(env: str, steps: int) -> tuple[Trainer, Case]:
     case = Case(env=env, strategy="uniform", buffer=10_000, impl="ddpg-tui", skip=200, window=steps)
     return Trainer(ddpg_tui_config(case, threads=1, matmul="float32")), case
 
@@ -70,7 +70,7 @@ def profile(env: str, steps: int) -> dict[str, float]:
     """Milliseconds of thread CPU time: a step and its update over ``steps`` steps; the
     update's products as it runs them over the next ``steps`` (timing each call costs a
     little, so the first window goes untouched); ten hidden-sized products alone."""
-    trainer, case = trained_trainer(env, 2 * steps)
+    trainer, case = bench_trainer(env, 2 * steps)
     hidden = trainer.config.agent.hidden[0]
     update, in_update, updates = trainer.agent.update, [0.0], [0]
     products = {"large": 0.0, "small": 0.0, "large_calls": 0, "small_calls": 0}
@@ -116,7 +116,7 @@ def profile(env: str, steps: int) -> dict[str, float]:
 
 def compiled_against_eager(env: str, rounds: int = 5, calls: int = 200) -> tuple[list[float], list[float]]:
     """Milliseconds per update, eager and compiled, in interleaved rounds on one random batch."""
-    trainer, _ = trained_trainer(env, 50)
+    trainer, _ = bench_trainer(env, 50)
     fused = trainer.agent.fused
     batch = trainer.config.agent.batch_size
     obs_dim, act_dim = fused.obs_dim, fused.act_dim

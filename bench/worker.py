@@ -33,8 +33,7 @@ def run(job: dict) -> dict:
     elif job["kind"] == "batching":
         from bench.population import measure_batching
 
-        out = measure_batching(job["env"], job["members"], rounds=job.get("rounds", 10),
-                               updates=job.get("updates", 40))
+        out = measure_batching(job["env"], job["members"], rounds=job["rounds"], updates=job["updates"])
     elif job["kind"] == "population":
         from bench.population import measure_population, population_case
 

@@ -385,7 +385,7 @@ def test_a_tree_that_computes_its_leaves_matches_one_that_stores_them(capacity, 
         computed.refresh(slots)
         scalar.refresh(slots)
         for slot in slots.tolist():  # the one-slot refresh of an env step's write
-            one.refresh_slot(slot)
+            one.refresh([slot])
         assert np.array_equal(scalar._nodes, computed._nodes)
         assert np.array_equal(one._nodes, computed._nodes)
         assert scalar.total() == computed.total()
@@ -394,4 +394,4 @@ def test_a_tree_that_computes_its_leaves_matches_one_that_stores_them(capacity, 
     with pytest.raises(TypeError, match="refresh"):
         computed.set([0], [1.0])
     with pytest.raises(IndexError):
-        one.refresh_slot(capacity)
+        one.refresh([capacity])

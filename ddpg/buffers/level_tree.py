@@ -16,8 +16,9 @@ The stored levels lie in one array (``_nodes``; ``level(k)`` are views into it),
 top allocated twice the length of the one above, so every node, a pad too, has both children.
 
 With ``leaves`` (a function of slots) the leaf level is not stored: the tree computes leaves
-when it needs them, and its owner calls ``refresh`` for slots whose weight changed,
-``refresh_slot`` for one, ``refresh_all`` when every weight did. ``leaf`` (one slot to a Python
+when it needs them, and its owner calls ``refresh`` for slots whose weight changed (a list of
+a few Python ints, such as the one slot an env step writes, takes the scalar path), and
+``refresh_all`` when every weight did. ``leaf`` (one slot to a Python
 float, the same values) lets a refresh of a few slots run without numpy's cost per call, which
 is most of a one-slot refresh.
 """
@@ -189,10 +190,6 @@ class LevelTree:
             self._walk_up(self.depth - 1, parents)
         else:
             self._update_from(self.depth - 1, parents)
-
-    def refresh_slot(self, slot: int) -> None:
-        """``refresh`` of one slot: the write of one env step."""
-        self.refresh([slot])
 
     def refresh_all(self) -> None:
         """Recompute every node from the ``leaves`` function; O(capacity)."""

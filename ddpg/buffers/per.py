@@ -110,8 +110,8 @@ class PerSampler:
             self._count += 1
         self._adds += 1
         self._leaf[slot] = self._max_leaf
-        self._tree.refresh_slot(slot)
-        self._min.refresh_slot(slot)
+        self._tree.refresh([slot])
+        self._min.refresh([slot])
 
     def on_episode_end(self) -> None:
         pass
