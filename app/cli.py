@@ -479,6 +479,9 @@ def sweep(
                                             help="Continue a sweep: finished trials are kept, the rest resume from their checkpoints."),
     seeds: Optional[int] = typer.Option(None, "--seeds", min=1, max=10_000, metavar="N",
                                         help="Seeds per configuration [the grid's]."),
+    seed_start: Optional[int] = typer.Option(None, "--seed-start", min=0, max=2**31 - 10_001, metavar="K",
+                                             help="First seed: seeds K..K+N-1, a fresh block to replicate a result "
+                                                  "[the grid's seed_start, else 0]."),
     episodes: Optional[int] = typer.Option(None, "--episodes", metavar="N", help="Budget of every trial, in episodes."),
     steps: Optional[int] = typer.Option(None, "--steps", metavar="N", help="Budget of every trial, in env steps."),
     set_: list[str] = typer.Option([], "--set", metavar="FIELD=VALUE",
@@ -508,7 +511,8 @@ def sweep(
     tensorboard = tensorboard_option(tensorboard, no_tensorboard)
     try:
         if resume_id is not None:
-            given = [n for n, v in (("--seeds", seeds), ("--episodes", episodes), ("--steps", steps)) if v is not None]
+            given = [n for n, v in (("--seeds", seeds), ("--seed-start", seed_start), ("--episodes", episodes),
+                                    ("--steps", steps)) if v is not None]
             if given or set_:
                 raise SweepError(f"{', '.join(given + ['--set'] * bool(set_))}: a resumed sweep keeps its trials' configs")
             runner = make_backend(backend.value, workers, address, population)
@@ -516,7 +520,7 @@ def sweep(
                                   tensorboard=tensorboard)
         else:
             flags = _flag_overrides(None, None, None, None, None, episodes, steps, None)
-            planned = plan(grid, [flags, *(parse_set(s) for s in set_)], seeds)
+            planned = plan(grid, [flags, *(parse_set(s) for s in set_)], seeds, seed_start)
             for config in {t.configuration: t.config for t in planned}.values():
                 check_preflight(config)
             runner = make_backend(backend.value, workers, address, population)

@@ -3,13 +3,18 @@ and a number of seeds. A grid is a TOML file, shipped ones in ``presets/grids/``
 
     description = "..."
     base = "pendulum-uniform"          # a preset name or path
-    seeds = 30                         # trials per configuration: seeds 0 .. seeds-1
+    seeds = 30                         # trials per configuration: seeds seed_start .. seed_start+seeds-1
+    seed_start = 0                     # optional: the first seed (a fresh block for a replication)
     [set]                              # optional: applied to every configuration
     "train.episodes" = 100
     [[axes]]
     field = "buffer.size"              # a dotted RunConfig field; each value replaces it
     values = [10_000, 1_000_000]
     labels = ["sb", "lb"]              # optional; a configuration is named by its labels
+    [analysis]                         # optional: how compare judges the sweep, fixed before the data
+    baseline = "lb"                    # the configuration the others are set against
+    primary_test = "paired-t"          # or "wilcoxon"
+    margin = 10.0                      # equivalence margin: a return, or "5%" of the baseline's mean
 
 A configuration's name joins its labels with "-" (``sb-uniform``); a trial is a
 configuration and a seed.
@@ -21,9 +26,9 @@ import itertools
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ddpg.config import RunConfig
 from ddpg.presets import PresetError, deep_merge, describe_errors, load_preset, presets_dir, read_toml
@@ -58,14 +63,61 @@ class Axis(BaseModel):
         return self.labels if self.labels is not None else [_label(v) for v in self.values]
 
 
+PRIMARY_TESTS = ("paired-t", "wilcoxon")
+FAMILIES = ("metric", "all")
+MARGIN_PATTERN = r"^\d+(\.\d+)?%$"  # a share of the baseline's mean, "5%"
+
+
+def parse_margin(value: float | str) -> tuple[float, bool]:
+    """An equivalence margin as (amount, relative): ``10`` is 10 return units, ``"5%"`` is 5%
+    of the baseline's mean (relative=True, amount 0.05). ValueError naming the rule otherwise."""
+    import re
+
+    if isinstance(value, str):
+        text = value.strip()
+        if re.match(MARGIN_PATTERN, text):
+            amount, relative = float(text[:-1]) / 100, True
+        else:
+            try:
+                amount, relative = float(text), False
+            except ValueError:
+                raise ValueError(f"{value!r} is neither a number nor a percentage such as 5%") from None
+    else:
+        amount, relative = float(value), False
+    if not amount > 0 or amount == float("inf"):
+        raise ValueError(f"{value!r}: the margin must be positive and finite")
+    return amount, relative
+
+
+class Analysis(BaseModel):
+    """How ``compare`` judges a sweep, declared with the grid and so fixed before the data."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    baseline: str | None = Field(None, description="the configuration the others are set against")
+    metric: Literal["final", "auc", "eval", "distance"] = Field("final", description="the primary metric")
+    primary_test: Literal["paired-t", "wilcoxon"] = Field("paired-t", description="the test of paired differences")
+    margin: float | str | None = Field(None, description="equivalence margin: a return, or a share such as '5%'")
+    family: Literal["metric", "all"] = Field("metric", description="Holm's family: per metric, or every row")
+
+    @field_validator("margin")
+    @classmethod
+    def _margin_parses(cls, value: float | str | None) -> float | str | None:
+        if value is not None:
+            parse_margin(value)
+        return value
+
+
 class Grid(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     description: str = Field("", max_length=2_000)
     base: str | None = Field(None, description="preset name or path the configurations start from")
     seeds: int = Field(1, ge=1, le=10_000)
+    seed_start: int = Field(0, ge=0, le=2**31 - 10_001, description="the first seed; seeds seed_start .. seed_start+seeds-1")
     set: dict[str, Any] = Field(default_factory=dict, description="dotted field = value, for every configuration")
     axes: list[Axis] = Field(default_factory=list)
+    analysis: Analysis = Field(default_factory=Analysis)
 
 
 @dataclass(frozen=True)
@@ -189,12 +241,14 @@ def configurations(grid: Grid, overrides: list[dict[str, Any]] = ()) -> list[Con
     return out
 
 
-def trials(grid: Grid, overrides: list[dict[str, Any]] = (), seeds: int | None = None) -> list[Trial]:
-    """Configurations x seeds (0 .. seeds-1), configuration-major; each trial's config
-    carries its seed. ``seeds`` overrides the grid's."""
+def trials(grid: Grid, overrides: list[dict[str, Any]] = (), seeds: int | None = None,
+           seed_start: int | None = None) -> list[Trial]:
+    """Configurations x seeds (seed_start .. seed_start+seeds-1), configuration-major; each
+    trial's config carries its seed. ``seeds`` and ``seed_start`` override the grid's."""
+    first = grid.seed_start if seed_start is None else seed_start
     out = []
     for configuration in configurations(grid, overrides):
-        for seed in range(seeds or grid.seeds):
+        for seed in range(first, first + (seeds or grid.seeds)):
             config = configuration.config.model_copy(deep=True)
             config.train.seed = seed
             out.append(Trial(len(out), configuration.name, seed, config))

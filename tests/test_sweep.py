@@ -52,6 +52,14 @@ def test_seed_figure1_is_the_reports_twelve_configurations():
     assert [t.config.train.seed for t in planned[:3]] == [0, 1, 2]
 
 
+def test_seed_start_gives_a_fresh_block_of_seeds_from_the_grid_or_the_caller():
+    grid = parse_grid({"seeds": 3, "seed_start": 20, "axes": [{"field": "buffer.size", "values": [5000, 6000]}]})
+    assert [(t.configuration, t.seed, t.config.train.seed) for t in trials(grid)] == [
+        ("5000", 20, 20), ("5000", 21, 21), ("5000", 22, 22), ("6000", 20, 20), ("6000", 21, 21), ("6000", 22, 22)]
+    assert [t.seed for t in trials(grid, seeds=2, seed_start=0)] == [0, 1, 0, 1]
+    assert [t.seed for t in trials(load_grid("fig1-claims"), seeds=2)] == [0, 1] * 4  # default: from 0
+
+
 def test_bipedal_grid_expands():
     assert [c.name for c in configurations(load_grid("bipedal-strategies"))] == [
         "uniform", "softmax-b1", "strat-xm0.5-sr0.5", "per"]
@@ -62,6 +70,7 @@ def test_bipedal_grid_expands():
     ({"axes": [{"field": "buffer.sise", "values": [10]}]}, "configuration '10'.*sise"),
     ({"axes": [{"field": "buffer.size", "values": [0]}]}, "buffer.size"),
     ({"seeds": 0}, "seeds"),
+    ({"seed_start": -1}, "seed_start"),
     ({"axis": []}, "axis"),
 ])
 def test_bad_grids_name_the_field(data, message):
@@ -96,13 +105,13 @@ def _episode_numbers(runs_dir: Path, run_id: str) -> list[int]:
         return [r[0] for r in db.execute("SELECT episode FROM episodes WHERE run_id = ? ORDER BY episode", (run_id,))]
 
 
-def check_small_sweep(runs_dir: Path, done: subprocess.CompletedProcess) -> list[sqlite3.Row]:
-    """The small grid's 2 x 2 trials all finished, each with episodes 1..10 stored once,
-    and the JSON lines on stdout (nothing else) tag every trial."""
+def check_small_sweep(runs_dir: Path, done: subprocess.CompletedProcess, first_seed: int = 0) -> list[sqlite3.Row]:
+    """The small grid's 2 x 2 trials (seeds ``first_seed`` and the next) all finished, each
+    with episodes 1..10 stored once, and the JSON lines on stdout (nothing else) tag every trial."""
     assert done.returncode == 0, done.stderr
     rows = _trials(runs_dir)
-    assert [(r["configuration"], r["seed"]) for r in rows] == [
-        ("uniform", 0), ("uniform", 1), ("softmax", 0), ("softmax", 1)]
+    a, b = first_seed, first_seed + 1
+    assert [(r["configuration"], r["seed"]) for r in rows] == [("uniform", a), ("uniform", b), ("softmax", a), ("softmax", b)]
     for r in rows:
         assert r["status"] == "finished"
         assert _episode_numbers(runs_dir, r["run_id"]) == list(range(1, 11))
@@ -130,8 +139,9 @@ def interrupt_sweep(runs_dir: Path, args: list[str], episodes: int) -> None:
 
 @pytest.mark.slow
 def test_local_sweep_stores_every_trial_and_compares(runs_dir, grid_file, tmp_path):
-    done = run_cli("sweep", str(grid_file), "--steps", "2000", "--workers", "2", "--json", *TINY, runs_dir=runs_dir)
-    rows = check_small_sweep(runs_dir, done)
+    done = run_cli("sweep", str(grid_file), "--steps", "2000", "--seed-start", "5", "--workers", "2", "--json", *TINY,
+                   runs_dir=runs_dir)
+    rows = check_small_sweep(runs_dir, done, first_seed=5)  # --seed-start: a fresh block of seeds
     sweep_id = rows[0]["sweep_id"]
     seeds = {r["run_id"]: r["seed"] for r in rows}
     with _store(runs_dir) as db:  # each trial trained with its own seed, single-threaded
@@ -160,6 +170,8 @@ def test_local_sweep_stores_every_trial_and_compares(runs_dir, grid_file, tmp_pa
     (["seed-figure1", "--set", "agent.gama=0.9"], "gama"),
     (["seed-figure1", "--workers", "0"], "--workers"),
     (["--resume", "sweep-x", "--seeds", "3"], "keeps its trials' configs"),
+    (["--resume", "sweep-x", "--seed-start", "20"], "--seed-start: a resumed sweep keeps its trials' configs"),
+    (["seed-figure1", "--seed-start", "-1"], "--seed-start"),
     (["seed-figure1", "--backend", "ray", "--population", "2"], "--population: packs trials on the local backend only"),
     (["seed-figure1", "--population", "0"], "--population"),
 ])

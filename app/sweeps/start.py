@@ -13,9 +13,9 @@ from app.sweeps.records import SweepRecords
 from ddpg.grids import GridError, Trial, grid_to_json, load_grid, trials
 
 
-def plan(grid: str, overrides: list[dict[str, Any]], seeds: int | None) -> list[Trial]:
+def plan(grid: str, overrides: list[dict[str, Any]], seeds: int | None, seed_start: int | None = None) -> list[Trial]:
     try:
-        return trials(load_grid(grid), overrides, seeds)
+        return trials(load_grid(grid), overrides, seeds, seed_start)
     except GridError as exc:
         raise SweepError(str(exc)) from None
 
