@@ -6,7 +6,7 @@ RUN_ARGS ?= run --preset pendulum-uniform --no-ui
 # pytest-xdist processes for `make test` (3 on 2 cores: a test often waits on its subprocesses).
 TEST_WORKERS ?= 3
 
-.PHONY: install run test test-fast soak soak-short clean
+.PHONY: install constraints run test test-fast soak soak-short clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -14,6 +14,11 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 install: $(STAMP)
+
+# constraints.txt written again from what .venv holds: every distribution but the project and
+# pip (tools/freeze_constraints.py). Run it once `.venv/bin/pip install -e '.[dev]'` has moved the stack.
+constraints:
+	$(BIN)/python tools/freeze_constraints.py
 
 run: $(STAMP)
 	$(BIN)/ddpg-tui $(RUN_ARGS)

@@ -2,21 +2,35 @@
 
 ``agent.matmul = "auto"`` means bfloat16 products on some CPUs and float32 on others, so one
 config and seed give different runs on different machines. Each run records the precision
-it actually used, whether the CPU multiplies bfloat16 natively, and the versions of the
-libraries that shape its numbers (``provenance``, sent with RunStarted), and gets a config
-with every machine-dependent choice written out (``reproducing_config``).
+it actually used, whether the CPU multiplies bfloat16 natively, the project's commit
+(``ddpg.checkout``), the versions of the libraries that shape its numbers, and the OS, CPU
+and instruction sets of the machine (``ddpg.machine``): ``provenance``, sent with RunStarted.
+It also gets a config with every machine-dependent choice written out (``reproducing_config``).
 """
 
 from __future__ import annotations
 
 import platform
 from importlib import metadata
+from pathlib import Path
 from typing import Any
 
+from ddpg.checkout import checkout_state
 from ddpg.config import AgentConfig, RunConfig
 from ddpg.device import bf16_products_available, resolve_bf16
+from ddpg.machine import machine
 
 PRECISIONS = ("float32", "bfloat16")
+# The libraries recorded beside torch, gymnasium and numpy, by key: their distribution names
+# (the first installed counts), "not installed" where none is.
+LIBRARIES = {
+    "box2d": ("box2d", "box2d-py"),
+    "mujoco": ("mujoco",),
+    "scipy": ("scipy",),
+    "stable-baselines3": ("stable-baselines3",),
+    "ray": ("ray",),
+    "optuna": ("optuna",),
+}
 
 
 def resolved_precision(agent: AgentConfig) -> str:
@@ -27,7 +41,9 @@ def resolved_precision(agent: AgentConfig) -> str:
     return "bfloat16" if resolve_bf16([agent]) else "float32"
 
 
-def provenance(config: RunConfig) -> dict[str, Any]:
+def provenance(config: RunConfig, runs_dir: Path | None = None) -> dict[str, Any]:
+    """What this run resolved to here; ``runs_dir``, the run store's folder, is not counted
+    as a change to the checkout where it lies inside it."""
     return {
         "precision": resolved_precision(config.agent),
         "cpu_bf16": bf16_products_available(),
@@ -36,14 +52,19 @@ def provenance(config: RunConfig) -> dict[str, Any]:
         "gymnasium": _version("gymnasium"),
         "numpy": _version("numpy"),
         "python": platform.python_version(),
+        **{key: _version(*names) for key, names in LIBRARIES.items()},
+        **checkout_state(exclude=runs_dir),  # commit, dirty
+        **machine(),  # os, cpu, cpu_flags
     }
 
 
-def _version(package: str) -> str:
-    try:
-        return metadata.version(package)
-    except metadata.PackageNotFoundError:
-        return "not installed"
+def _version(*names: str) -> str:
+    for name in names:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return "not installed"
 
 
 def reproducing_config(config: RunConfig, recorded: dict[str, Any]) -> RunConfig:
@@ -69,6 +90,24 @@ def config_file_text(run_id: str, config: RunConfig, recorded: dict[str, Any]) -
         f"{config.agent.matmul!r}; this CPU {cpu} native bfloat16 products); device {recorded.get('device')}",
         f"# torch {recorded.get('torch')}, gymnasium {recorded.get('gymnasium')}, "
         f"numpy {recorded.get('numpy')}, python {recorded.get('python')}",
+        *_recorded_since(recorded),
     ]
     body = tomli_w.dumps(reproducing_config(config, recorded).model_dump(mode="json", exclude_none=True))
     return "\n".join(head) + "\n\n" + body
+
+
+def _recorded_since(recorded: dict[str, Any]) -> list[str]:
+    """The header's lines for what runs record beyond precision and the first versions: each
+    only where the run recorded it (a run from before has none of them)."""
+    lines = []
+    if "commit" in recorded:
+        dirty = recorded.get("dirty")
+        tree = "unknown" if dirty is None else "dirty" if dirty else "clean"
+        lines.append(f"# commit {recorded['commit']} (working tree {tree})")
+    versions = [f"{key} {recorded[key]}" for key in LIBRARIES if key in recorded]
+    if versions:
+        lines.append(f"# {', '.join(versions)}")
+    if "os" in recorded:
+        flags = " ".join(recorded.get("cpu_flags") or []) or "none"
+        lines.append(f"# os {recorded['os']}; cpu {recorded.get('cpu')} (precision flags: {flags})")
+    return lines

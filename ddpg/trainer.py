@@ -176,8 +176,9 @@ class Trainer:
     # -- the steps run_loop takes, in its order -------------------------------------------
     def run_started(self) -> RunStarted:
         c, t = self.config, self.config.train
+        runs_dir = self.checkpoint_dir.parent if self.checkpoint_dir is not None else None  # RUNS_DIR/RUN_ID
         return RunStarted(c.env.id, c.strategy_summary(), self.obs_dim, self.act_dim, t.steps,
-                          t.episodes, t.seed, self.step, self.episode, provenance(c))
+                          t.episodes, t.seed, self.step, self.episode, provenance(c, runs_dir=runs_dir))
 
     def begin_episode(self) -> None:
         self.obs, info = self.env.reset()

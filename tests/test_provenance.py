@@ -1,9 +1,14 @@
-"""Each run records what its machine resolved it to (product precision, library versions),
-has a ``config.toml`` that trains it again, and compare never pools precisions."""
+"""Each run records what its machine resolved it to (product precision, the project's commit,
+library versions, OS and CPU), has a ``config.toml`` that trains it again, and compare never
+pools precisions."""
 
 import json
+import platform
+import shutil
 import sqlite3
+import subprocess
 import tomllib
+from importlib import metadata
 
 import gymnasium
 import pytest
@@ -11,12 +16,38 @@ import torch
 
 from app.compare import CompareError, compare_groups
 from app.store import RunStore
-from conftest import TINY, run_cli
+from conftest import ROOT, TINY, run_cli
+from ddpg.checkout import checkout_state
 from ddpg.config import RunConfig
 from ddpg.device import bf16_products_available
 from ddpg.events import Episode, Finished
+from ddpg.machine import machine
 from ddpg.presets import build_config
-from ddpg.provenance import reproducing_config, resolved_precision
+from ddpg.provenance import config_file_text, reproducing_config, resolved_precision
+
+# What a run records beside its precision, by key, with the distribution it names.
+VERSIONS = {"torch": "torch", "gymnasium": "gymnasium", "numpy": "numpy", "box2d": "box2d", "mujoco": "mujoco",
+            "scipy": "scipy", "stable-baselines3": "stable-baselines3", "ray": "ray", "optuna": "optuna"}
+# A record from before commits, the later versions and the machine were recorded.
+OLD_RECORD = {"precision": "float32", "cpu_bf16": False, "device": "cpu", "torch": "2.4.0", "gymnasium": "1.0.0",
+              "numpy": "1.26.4", "python": "3.11.7"}
+
+
+def _installed(distribution: str) -> str:
+    try:
+        return metadata.version(distribution)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def _head(repo) -> str:
+    return subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True,
+                          check=True).stdout.strip()
+
+
+def _checkout_commit() -> str:
+    """What a run of this checkout records as its commit."""
+    return _head(ROOT) if (ROOT / ".git").exists() and shutil.which("git") else "unknown"
 
 
 @pytest.mark.slow
@@ -31,12 +62,28 @@ def test_a_run_records_its_precision_and_versions_and_its_config_file_reruns_it(
         recorded = json.loads(run.provenance_json)
         assert recorded["torch"] == torch.__version__ and recorded["gymnasium"] == gymnasium.__version__
         assert recorded["cpu_bf16"] is bf16_products_available() and recorded["device"] == "cpu"
+        assert {key: recorded[key] for key in VERSIONS} == {key: _installed(d) for key, d in VERSIONS.items()}
+        assert recorded["python"] == platform.python_version() and recorded["os"] == platform.platform()
+        assert recorded["commit"] == _checkout_commit()
+        assert recorded["dirty"] is (None if recorded["commit"] == "unknown" else checkout_state()["dirty"])
+        assert recorded["cpu"] == machine()["cpu"] and recorded["cpu_flags"] == machine()["cpu_flags"]
         assert run.to_dict()["provenance"] == recorded and run.to_dict()["precision"] == expected
         first_returns = [r["return"] for r in store.episodes(run.run_id)]
+        old = store.create_run(RunConfig())  # a run recorded before commits, the later versions and the CPU
+        store.set_provenance(old, OLD_RECORD)
+    listed = run_cli("runs", "--json", runs_dir=runs_dir)
+    assert listed.returncode == 0, listed.stderr
+    rows = {row["run_id"]: row for row in map(json.loads, listed.stdout.splitlines())}
+    assert rows[run.run_id]["provenance"] == recorded and rows[old]["provenance"] == OLD_RECORD
     config_file = runs_dir / run.run_id / "config.toml"
     text = config_file.read_text()
     assert f"# precision: {expected} hidden-layer products (agent.matmul was 'auto'" in text
-    assert f"torch {torch.__version__}" in text
+    tree = {True: "dirty", False: "clean", None: "unknown"}[recorded["dirty"]]
+    assert f"# commit {recorded['commit']} (working tree {tree})" in text
+    for key in VERSIONS:
+        assert f"{key} {recorded[key]}" in text
+    flags = " ".join(recorded["cpu_flags"]) or "none"
+    assert f"# os {recorded['os']}; cpu {recorded['cpu']} (precision flags: {flags})" in text
     written = tomllib.loads(text)
     assert written["agent"]["matmul"] == expected and written["agent"]["implementation"] == "fused"
     assert written["train"]["steps"] == 600 and written["agent"]["hidden"] == [32, 32]
@@ -44,7 +91,7 @@ def test_a_run_records_its_precision_and_versions_and_its_config_file_reruns_it(
     again = run_cli("run", "--preset", str(config_file), "--no-ui", "--no-tensorboard", runs_dir=runs_dir)
     assert again.returncode == 0, again.stderr
     with RunStore(runs_dir) as store:
-        rerun = next(r for r in store.runs() if r.run_id != run.run_id)
+        rerun = next(r for r in store.runs() if r.run_id not in (run.run_id, old))
         assert [r["return"] for r in store.episodes(rerun.run_id)] == first_returns
         assert rerun.precision == expected
 
@@ -58,6 +105,87 @@ def test_the_reproducing_config_writes_out_what_auto_resolved_to():
     assert resolved_precision(autograd.agent) == "float32"
     out = reproducing_config(autograd, {"precision": "float32"})
     assert out.agent.implementation == "autograd" and out.agent.matmul == "auto"  # autograd has no matmul setting
+
+
+def _git(repo, *args):
+    subprocess.run(["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@example.invalid",
+                    "-c", "commit.gpgsign=false", *args],
+                   check=True, capture_output=True)
+
+
+@pytest.fixture
+def repo(tmp_path):
+    """A git checkout with one commit of a tracked file, and ``runs/`` inside it, not ignored."""
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+    root = tmp_path / "checkout"
+    root.mkdir()
+    _git(root, "init", "-q")
+    (root / "tracked.py").write_text("x = 1\n")
+    (root / ".gitignore").write_text("ignored/\n")
+    _git(root, "add", "tracked.py", ".gitignore")
+    _git(root, "commit", "-q", "-m", "first")
+    return root
+
+
+def test_the_checkout_state_is_the_commit_and_whether_the_tree_has_changes(repo):
+    assert checkout_state(repo) == {"commit": _head(repo), "dirty": False}
+    (repo / "ignored").mkdir()
+    (repo / "ignored" / "out.txt").write_text("ignored")
+    assert checkout_state(repo)["dirty"] is False
+    (repo / "runs" / "20260101-000000-abcdef").mkdir(parents=True)  # the run store, inside the tree
+    (repo / "runs" / "runs.sqlite").write_text("")
+    assert checkout_state(repo)["dirty"] is True  # an untracked folder
+    assert checkout_state(repo, exclude=repo / "runs") == {"commit": _head(repo), "dirty": False}
+    (repo / "new.py").write_text("")
+    assert checkout_state(repo, exclude=repo / "runs")["dirty"] is True  # an untracked file
+    (repo / "new.py").unlink()
+    (repo / "tracked.py").write_text("x = 2\n")
+    assert checkout_state(repo, exclude=repo / "runs")["dirty"] is True  # a modified tracked file
+    _git(repo, "commit", "-q", "-am", "second")
+    assert checkout_state(repo, exclude=repo / "runs") == {"commit": _head(repo), "dirty": False}
+    # A store holding the whole checkout hides nothing.
+    assert checkout_state(repo, exclude=repo)["dirty"] is True
+
+
+def test_no_checkout_or_no_git_gives_an_unknown_commit_without_raising(repo, tmp_path, monkeypatch):
+    unknown = {"commit": "unknown", "dirty": None}
+    plain = tmp_path / "site-packages"
+    plain.mkdir()
+    assert checkout_state(plain) == unknown  # an installed wheel's folder
+    (repo / "venv" / "site-packages").mkdir(parents=True)
+    assert checkout_state(repo / "venv" / "site-packages") == unknown  # a wheel in a venv inside a checkout
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    _git(empty, "init", "-q")
+    assert checkout_state(empty) == unknown  # no commit yet
+    monkeypatch.setenv("PATH", str(tmp_path / "no-git-here"))
+    assert checkout_state(repo) == unknown
+
+
+def test_this_checkout_s_commit_is_head():
+    state = checkout_state()
+    assert state["commit"] == _checkout_commit()
+    assert state["dirty"] in ((None,) if state["commit"] == "unknown" else (True, False))
+
+
+def test_the_machine_is_the_cpu_model_and_the_flags_that_decide_precision(tmp_path):
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text("processor\t: 0\nmodel name\t: Intel(R) Xeon(R) Platinum 8480+\n"
+                       "flags\t\t: fpu sse2 avx2 avx amx_tile fma avx512f avx512_bf16 amx_bf16 sha_ni\n\n"
+                       "processor\t: 1\nmodel name\t: something else\nflags\t\t: avx512_vnni\n")
+    assert machine(cpuinfo) == {"os": platform.platform(), "cpu": "Intel(R) Xeon(R) Platinum 8480+",
+                                "cpu_flags": ["amx_bf16", "amx_tile", "avx", "avx2", "avx512_bf16", "avx512f", "fma"]}
+    elsewhere = machine(tmp_path / "none")  # no /proc/cpuinfo: what platform says
+    assert elsewhere["cpu_flags"] == []
+    assert elsewhere["cpu"] == (platform.processor() or platform.machine() or "unknown")
+
+
+def test_the_config_file_of_a_run_from_before_shows_only_what_it_recorded():
+    text = config_file_text("old", build_config("pendulum-uniform"), OLD_RECORD)
+    assert "torch 2.4.0, gymnasium 1.0.0, numpy 1.26.4, python 3.11.7" in text
+    assert "commit" not in text and "None" not in text and "# os" not in text
+    assert tomllib.loads(text)["agent"]["matmul"] == "float32"
 
 
 def test_a_resume_under_another_precision_marks_the_run_mixed(tmp_path):
