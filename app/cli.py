@@ -424,6 +424,16 @@ class CompareMetric(str, enum.Enum):
     distance = "distance"
 
 
+class PrimaryTest(str, enum.Enum):
+    paired_t = "paired-t"
+    wilcoxon = "wilcoxon"
+
+
+class HolmFamily(str, enum.Enum):
+    metric = "metric"
+    all = "all"
+
+
 @app.command()
 def compare(
     targets: list[str] = typer.Argument(..., metavar="SWEEP_ID | RUN_ID", autocompletion=complete_compare_targets,
@@ -432,28 +442,55 @@ def compare(
                                        help="Write the return curves (report's Figure 1) as PNG."),
     csv_path: Optional[Path] = typer.Option(None, "--csv", metavar="FILE", help="Write every number as CSV."),
     baseline: Optional[str] = typer.Option(None, "--baseline", metavar="CONFIGURATION",
-                                           help="Configuration to compare against (name or unique prefix)."),
-    seed: int = typer.Option(0, "--seed", min=0, metavar="N", help="Seed of the bootstrap resampling."),
-    metric: CompareMetric = typer.Option(CompareMetric.final, "--metric",
-                                         help="The metric reported first: final or AUC training return, eval "
-                                              "(the run's last noise-free evaluation), or distance (the body's "
-                                              "x progress over the last 10 episodes)."),
+                                           help="Configuration to compare against (name or unique prefix) "
+                                                "[the grid's analysis.baseline, else the only uniform one]."),
+    seed: int = typer.Option(0, "--seed", min=0, metavar="N", help="Seed of the IQM's BCa bootstrap (10 runs or more)."),
+    metric: Optional[CompareMetric] = typer.Option(None, "--metric", metavar=choices(CompareMetric),
+                                                   help="The metric reported first: final or AUC training return, eval "
+                                                        "(the run's last noise-free evaluation), or distance (the body's "
+                                                        "x progress over the last 10 episodes) [the grid's, else final]."),
+    test: Optional[PrimaryTest] = typer.Option(None, "--test", metavar=choices(PrimaryTest),
+                                               help="The primary test of paired differences, with its own interval: "
+                                                    "the paired t test (mean, t interval) or the Wilcoxon signed-rank "
+                                                    "test (Hodges-Lehmann pseudo-median, exact interval) [the grid's, "
+                                                    "else paired-t]."),
+    margin: Optional[str] = typer.Option(None, "--margin", metavar="M",
+                                         help="Equivalence margin: a return, or 5% of the baseline's mean; adds the "
+                                              "TOST and the verdict 'equivalent within ±M' [the grid's, else none]."),
+    family: Optional[HolmFamily] = typer.Option(None, "--family", metavar=choices(HolmFamily),
+                                                help="Holm's family: every comparison of one metric, or all metrics "
+                                                     "and comparisons at once [the grid's, else metric]."),
+    plan_effect: Optional[str] = typer.Option(None, "--plan", metavar="EFFECT",
+                                              help="Read the runs as a pilot: the seeds a paired t test needs to detect "
+                                                   "EFFECT (a return, or 10% of the baseline's mean) with 80% power "
+                                                   "after Holm, and the fresh seed block to add."),
     runs_dir: Optional[Path] = RUNS_DIR,
     json_out: bool = JSON,
 ) -> None:
-    """Compare configurations: mean, IQM and 95% bootstrap CIs; against the baseline paired by seed (Wilcoxon, paired t) or independent (Welch), Holm-adjusted."""
-    from app.compare import CompareError, check_outputs, compare_groups, resolve_targets
+    """Compare configurations against a baseline: one primary test per comparison (paired t by default) with its own interval, Holm over a named family, equivalence within a margin, the minimum detectable effect, a verdict."""
+    from app.compare import CompareError, check_outputs, compare_groups, declared_analysis, resolve_options, \
+        resolve_targets
     from app.compare_report import json_lines, render_table, write_outputs
 
     with _open_store(runs_dir) as store:
         try:
             check_outputs(png, csv_path)
+            analysis, grid = declared_analysis(store, targets)
+            options, effect = resolve_options(analysis, seed=seed, test=test and test.value, margin=margin,
+                                              family=family and family.value, plan=plan_effect)
             groups, notes = resolve_targets(store, targets)
-            comparison = compare_groups(store, groups, baseline, metric=metric.value, seed=seed, notes=notes)
+            comparison = compare_groups(store, groups, baseline or analysis.baseline,
+                                        metric=metric.value if metric else analysis.metric, options=options,
+                                        notes=notes, baseline_option="--baseline" if baseline else "[analysis] baseline")
+            if effect is not None and (png or csv_path):
+                raise CompareError("--plan: prints a plan, not a comparison; give --png or --csv without it")
         except CompareError as exc:
             fail("cannot compare", exc.lines)
     for note in comparison.notes:
         err.print(f"note: {note}", markup=False)
+    if effect is not None:
+        _print_plan(comparison, effect, grid, json_out)
+        return
     if json_out:
         for line in json_lines(comparison):
             typer.echo(line)
@@ -464,6 +501,17 @@ def compare(
             err.print(line, markup=False)
     except OSError as exc:
         fail("cannot write the comparison", [str(exc)], code=EXIT_FAILED)
+
+
+def _print_plan(comparison, effect: tuple[float, bool], grid: str | None, json_out: bool) -> None:
+    from app.planning import plan, render_plan
+
+    planned = plan(comparison, effect)
+    if json_out:
+        for row in planned.rows:
+            typer.echo(json.dumps(row.record(planned.first_fresh_seed), ensure_ascii=False))
+    else:
+        Console().print(render_plan(planned, comparison, grid))
 
 
 class SweepBackend(str, enum.Enum):

@@ -3,11 +3,10 @@
 Runs are grouped into configurations; every run's episode-return curve is cut to the
 shortest length among all the runs compared, reduced to a final and an area-under-curve
 return (app.stats), and with ``metric="eval"`` the run's last evaluation is taken too, with
-``metric="distance"`` the mean distance of its last episodes (the body's x progress). Each
-configuration is summarised (mean, IQM, bootstrap intervals) and set against a baseline
-configuration: paired by seed where both have the same seeds (a sweep's configurations
-share their seeds, and so their warm-up, environment streams and noise), else as
-independent samples; Holm's adjustment runs across the configurations per metric. Runs of
+``metric="distance"`` the mean distance of its last episodes (the body's x progress). Those
+numbers are judged by app.verdicts: each configuration against a baseline configuration,
+paired by seed where both have the same seeds (a sweep's configurations share their seeds,
+and so their warm-up, environment streams and noise), else as independent samples. Runs of
 different product precision (bfloat16 or float32, see ddpg.provenance) are never pooled.
 app.compare_report shows and writes the result.
 """
@@ -15,9 +14,8 @@ app.compare_report shows and writes the result.
 from __future__ import annotations
 
 import json
-import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -26,7 +24,9 @@ from pydantic import ValidationError
 
 from app import stats
 from app.store import RunStore, StoreError, check_run_id
+from app.verdicts import Estimate, Options, VersusBaseline, estimate, judge
 from ddpg.config import RunConfig, stored_config
+from ddpg.grids import Analysis, parse_margin
 from ddpg.presets import flat_fields
 
 FINAL_EPISODES = 10  # the final return is the mean of the last 10 episode returns
@@ -48,41 +48,6 @@ class CompareError(Exception):
 
 
 @dataclass(frozen=True)
-class Estimate:
-    """One metric over a configuration's runs: mean and IQM, each with its 95% interval."""
-
-    values: tuple[float, ...]  # one per run, in run order
-    mean: float
-    mean_ci: tuple[float, float]
-    iqm: float
-    iqm_ci: tuple[float, float]
-
-
-@dataclass(frozen=True)
-class VersusBaseline:
-    """One metric of a configuration against the baseline's.
-
-    ``design`` "paired": ``n_pairs`` runs matched to the baseline's runs by seed, the
-    difference is over those pairs, ``p`` is the Wilcoxon signed-rank p and ``p_t`` the paired
-    t p. "independent": ``n_pairs`` is 0, the difference is of the two means, ``p`` is Welch's
-    and ``p_t`` nan. ``p_holm`` is ``p`` adjusted across the configurations set against the
-    baseline. ``welch`` is over all runs of both, in either design.
-    """
-
-    design: str
-    n_pairs: int
-    diff_mean: float
-    diff_ci: tuple[float, float]
-    test: str
-    p: float
-    p_t: float
-    p_improvement: float
-    p_improvement_ci: tuple[float, float]
-    welch: stats.WelchTest
-    p_holm: float = math.nan
-
-
-@dataclass(frozen=True)
 class ConfigurationRow:
     name: str
     run_ids: tuple[str, ...]
@@ -90,6 +55,7 @@ class ConfigurationRow:
     estimates: dict[str, Estimate]  # metric -> estimate, in the comparison's metric order
     against: dict[str, VersusBaseline | None]  # metric -> versus the baseline; None for the baseline itself
     precision: str = "unrecorded"  # the hidden-layer products every one of its runs trained with
+    seeds: tuple[int, ...] = ()  # each run's seed, in run order
 
     @property
     def n_runs(self) -> int:
@@ -123,6 +89,8 @@ class Comparison:
     curves: dict[str, np.ndarray]  # configuration -> runs x episodes, cut to ``episodes``
     metrics: tuple[str, ...]  # the chosen metric first
     notes: tuple[str, ...] = field(default=())
+    options: Options = field(default_factory=Options)
+    families: dict[str, int] = field(default_factory=dict)  # Holm's families: name -> size
 
     @property
     def metric(self) -> str:
@@ -243,9 +211,48 @@ def resolve_targets(store: RunStore, targets: list[str]) -> tuple[dict[str, list
     return groups_from_runs(store, targets), []
 
 
-def choose_baseline(names: list[str], uniform: list[str], requested: str | None) -> str:
+def declared_analysis(store: RunStore, targets: list[str]) -> tuple[Analysis, str | None]:
+    """The analysis a single sweep's grid declared before its data (``[analysis]``), and the
+    grid's name; the defaults, and no name, for runs given by id."""
+    if len(targets) != 1 or not targets[0].startswith("sweep-"):
+        return Analysis(), None
+    from app.sweeps.records import SweepRecords
+
+    try:
+        row = SweepRecords(store).get(targets[0])
+    except StoreError as exc:
+        raise CompareError(f"SWEEP_ID: {exc}") from None
+    declared = json.loads(row.grid_json).get("analysis") or {}
+    try:
+        return Analysis.model_validate(declared), row.grid
+    except ValidationError as exc:
+        raise CompareError(f"SWEEP_ID {targets[0]}: its grid's [analysis] does not validate here",
+                           str(exc).splitlines()[0]) from None
+
+
+def _share_or_amount(option: str, value: str | float, what: str = "margin") -> tuple[float, bool]:
+    try:
+        return parse_margin(value)
+    except ValueError as exc:  # parse_margin's rule names a margin; --plan's value is an effect
+        raise CompareError(f"{option}: {str(exc).replace('the margin', f'the {what}')}") from None
+
+
+def resolve_options(analysis: Analysis, *, seed: int = 0, test: str | None = None, margin: str | None = None,
+                    family: str | None = None, plan: str | None = None) -> tuple[Options, tuple[float, bool] | None]:
+    """The comparison's options, a flag over the grid's declared analysis over the defaults, and
+    ``--plan``'s effect (amount, relative) or None. CompareError naming the option and the rule."""
+    declared_margin = None if analysis.margin is None else _share_or_amount("[analysis] margin", analysis.margin)
+    options = Options(
+        primary_test=test or analysis.primary_test,
+        margin=_share_or_amount("--margin", margin) if margin is not None else declared_margin,
+        family=family or analysis.family, seed=seed,
+    )
+    return options, None if plan is None else _share_or_amount("--plan", plan, "effect")
+
+
+def choose_baseline(names: list[str], uniform: list[str], requested: str | None, option: str = "--baseline") -> str:
     """``requested`` by its full name or a prefix only one name has; else the only uniform
-    configuration; else the first."""
+    configuration; else the first. ``option`` names where ``requested`` came from, for errors."""
     if requested is None:
         return uniform[0] if len(uniform) == 1 else names[0]
     if requested in names:
@@ -254,7 +261,7 @@ def choose_baseline(names: list[str], uniform: list[str], requested: str | None)
     if len(matches) == 1:
         return matches[0]
     why = "matches several configurations" if matches else "is not a configuration of this comparison"
-    raise CompareError(f"--baseline: {requested!r} {why}; give one of:", *names)
+    raise CompareError(f"{option}: {requested!r} {why}; give one of:", *names)
 
 
 # -- the comparison ----------------------------------------------------------------------------
@@ -281,81 +288,19 @@ def _final_distance(run_id: str, distances: list[float | None], episodes: int) -
     return float(np.mean(distances[-FINAL_EPISODES:]))
 
 
-def _estimate(values: np.ndarray, seed: int, resamples: int) -> Estimate:
-    return Estimate(
-        values=tuple(float(v) for v in values),
-        mean=float(stats.mean(values)),
-        mean_ci=stats.bootstrap_ci(values, stats.mean, resamples=resamples, seed=seed),
-        iqm=float(stats.iqm(values)),
-        iqm_ci=stats.bootstrap_ci(values, stats.iqm, resamples=resamples, seed=seed),
-    )
-
-
-def seed_partners(seeds: list[int], baseline_seeds: list[int]) -> list[int] | None:
-    """For each run, the index of the baseline run with its seed; None unless the two sides
-    have the same seeds, each once. A seed only one side has would leave that side's run out
-    of the pairs (with no say in the result), and a repeated seed leaves the pairing ambiguous:
-    those comparisons stay independent."""
-    if len(set(seeds)) < len(seeds) or sorted(seeds) != sorted(baseline_seeds):
-        return None
-    where = {s: i for i, s in enumerate(baseline_seeds)}
-    return [where[s] for s in seeds]
-
-
-def _paired(x: np.ndarray, y: np.ndarray, welch: stats.WelchTest, seed: int, resamples: int) -> VersusBaseline:
-    tests = stats.paired_tests(x, y)
-    d = np.array(tests.differences)
-    wins = stats.paired_improvement(x, y)
-    return VersusBaseline(
-        design="paired", n_pairs=len(d), diff_mean=float(d.mean()),
-        diff_ci=stats.bootstrap_ci(d, stats.mean, resamples=resamples, seed=seed),
-        test="wilcoxon", p=tests.p_wilcoxon, p_t=tests.p_t,
-        p_improvement=float(wins.mean()),
-        p_improvement_ci=stats.bootstrap_ci(wins, stats.mean, resamples=resamples, seed=seed),
-        welch=welch,
-    )
-
-
-def _independent(x: np.ndarray, y: np.ndarray, welch: stats.WelchTest, seed: int, resamples: int) -> VersusBaseline:
-    return VersusBaseline(
-        design="independent", n_pairs=0, diff_mean=float(x.mean() - y.mean()),
-        diff_ci=stats.difference_of_means_ci(x, y, resamples=resamples, seed=seed),
-        test="welch", p=welch.p, p_t=math.nan,
-        p_improvement=stats.probability_of_improvement(x, y),
-        p_improvement_ci=stats.probability_of_improvement_ci(x, y, resamples=resamples, seed=seed),
-        welch=welch,
-    )
-
-
-def versus_baseline(x: np.ndarray, y: np.ndarray, partners: list[int] | None, *, seed: int,
-                    resamples: int) -> VersusBaseline:
-    """``x`` (a configuration's values) against ``y`` (the baseline's): paired when
-    ``partners`` gives each value of ``x`` its baseline run, else independent."""
-    welch = stats.welch_test(x, y)
-    if partners is None:
-        return _independent(x, y, welch, seed, resamples)
-    return _paired(x, y[partners], welch, seed, resamples)
-
-
-def with_holm(against: list[VersusBaseline | None]) -> list[VersusBaseline | None]:
-    """Each ``p`` adjusted by Holm across the configurations set against the baseline (None: the baseline)."""
-    adjusted = iter(stats.holm([v.p for v in against if v is not None]))
-    return [None if v is None else replace(v, p_holm=float(next(adjusted))) for v in against]
-
-
 def compare_groups(
     store: RunStore,
     groups: dict[str, list[str]],
     baseline: str | None = None,
     *,
     metric: str = "final",
-    seed: int = 0,
-    resamples: int = stats.DEFAULT_RESAMPLES,
+    options: Options = Options(),
     notes: Iterable[str] = (),
+    baseline_option: str = "--baseline",
 ) -> Comparison:
     """Compare named groups of runs (configuration name -> run ids); ``baseline`` names one
     (see :func:`choose_baseline`). ``metric`` (one of METRICS) comes first, beside the
-    training metrics final and AUC. Raises CompareError for unknown runs, empty groups, a run
+    training metrics final and AUC; ``options`` say how the rows are judged (app.verdicts). Raises CompareError for unknown runs, empty groups, a run
     shorter than FINAL_EPISODES episodes, a run without an evaluation under ``metric="eval"``
     or an unknown baseline."""
     if metric not in METRICS:
@@ -381,7 +326,7 @@ def compare_groups(
                                    f"{FINAL_EPISODES} per run (the final return is the mean of the last {FINAL_EPISODES})")
     names = list(groups)
     uniform = [n for n in names if all(c.buffer.strategy.kind == "uniform" for c in configs[n])]
-    chosen = choose_baseline(names, uniform, baseline)
+    chosen = choose_baseline(names, uniform, baseline, baseline_option)
 
     episodes = min(len(c) for curves in raw.values() for c in curves)
     curves = {name: np.stack([c[:episodes] for c in raw[name]]) for name in names}
@@ -395,25 +340,21 @@ def compare_groups(
         values["distance"] = {name: np.array([_final_distance(r, distances[r], episodes) for r in groups[name]])
                               for name in names}
     seeds = {name: [c.train.seed for c in configs[name]] for name in names}
-    partners = {name: seed_partners(seeds[name], seeds[chosen]) for name in names}
-    against: dict[str, list[VersusBaseline | None]] = {
-        m: with_holm([None if name == chosen else
-                      versus_baseline(values[m][name], values[m][chosen], partners[name], seed=seed, resamples=resamples)
-                      for name in names])
-        for m in metrics
-    }
+    judged = judge({m: values[m] for m in metrics}, seeds, chosen, options)
     rows = tuple(
         ConfigurationRow(
             name=name, run_ids=tuple(groups[name]), episodes=episodes,
-            estimates={m: _estimate(values[m][name], seed, resamples) for m in metrics},
-            against={m: against[m][i] for m in metrics}, precision=precisions[name],
+            estimates={m: estimate(values[m][name], options.seed, options.resamples) for m in metrics},
+            against={m: judged.against[m][name] for m in metrics}, precision=precisions[name],
+            seeds=tuple(seeds[name]),
         )
-        for i, name in enumerate(names)
+        for name in names
     )
     return Comparison(
-        rows=rows, baseline=chosen, episodes=episodes, seed=seed, resamples=resamples,
+        rows=rows, baseline=chosen, episodes=episodes, seed=options.seed, resamples=options.resamples,
         env_ids=tuple(dict.fromkeys(c.env.id for cs in configs.values() for c in cs)),
         curves=curves, metrics=metrics, notes=(*notes, *precision_notes, *_notes(store, groups, raw, episodes)),
+        options=options, families=judged.families,
     )
 
 

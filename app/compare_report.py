@@ -17,6 +17,7 @@ from rich.text import Text
 
 from app import stats
 from app.compare import FINAL_EPISODES, Comparison, require_matplotlib
+from app.verdicts import SMALL_N, VersusBaseline
 from ddpg.atomic import atomic_write
 
 
@@ -30,6 +31,8 @@ def decimals_for(comparison: Comparison) -> int:
 
 
 def format_return(value: float, decimals: int) -> str:
+    if math.isinf(value):
+        return "+∞" if value > 0 else "−∞"
     return "–" if math.isnan(value) else f"{value:,.{decimals}f}"
 
 
@@ -62,50 +65,110 @@ def _precision_summary(comparison: Comparison) -> str:
     return f" · {precisions.pop()} products" if len(precisions) == 1 else ""
 
 
+def _versus(comparison: Comparison) -> list[VersusBaseline]:
+    return [v for r in comparison.rows for v in r.against.values() if v is not None]
+
+
+INTERVAL_WORDS = {
+    "paired t": "paired t: the mean of the per-seed differences with its t interval",
+    "Hodges-Lehmann exact": "Hodges-Lehmann exact: the pseudo-median of the per-seed differences (not their mean) "
+                            "with the interval that inverts the signed-rank test (unbounded where n is too small "
+                            "for that test ever to reject)",
+    "Hodges-Lehmann normal approx.": "Hodges-Lehmann normal approx.: the pseudo-median of the per-seed differences "
+                                     "with the signed-rank test's interval, normal approximation",
+    "Welch t": "Welch t: the difference of the two means with Welch's interval",
+}
+TEST_WORDS = {"paired-t": "paired t test", "wilcoxon": "Wilcoxon signed-rank test", "welch": "Welch's t test"}
+
+
+def _caption(c: Comparison) -> str:
+    versus = _versus(c)
+    methods = list(dict.fromkeys(v.interval for v in versus))
+    primaries = list(dict.fromkeys(v.test for v in versus))
+    others = list(dict.fromkeys(v.other.test for v in versus if v.other is not None))
+    parts = [
+        f"final: mean of the last {FINAL_EPISODES} episode returns; AUC: mean of all {c.episodes}"
+        + ("; eval: the run's last noise-free evaluation" if "eval" in c.metrics else "")
+        + (f"; distance: mean x progress of the last {FINAL_EPISODES} episodes" if "distance" in c.metrics else ""),
+        "mean [95% CI]: Student t interval over runs. IQM: interquartile mean over runs (its BCa bootstrap interval, "
+        "from 10 runs on, is in --csv and --json)",
+    ]
+    if versus:
+        parts += [
+            "Δ [95% CI]: against the baseline, per comparison and unadjusted; " + "; ".join(INTERVAL_WORDS[m] for m in methods),
+            "p: the primary test, declared before the data: " + ", ".join(TEST_WORDS[t] for t in primaries)
+            + (f"; p {_short(others[0])}: the {TEST_WORDS[others[0]]} beside it, a robustness check "
+               "(! where it and the primary test disagree at 0.05)" if others else ""),
+            "Holm: p adjusted over its family, " + "; ".join(f"{name} ({size} comparison{'s' * (size != 1)})"
+                                                            for name, size in c.families.items()),
+        ]
+        if c.options.margin is not None:
+            parts.append(f"TOST: the two one-sided tests of equivalence within ±{_margin_text(c.options.margin)} "
+                         "(each row's margin is in --csv and --json), Holm-adjusted over the same family")
+        parts += [
+            "MDE: the smallest true difference the primary test detects with 80% power at 0.05 / family size "
+            "(Holm's strictest level), for this n and the observed spread",
+            "verdict: better or worse where Holm < 0.05; equivalent where the TOST's Holm < 0.05; "
+            "else no difference detected",
+        ]
+    return ". ".join(parts) + "."
+
+
+def _short(test: str) -> str:
+    return {"paired-t": "t", "wilcoxon": "W", "welch": "Welch"}[test]
+
+
+def _margin_text(margin: tuple[float, bool]) -> str:
+    amount, relative = margin
+    return f"{amount * 100:g}% of the baseline's mean" if relative else f"{amount:g}"
+
+
+def _differences(v: VersusBaseline, ret) -> str:
+    return " ".join(ret(d) for d in v.differences) if v.design == "paired" and v.n_pairs < SMALL_N else ""
+
+
 def render_table(comparison: Comparison) -> Table:
-    """A row per configuration and metric: mean (with its 95% interval) and IQM over runs, and
-    against the baseline the difference with its interval, P(improvement) (its interval is in
-    the CSV), the p of the design's test and its Holm adjustment; where runs are paired, the paired t p beside the
-    Wilcoxon p. The design is named in the title, and per row where it differs between rows."""
+    """A row per configuration and metric: mean (with its t interval) and IQM over runs, and
+    against the baseline the primary test's estimate with its own interval, its p and Holm p,
+    the robustness test's p, the equivalence test where a margin is set, the MDE and the
+    verdict; with fewer than 5 pairs, the per-seed differences themselves."""
     c = comparison
     decimals = decimals_for(c)
     ret = lambda v: format_return(v, decimals)  # noqa: E731
-    prob = lambda v: "–" if math.isnan(v) else f"{v:.2f}"  # noqa: E731
-    designs = {v.design for r in c.rows for v in r.against.values() if v is not None}
-    mixed, paired = len(designs) > 1, "paired" in designs
-    against = len(c.rows) - 1
+    versus = _versus(c)
+    designs = {v.design for v in versus}
+    mixed = len(designs) > 1
+    others = [v.other for v in versus if v.other is not None]
+    methods = {v.interval for v in versus}
+    margin = c.options.margin is not None
+    small = any(_differences(v, ret) for v in versus)
     table = Table(
         title=f"{len(c.rows)} configuration{'s' if len(c.rows) > 1 else ''} · {c.episodes} episodes per run"
-              f" · baseline: {c.baseline}{design_summary(c)}{_precision_summary(c)}",
-        caption=f"final: mean of the last {FINAL_EPISODES} episode returns; AUC: mean of all {c.episodes}"
-                + ("; eval: the run's last noise-free evaluation" if "eval" in c.metrics else "")
-                + (f"; distance: mean x progress of the last {FINAL_EPISODES} episodes" if "distance" in c.metrics else "")
-                + f". IQM: interquartile mean over runs. [95% CI]: percentile bootstrap, {c.resamples:,} "
-                f"resamples, seed {c.seed}. Δ: difference from the baseline (paired: the mean per-seed "
-                "difference, seeds resampled; independent: of the means). P(>base): chance that a run beats "
-                "a baseline run (paired: its own seed's; 0.5: no difference; its interval is in --csv and --json). p: Wilcoxon signed-rank test "
-                "(paired) or Welch's t-test (independent), two-sided"
-                + ("; p t: paired t-test" if paired else "")
-                + f". Holm: p adjusted across the {against} configuration{'s' if against != 1 else ''} "
-                "set against the baseline.",
+              f" · baseline: {c.baseline}{design_summary(c)}{_precision_summary(c)}"
+              + (f" · margin ±{_margin_text(c.options.margin)}" if margin else ""),
+        caption=_caption(c),
         title_justify="left", caption_justify="left", box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True,
     )
     table.add_column("configuration", min_width=16)
     table.add_column("metric", no_wrap=True)
-    headers = ["runs", "mean [95% CI]", "IQM", *(["design"] if mixed else []), "Δ [95% CI]", "P(>base)",
-               "p", *(["p t"] if paired else []), "Holm"]
+    headers = ["runs", "mean [95% CI]", "IQM", *(["design"] if mixed else []), *(["interval"] if len(methods) > 1 else []),
+               "Δ [95% CI]", "p", *([f"p {_short(others[0].test)}"] if others else []), "Holm",
+               *(["TOST Holm"] if margin else []), "MDE", "verdict", *(["per seed"] if small else [])]
     for header in headers:
-        table.add_column(header, justify="right", no_wrap=header != "mean [95% CI]")
+        table.add_column(header, justify="right", no_wrap=header not in ("mean [95% CI]", "verdict", "per seed"))
     for row in c.rows:
         for metric in c.metrics:
             e, v = row.estimates[metric], row.against[metric]
             if v is None:
                 cells = ["baseline", *[""] * (len(headers) - 4)]
             else:
+                other = "" if v.other is None else format_p(v.other.p) + (" !" if v.tests_disagree else "")
                 cells = [*([f"paired {v.n_pairs}" if v.design == "paired" else "indep."] if mixed else []),
+                         *([v.interval] if len(methods) > 1 else []),
                          _with_interval(ret(v.diff_mean), v.diff_ci, ret),
-                         prob(v.p_improvement),
-                         format_p(v.p), *([format_p(v.p_t)] if paired else []), format_p(v.p_holm)]
+                         format_p(v.p), *([other] if others else []), format_p(v.p_holm),
+                         *([format_p(v.p_equivalence_holm)] if margin else []), ret(v.mde), v.verdict_text(),
+                         *([_differences(v, ret)] if small else [])]
             first, last = metric == c.metrics[0], metric == c.metrics[-1]
             table.add_row(Text(row.name) if first else "", METRIC_LABELS[metric], str(row.n_runs) if first else "",
                           _with_interval(ret(e.mean), e.mean_ci, ret), ret(e.iqm), *cells, end_section=last)
@@ -115,36 +178,57 @@ def render_table(comparison: Comparison) -> Table:
 # -- CSV and JSON: every number ------------------------------------------------------------------
 CSV_COLUMNS = [
     "configuration", "metric", "runs", "episodes", "precision", "baseline",
-    "mean", "mean_ci_low", "mean_ci_high", "iqm", "iqm_ci_low", "iqm_ci_high",
-    "design", "n_pairs", "diff_mean", "diff_ci_low", "diff_ci_high", "test", "p", "p_holm", "p_t",
-    "p_improvement", "p_improvement_ci_low", "p_improvement_ci_high", "welch_t", "welch_df", "welch_p",
+    "mean", "mean_ci_low", "mean_ci_high", "mean_interval", "iqm", "iqm_ci_low", "iqm_ci_high", "iqm_interval",
+    "design", "n_pairs", "test", "diff", "diff_estimator", "diff_ci_low", "diff_ci_high", "interval",
+    "p", "family", "family_size", "p_holm", "other_test", "other_p", "tests_disagree",
+    "margin", "p_equivalence", "p_equivalence_holm", "mde", "verdict",
+    "wins", "p_improvement", "p_improvement_ci_low", "p_improvement_ci_high", "differences",
     "confidence", "resamples", "seed", "run_ids", "values",
 ]
+ESTIMATORS = {"paired-t": "mean of per-seed differences", "wilcoxon": "pseudo-median of per-seed differences",
+              "welch": "difference of means"}
+
+
+AGAINST_TEXT = ("design", "n_pairs", "test", "diff_estimator", "interval", "family", "family_size", "other_test",
+                "tests_disagree", "verdict", "wins", "differences")  # None on the baseline's own rows; the rest nan
+
+
+def _against_record(v: VersusBaseline | None) -> dict[str, Any]:
+    if v is None:
+        keys = _against_record_keys()
+        return {k: None if k in AGAINST_TEXT else math.nan for k in keys}
+    return {
+        "design": v.design, "n_pairs": v.n_pairs, "test": v.test, "diff": v.diff_mean,
+        "diff_estimator": ESTIMATORS[v.test], "diff_ci_low": v.diff_ci[0], "diff_ci_high": v.diff_ci[1],
+        "interval": v.interval, "p": v.p, "family": v.family, "family_size": v.family_size, "p_holm": v.p_holm,
+        "other_test": v.other.test if v.other else None, "other_p": v.other.p if v.other else math.nan,
+        "tests_disagree": v.tests_disagree, "margin": v.margin, "p_equivalence": v.p_equivalence,
+        "p_equivalence_holm": v.p_equivalence_holm, "mde": v.mde, "verdict": v.verdict,
+        "wins": v.wins if v.design == "paired" else None, "p_improvement": v.p_improvement,
+        "p_improvement_ci_low": v.p_improvement_ci[0], "p_improvement_ci_high": v.p_improvement_ci[1],
+        "differences": list(v.differences) if v.design == "paired" else None,
+    }
+
+
+def _against_record_keys() -> list[str]:
+    start, end = CSV_COLUMNS.index("design"), CSV_COLUMNS.index("confidence")
+    return CSV_COLUMNS[start:end]
 
 
 def records(comparison: Comparison) -> list[dict[str, Any]]:
     """One record per configuration x metric, in the comparison's metric order; nan (None
     for text) where undefined, as on the baseline's own rows."""
     out = []
-    nan = math.nan
     for row in comparison.rows:
         for metric in comparison.metrics:
-            e, v = row.estimates[metric], row.against[metric]
+            e = row.estimates[metric]
             out.append({
                 "configuration": row.name, "metric": metric, "runs": row.n_runs, "episodes": row.episodes,
                 "precision": row.precision, "baseline": comparison.baseline,
                 "mean": e.mean, "mean_ci_low": e.mean_ci[0], "mean_ci_high": e.mean_ci[1],
-                "iqm": e.iqm, "iqm_ci_low": e.iqm_ci[0], "iqm_ci_high": e.iqm_ci[1],
-                "design": v.design if v else None, "n_pairs": v.n_pairs if v else None,
-                "diff_mean": v.diff_mean if v else nan,
-                "diff_ci_low": v.diff_ci[0] if v else nan, "diff_ci_high": v.diff_ci[1] if v else nan,
-                "test": v.test if v else None, "p": v.p if v else nan, "p_holm": v.p_holm if v else nan,
-                "p_t": v.p_t if v else nan,
-                "p_improvement": v.p_improvement if v else nan,
-                "p_improvement_ci_low": v.p_improvement_ci[0] if v else nan,
-                "p_improvement_ci_high": v.p_improvement_ci[1] if v else nan,
-                "welch_t": v.welch.t if v else nan, "welch_df": v.welch.df if v else nan,
-                "welch_p": v.welch.p if v else nan,
+                "mean_interval": e.mean_interval,
+                "iqm": e.iqm, "iqm_ci_low": e.iqm_ci[0], "iqm_ci_high": e.iqm_ci[1], "iqm_interval": e.iqm_interval,
+                **_against_record(row.against[metric]),
                 "confidence": stats.CONFIDENCE, "resamples": comparison.resamples, "seed": comparison.seed,
                 "run_ids": list(row.run_ids), "values": list(e.values),
             })
@@ -191,11 +275,12 @@ def png_bytes(
     env_ids: Iterable[str] = (),
     intervals: dict[str, tuple[float, float, float]] | None = None,
     metric: str = "final",
+    verdicts: dict[str, str] | None = None,
 ) -> bytes:
     """Figure 1 of the report: per configuration, the mean over runs of each run's rolling mean
     (``stats.ROLLING_WINDOW`` episodes) of episode returns, with a 95% Student-t band over
-    runs. With ``intervals`` (name -> (IQM, low, high) of ``metric``), a second panel draws
-    those."""
+    runs. With ``intervals`` (name -> (mean, low, high) of ``metric``), a second panel draws
+    those, each labelled with its verdict against the baseline (``verdicts``: name -> text)."""
     require_matplotlib()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -231,10 +316,13 @@ def png_bytes(
             if not math.isnan(low):
                 side.plot([low, high], [y, y], color=colors(i), linewidth=2.5, solid_capstyle="butt")
             side.plot([centre], [y], "o", color=colors(i), markersize=5)
+            if verdicts and verdicts.get(name):
+                side.annotate(verdicts[name], (0.02, y + 0.22), xycoords=("axes fraction", "data"), fontsize=6.5,
+                              color="0.25")
         side.set_yticks(range(len(names)), [names[len(names) - 1 - k] for k in range(len(names))], fontsize=7)
         side.yaxis.tick_right()
         side.set_ylim(-0.7, len(names) - 0.3)
-        side.set_title(f"{PANEL_TITLES[metric]}:\nIQM, 95% bootstrap CI", fontsize=9)
+        side.set_title(f"{PANEL_TITLES[metric]}:\nmean, 95% t interval; verdict vs baseline", fontsize=9)
         side.set_xlabel("distance" if metric == "distance" else f"{METRIC_LABELS[metric]} return")
         side.grid(axis="x", alpha=0.3)
     figure.tight_layout()
@@ -243,10 +331,26 @@ def png_bytes(
     return out.getvalue()
 
 
+def verdict_labels(comparison: Comparison) -> dict[str, str]:
+    """Per configuration, its verdict on the comparison's metric as the table words it, with the
+    Holm p that decided it (the TOST's for *equivalent*) and the family's size."""
+    metric, out = comparison.metric, {}
+    for row in comparison.rows:
+        v = row.against[metric]
+        if v is None:
+            out[row.name] = "baseline"
+        elif v.verdict == "equivalent":
+            out[row.name] = f"{v.verdict_text()} (TOST Holm p {format_p(v.p_equivalence_holm)}, k={v.family_size})"
+        else:
+            out[row.name] = f"{v.verdict_text()} (Holm p {format_p(v.p_holm)}, k={v.family_size})"
+    return out
+
+
 def comparison_png(comparison: Comparison) -> bytes:
     metric = comparison.metric
-    intervals = {r.name: (r.estimates[metric].iqm, *r.estimates[metric].iqm_ci) for r in comparison.rows}
-    return png_bytes(comparison.curves, env_ids=comparison.env_ids, intervals=intervals, metric=metric)
+    intervals = {r.name: (r.estimates[metric].mean, *r.estimates[metric].mean_ci) for r in comparison.rows}
+    return png_bytes(comparison.curves, env_ids=comparison.env_ids, intervals=intervals, metric=metric,
+                     verdicts=verdict_labels(comparison))
 
 
 def write_outputs(comparison: Comparison, png: Path | None, csv_path: Path | None) -> list[str]:

@@ -3,6 +3,7 @@
 import csv
 import json
 import math
+import os
 import subprocess
 import sys
 
@@ -11,12 +12,11 @@ import pytest
 from PIL import Image
 from scipy import stats as scipy_stats
 
-from app import stats
 from app.compare import compare_groups, groups_from_runs
 from app.store import RunStore
 from ddpg.config import RunConfig
 from ddpg.events import Episode, Finished
-from conftest import ROOT, run_cli
+from conftest import CLI, ROOT, run_cli
 
 UNIFORM, SOFTMAX = "uniform · buffer 1M", "softmax beta=1 · buffer 1M"
 
@@ -66,6 +66,22 @@ def store_runs(tmp_path_factory):
     return runs_dir, ids
 
 
+def t_ci(values):
+    """The Student t interval of the mean over runs, from scipy."""
+    return tuple(scipy_stats.ttest_1samp(values, 0).confidence_interval())
+
+
+def welch_ci(x, y):
+    return tuple(scipy_stats.ttest_ind(x, y, equal_var=False).confidence_interval())
+
+
+def run_wide(*args, runs_dir, columns=250):
+    """The installed console script as run_cli runs it, on a terminal wide enough that no cell
+    of the table wraps (at run_cli's 120 columns rich wraps "mean [95% CI]" over two lines)."""
+    env = {**os.environ, "COLUMNS": str(columns), "DDPG_TUI_RUNS_DIR": str(runs_dir)}
+    return subprocess.run([CLI, *args], capture_output=True, text=True, timeout=300, env=env)
+
+
 def _welch_by_hand(x, y):
     n, m = len(x), len(y)
     vx = sum((v - sum(x) / n) ** 2 for v in x) / (n - 1) / n
@@ -91,8 +107,20 @@ def test_compare_in_process_matches_the_hand_computation(store_runs):
     assert uniform.final_vs_baseline is None
     assert softmax.final_vs_baseline.p_improvement == pytest.approx(10 / 12)
     assert softmax.auc_vs_baseline.p_improvement == pytest.approx(9 / 12)
+    # Softmax has a seed (3) the baseline lacks: independent runs, Welch's test and interval.
+    versus = softmax.final_vs_baseline
+    assert (versus.design, versus.test, versus.interval, versus.other) == ("independent", "welch", "Welch t", None)
     t, df = _welch_by_hand(SOFTMAX_FINAL, UNIFORM_FINAL)
-    assert (softmax.final_vs_baseline.welch.t, softmax.final_vs_baseline.welch.df) == pytest.approx((t, df))
+    assert (versus.primary.statistic, versus.primary.df) == pytest.approx((t, df))
+    assert versus.diff_mean == pytest.approx(-55.5 - -79.0)
+    assert versus.diff_ci == pytest.approx(welch_ci(SOFTMAX_FINAL, UNIFORM_FINAL))
+    assert versus.p == pytest.approx(scipy_stats.ttest_ind(SOFTMAX_FINAL, UNIFORM_FINAL, equal_var=False).pvalue)
+    # Each metric is its own Holm family of one comparison: Holm's p is the p itself.
+    assert (versus.family, versus.family_size, versus.p_holm) == (f"final vs {UNIFORM}", 1, pytest.approx(versus.p))
+    assert comparison.families == {f"final vs {UNIFORM}": 1, f"auc vs {UNIFORM}": 1}
+    for row, finals in ((uniform, UNIFORM_FINAL), (softmax, SOFTMAX_FINAL)):
+        assert row.final.mean_ci == pytest.approx(t_ci(finals))
+        assert math.isnan(row.final.iqm_ci[0])  # no bootstrap interval below 10 runs
 
 
 def test_configurations_differing_beyond_strategy_and_buffer_are_told_apart(tmp_path):
@@ -108,8 +136,8 @@ def test_configurations_differing_beyond_strategy_and_buffer_are_told_apart(tmp_
 def test_cli_table_csv_and_png(store_runs, tmp_path):
     runs_dir, ids = store_runs
     csv_path, png_path = tmp_path / "out" / "compare.csv", tmp_path / "compare.png"
-    out = run_cli("compare", *ids["uniform"], *ids["softmax"], "--csv", str(csv_path), "--png", str(png_path),
-                  runs_dir=runs_dir)
+    out = run_wide("compare", *ids["uniform"], *ids["softmax"], "--csv", str(csv_path), "--png", str(png_path),
+                   runs_dir=runs_dir)
     assert out.returncode == 0, out.stderr
     assert "curves cut to 12 episodes" in out.stderr
     lines = out.stdout.splitlines()
@@ -121,19 +149,32 @@ def test_cli_table_csv_and_png(store_runs, tmp_path):
 
     final_p = scipy_stats.ttest_ind(SOFTMAX_FINAL, UNIFORM_FINAL, equal_var=False).pvalue
     auc_p = scipy_stats.ttest_ind(SOFTMAX_AUC, UNIFORM_AUC, equal_var=False).pvalue
-    ci = lambda values: "[{:.1f}, {:.1f}]".format(*stats.bootstrap_ci(values, seed=0))  # noqa: E731
+    assert 0.05 < final_p < 1 and 0.05 < auc_p < 1
+    ci = lambda low_high: "[{:.1f}, {:.1f}]".format(*low_high)  # noqa: E731
+    # A Holm family of one comparison per metric: Holm's p is the p, and no difference at 0.05.
     expected = {
-        (UNIFORM, "final"): ["3", f"-79.0 {ci(UNIFORM_FINAL)}", "baseline"],
-        (None, "AUC"): [f"-81.0 {ci(UNIFORM_AUC)}", "baseline"],
-        (SOFTMAX, "final"): ["4", f"-55.5 {ci(SOFTMAX_FINAL)}", "-58.5", "0.83", f"{final_p:.3f}"],
+        (UNIFORM, "final"): ["3", f"-79.0 {ci(t_ci(UNIFORM_FINAL))}", "-79.0", "baseline"],
+        (None, "AUC"): [f"-81.0 {ci(t_ci(UNIFORM_AUC))}", "baseline"],
+        (SOFTMAX, "final"): ["4", f"-55.5 {ci(t_ci(SOFTMAX_FINAL))}", "-58.5",
+                             f"23.5 {ci(welch_ci(SOFTMAX_FINAL, UNIFORM_FINAL))}", f"{final_p:.3f}  {final_p:.3f}",
+                             "no difference detected"],
     }
     for (name, metric), cells in expected.items():
         line = row(name, metric)
         for cell in cells:
             assert cell in line, (cell, line)
     softmax_auc = lines[lines.index(row(SOFTMAX, "final")) + 1]
-    for cell in (f"-58.5 {ci(SOFTMAX_AUC)}", "-61.5", "0.75", f"{auc_p:.3f}"):
+    for cell in (f"-58.5 {ci(t_ci(SOFTMAX_AUC))}", "-61.5", f"22.5 {ci(welch_ci(SOFTMAX_AUC, UNIFORM_AUC))}",
+                 f"{auc_p:.3f}  {auc_p:.3f}", "no difference detected"):
         assert cell in softmax_auc, (cell, softmax_auc)
+    header = next(line for line in lines if "configuration" in line and "metric" in line)
+    assert header.split()[2:] == ["runs", "mean", "[95%", "CI]", "IQM", "Δ", "[95%", "CI]", "p", "Holm", "MDE", "verdict"]
+    caption = " ".join(out.stdout.split())
+    for words in ("mean [95% CI]: Student t interval over runs", "Welch t: the difference of the two means",
+                  "p: the primary test, declared before the data: Welch's t test",
+                  f"final vs {UNIFORM} (1 comparison); auc vs {UNIFORM} (1 comparison)"):
+        assert words in caption, words
+    assert "bootstrap interval, from 10 runs on" in caption and "per seed" not in header
 
     with open(csv_path, newline="", encoding="utf-8") as f:
         records = {(r["configuration"], r["metric"]): r for r in csv.DictReader(f)}
@@ -144,15 +185,23 @@ def test_cli_table_csv_and_png(store_runs, tmp_path):
         assert [float(v) for v in r["values"].split()] == values
         assert float(r["mean"]) == pytest.approx(sum(values) / len(values))
         assert float(r["iqm"]) == pytest.approx(iqm)
-        assert (float(r["mean_ci_low"]), float(r["mean_ci_high"])) == pytest.approx(stats.bootstrap_ci(values, seed=0))
+        assert (float(r["mean_ci_low"]), float(r["mean_ci_high"])) == pytest.approx(t_ci(values))
+        assert (r["mean_interval"], r["iqm_interval"], r["iqm_ci_low"], r["iqm_ci_high"]) == ("t", "BCa bootstrap", "", "")
         assert (r["episodes"], r["baseline"], r["resamples"], r["seed"]) == ("12", UNIFORM, "10000", "0")
         assert r["run_ids"].split() == ids["uniform" if name == UNIFORM else "softmax"]
-    assert records[UNIFORM, "final"]["p_improvement"] == records[UNIFORM, "final"]["welch_p"] == ""
+    base = records[UNIFORM, "final"]
+    assert base["p_improvement"] == base["p"] == base["test"] == base["verdict"] == base["diff_ci_low"] == ""
     assert float(records[SOFTMAX, "final"]["p_improvement"]) == pytest.approx(P_IMPROVEMENT["final"])
     assert float(records[SOFTMAX, "auc"]["p_improvement"]) == pytest.approx(P_IMPROVEMENT["auc"])
-    assert float(records[SOFTMAX, "final"]["welch_p"]) == pytest.approx(final_p)
-    t, df = _welch_by_hand(SOFTMAX_AUC, UNIFORM_AUC)
-    assert (float(records[SOFTMAX, "auc"]["welch_t"]), float(records[SOFTMAX, "auc"]["welch_df"])) == pytest.approx((t, df))
+    for metric, x, y, p in (("final", SOFTMAX_FINAL, UNIFORM_FINAL, final_p), ("auc", SOFTMAX_AUC, UNIFORM_AUC, auc_p)):
+        r = records[SOFTMAX, metric]
+        assert (r["design"], r["n_pairs"], r["test"], r["interval"], r["diff_estimator"], r["other_test"], r["other_p"]) \
+            == ("independent", "0", "welch", "Welch t", "difference of means", "", "")
+        assert float(r["p"]) == pytest.approx(p) and float(r["p_holm"]) == pytest.approx(p)
+        assert float(r["diff"]) == pytest.approx(np.mean(x) - np.mean(y))
+        assert (float(r["diff_ci_low"]), float(r["diff_ci_high"])) == pytest.approx(welch_ci(x, y))
+        assert (r["family"], r["family_size"], r["verdict"]) == (f"{metric} vs {UNIFORM}", "1", "no difference detected")
+        assert r["margin"] == r["p_equivalence"] == r["differences"] == r["wins"] == ""
 
     data = png_path.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
@@ -162,8 +211,9 @@ def test_cli_table_csv_and_png(store_runs, tmp_path):
 
 def check_figure(pixels: np.ndarray) -> None:
     """The PNG shows what its data says: each configuration's colour (matplotlib's tab10, in
-    the table's order) in the curves and, beside them, in the panel of final-return IQMs;
-    softmax's curve above uniform's all along, and its IQM to the right of uniform's."""
+    the table's order) in the curves and, beside them, in the panel of final-return means with
+    their t intervals; softmax's curve above uniform's all along, and its mean to the right of
+    uniform's."""
     import matplotlib
 
     uniform, softmax = (np.abs(pixels - np.round(np.array(matplotlib.colormaps["tab10"](i)[:3]) * 255)).sum(-1) <= 3
@@ -178,8 +228,8 @@ def check_figure(pixels: np.ndarray) -> None:
     both = uniform[:, curves].any(0) & softmax[:, curves].any(0)
     above = mean_row(softmax[:, curves])[both] < mean_row(uniform[:, curves])[both]
     assert both.sum() > 200 and above.mean() > 0.9  # softmax's returns are the higher
-    # Each IQM is a dot on its interval's line, the column where its colour is tallest:
-    # softmax's -58.5 right of uniform's -79.0.
+    # Each mean is a dot on its t interval's line, the column where its colour is tallest:
+    # softmax's -55.5 right of uniform's -79.0.
     dot = lambda mask: mask[:, panel].sum(0).argmax()  # noqa: E731
     assert dot(softmax) > dot(uniform)
 
@@ -196,7 +246,12 @@ def test_cli_json_and_a_chosen_baseline(store_runs):
     assert all(r["baseline"] == SOFTMAX and r["seed"] == 3 for r in records)
     assert records[0]["p_improvement"] == pytest.approx(1 - P_IMPROVEMENT["final"])  # no ties: P(Y>X) = 1 - P(X>Y)
     assert records[2]["p_improvement"] is None
-    assert records[0]["mean_ci_low"] == pytest.approx(stats.bootstrap_ci(UNIFORM_FINAL, seed=3)[0])
+    # The seed is the IQM's bootstrap's (none below 10 runs): the mean's t interval has none.
+    assert (records[0]["mean_ci_low"], records[0]["mean_ci_high"]) == pytest.approx(t_ci(UNIFORM_FINAL))
+    assert records[0]["iqm_ci_low"] is None
+    # Against softmax, uniform's difference is Welch's the other way round.
+    assert (records[0]["diff_ci_low"], records[0]["diff_ci_high"]) == pytest.approx(welch_ci(UNIFORM_FINAL, SOFTMAX_FINAL))
+    assert records[0]["family"] == f"final vs {SOFTMAX}"
 
 
 @pytest.mark.slow

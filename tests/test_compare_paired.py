@@ -10,7 +10,8 @@ import pytest
 from scipy import stats as scipy_stats
 
 from app import stats
-from app.compare import compare_groups, groups_from_runs, seed_partners
+from app.compare import compare_groups, groups_from_runs
+from app.verdicts import seed_partners
 from app.store import RunStore
 from ddpg.config import RunConfig
 from ddpg.events import Episode, Eval, Finished
@@ -59,12 +60,21 @@ def paired_store(tmp_path_factory):
 
 
 def _against_scipy(versus, x, y):
-    assert versus.design == "paired" and versus.test == "wilcoxon" and versus.n_pairs == len(x)
+    """A paired row by the default primary test, the paired t test, with the Wilcoxon
+    signed-rank test beside it; the share of seeds won with its Clopper-Pearson interval."""
+    assert (versus.design, versus.test, versus.interval, versus.n_pairs) == ("paired", "paired-t", "paired t", len(x))
+    assert versus.differences == pytest.approx(list(x - y))
+    t_rel = scipy_stats.ttest_rel(x, y)
     assert versus.diff_mean == pytest.approx(np.mean(x - y))
-    assert versus.p == pytest.approx(scipy_stats.wilcoxon(x, y).pvalue)
-    assert versus.p_t == pytest.approx(scipy_stats.ttest_rel(x, y).pvalue)
-    assert versus.welch.p == pytest.approx(scipy_stats.ttest_ind(x, y, equal_var=False).pvalue)
-    assert versus.p_improvement == pytest.approx(np.mean(x > y))
+    assert versus.diff_ci == pytest.approx(tuple(t_rel.confidence_interval()))
+    assert (versus.p, versus.primary.statistic, versus.primary.df) == pytest.approx(
+        (t_rel.pvalue, t_rel.statistic, len(x) - 1))
+    assert versus.other.test == "wilcoxon" and versus.other.p == pytest.approx(scipy_stats.wilcoxon(x, y).pvalue)
+    assert versus.tests_disagree == ((t_rel.pvalue < 0.05) != (scipy_stats.wilcoxon(x, y).pvalue < 0.05))
+    wins = int(np.sum(x > y))
+    assert versus.wins == wins and versus.p_improvement == pytest.approx(wins / len(x))
+    exact = scipy_stats.binomtest(wins, len(x)).proportion_ci(0.95, method="exact")
+    assert versus.p_improvement_ci == pytest.approx((exact.low, exact.high))
 
 
 def test_seed_partners_pair_only_the_same_seeds_each_once():
@@ -85,10 +95,10 @@ def test_runs_sharing_seeds_are_paired_and_match_scipy(paired_store):
     for name in (SOFTMAX, STRATIFIED):
         _against_scipy(rows[name].final_vs_baseline, FINAL[name], FINAL[UNIFORM])
     softmax = rows[SOFTMAX].final_vs_baseline
-    # The seeds' spread hides softmax's shift from Welch; its pairs show it.
-    assert softmax.p < 0.05 and softmax.p_t < 0.05 and softmax.welch.p > 0.5
-    assert softmax.diff_ci[0] <= softmax.diff_mean <= softmax.diff_ci[1]
-    assert softmax.diff_ci == pytest.approx(stats.bootstrap_ci(FINAL[SOFTMAX] - FINAL[UNIFORM], seed=0))
+    # The seeds' spread hides softmax's shift from Welch; its pairs show it, to both tests.
+    assert softmax.p < 0.05 and softmax.other.p < 0.05
+    assert scipy_stats.ttest_ind(FINAL[SOFTMAX], FINAL[UNIFORM], equal_var=False).pvalue > 0.5
+    assert softmax.diff_ci[0] > 0 and softmax.verdict == "better"
     # Holm over the two configurations by hand: the smaller p doubled, the larger one kept,
     # but never below the doubled smaller one.
     p = {name: rows[name].final_vs_baseline.p for name in (SOFTMAX, STRATIFIED)}
@@ -109,6 +119,12 @@ def test_a_configuration_missing_a_seed_is_compared_independently(paired_store):
     assert rows[STRATIFIED].p == pytest.approx(scipy_stats.ttest_ind(x, y, equal_var=False).pvalue)
     assert rows[STRATIFIED].diff_mean == pytest.approx(x.mean() - y.mean())
     assert rows[STRATIFIED].p_improvement == pytest.approx(stats.probability_of_improvement(x, y))
+    welch_ci = scipy_stats.ttest_ind(x, y, equal_var=False).confidence_interval()
+    assert rows[STRATIFIED].diff_ci == pytest.approx((welch_ci.low, welch_ci.high))
+    assert (rows[STRATIFIED].interval, rows[STRATIFIED].other, rows[STRATIFIED].wins) == ("Welch t", None, 0)
+    # A paired row and an independent one share one Holm family.
+    assert rows[SOFTMAX].family == rows[STRATIFIED].family == f"final vs {UNIFORM}"
+    assert rows[SOFTMAX].family_size == rows[STRATIFIED].family_size == 2
     assert [rows[n].p_holm for n in (SOFTMAX, STRATIFIED)] == pytest.approx(
         list(stats.holm([rows[SOFTMAX].p, rows[STRATIFIED].p])))
 
@@ -132,12 +148,15 @@ def test_cli_json_csv_and_table_carry_the_design_and_metric_eval(paired_store, t
         for metric, values in (("eval", EVAL), ("final", FINAL), ("auc", FINAL)):
             r = records[name, metric]
             x, y = values[name], values[UNIFORM]
-            assert (r["design"], r["test"], r["n_pairs"]) == ("paired", "wilcoxon", SEEDS)
-            assert r["p"] == pytest.approx(scipy_stats.wilcoxon(x, y).pvalue)
-            assert r["p_t"] == pytest.approx(scipy_stats.ttest_rel(x, y).pvalue)
-            assert r["welch_p"] == pytest.approx(scipy_stats.ttest_ind(x, y, equal_var=False).pvalue)
-            assert r["diff_mean"] == pytest.approx(np.mean(x - y))
-            assert r["diff_ci_low"] <= r["diff_mean"] <= r["diff_ci_high"]
+            assert (r["design"], r["test"], r["n_pairs"], r["interval"]) == ("paired", "paired-t", SEEDS, "paired t")
+            t_rel = scipy_stats.ttest_rel(x, y)
+            assert r["p"] == pytest.approx(t_rel.pvalue)
+            assert (r["other_test"], r["other_p"]) == ("wilcoxon", pytest.approx(scipy_stats.wilcoxon(x, y).pvalue))
+            assert r["diff"] == pytest.approx(np.mean(x - y))
+            assert r["diff_estimator"] == "mean of per-seed differences"
+            assert (r["diff_ci_low"], r["diff_ci_high"]) == pytest.approx(tuple(t_rel.confidence_interval()))
+            assert r["differences"] == pytest.approx(list(x - y)) and r["wins"] == int(np.sum(x > y))
+            assert (r["family"], r["family_size"]) == (f"{metric} vs {UNIFORM}", 2)
         p_eval[name] = records[name, "eval"]["p"]
     holm = stats.holm([p_eval[SOFTMAX], p_eval[STRATIFIED]])
     assert [records[n, "eval"]["p_holm"] for n in (SOFTMAX, STRATIFIED)] == pytest.approx(list(holm))
@@ -146,7 +165,8 @@ def test_cli_json_csv_and_table_carry_the_design_and_metric_eval(paired_store, t
         rows = {(r["configuration"], r["metric"]): r for r in csv.DictReader(f)}
     assert rows.keys() == records.keys()
     for key, r in rows.items():
-        for field in ("design", "n_pairs", "diff_mean", "diff_ci_low", "diff_ci_high", "test", "p", "p_holm", "p_t"):
+        for field in ("design", "n_pairs", "diff", "diff_ci_low", "diff_ci_high", "test", "interval", "p", "p_holm",
+                      "other_test", "other_p", "family", "family_size", "verdict", "wins"):
             expected = records[key][field]
             if isinstance(expected, float):
                 assert float(r[field]) == pytest.approx(expected), (key, field)
@@ -155,8 +175,12 @@ def test_cli_json_csv_and_table_carry_the_design_and_metric_eval(paired_store, t
 
     table = run_cli("compare", *targets, runs_dir=runs_dir)
     assert table.returncode == 0, table.stderr
-    assert "design: paired by seed" in table.stdout and "Wilcoxon" in table.stdout
-    assert "Holm" in table.stdout and "p t" in table.stdout
+    text = " ".join(table.stdout.split())
+    assert "design: paired by seed" in text and "p: the primary test, declared before the data: paired t test" in text
+    assert "p W: the Wilcoxon signed-rank test beside it, a robustness check" in text
+    header = next(line for line in table.stdout.splitlines() if "configuration" in line and "metric" in line)
+    assert all(column in header.split() for column in ("p", "W", "Holm", "MDE", "verdict"))
+    assert "TOST" not in header and "per seed" not in header  # no margin; 6 pairs
 
 
 @pytest.mark.slow
@@ -195,12 +219,12 @@ def test_a_real_sweep_is_compared_paired_by_itself(tmp_path):
     assert out.returncode == 0, out.stderr
     records = {(r["configuration"], r["metric"]): r for r in map(json.loads, out.stdout.splitlines())}
     softmax = records["softmax", "eval"]
-    assert (softmax["design"], softmax["test"], softmax["n_pairs"]) == ("paired", "wilcoxon", 2)
+    assert (softmax["design"], softmax["test"], softmax["n_pairs"]) == ("paired", "paired-t", 2)
     with RunStore(runs_dir) as store:
         last_eval = {run_id: store.evals(run_id)[-1]["mean_return"]
                      for r in records.values() for run_id in r["run_ids"]}
     for name in ("uniform", "softmax"):
         assert records[name, "eval"]["values"] == [last_eval[r] for r in records[name, "eval"]["run_ids"]]
     x, y = np.array(records["softmax", "eval"]["values"]), np.array(records["uniform", "eval"]["values"])
-    assert softmax["diff_mean"] == pytest.approx(np.mean(x - y))
-    assert softmax["p_t"] == pytest.approx(scipy_stats.ttest_rel(x, y).pvalue, nan_ok=True)
+    assert softmax["diff"] == pytest.approx(np.mean(x - y))
+    assert softmax["p"] == pytest.approx(scipy_stats.ttest_rel(x, y).pvalue, nan_ok=True)

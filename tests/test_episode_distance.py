@@ -154,8 +154,11 @@ def test_compare_metric_distance_pairs_the_last_ten_episodes_mean_distance_by_se
     assert records["uniform", "distance"]["values"] == pytest.approx(list(final["uniform"]))
     versus = records["stratified", "distance"]
     assert (versus["design"], versus["n_pairs"]) == ("paired", SEEDS)
-    assert versus["diff_mean"] == pytest.approx(np.mean(final["stratified"] - final["uniform"]))
-    assert versus["p"] == pytest.approx(scipy_stats.wilcoxon(final["stratified"], final["uniform"]).pvalue)
+    assert versus["diff"] == pytest.approx(np.mean(final["stratified"] - final["uniform"]))
+    paired = scipy_stats.ttest_rel(final["stratified"], final["uniform"])
+    assert (versus["test"], versus["p"]) == ("paired-t", pytest.approx(paired.pvalue))
+    assert (versus["diff_ci_low"], versus["diff_ci_high"]) == pytest.approx(tuple(paired.confidence_interval()))
+    assert versus["other_p"] == pytest.approx(scipy_stats.wilcoxon(final["stratified"], final["uniform"]).pvalue)
 
     refused = run_cli("compare", *ids["uniform"], silent, "--metric", "distance", runs_dir=runs_dir)
     assert refused.returncode == 2 and refused.stdout == ""

@@ -15,6 +15,7 @@ import pytest
 import torch
 
 from app.compare import CompareError, compare_groups
+from app.verdicts import Options
 from app.store import RunStore
 from conftest import ROOT, TINY, run_cli
 from ddpg.checkout import checkout_state
@@ -229,7 +230,7 @@ def test_compare_never_pools_runs_of_different_precision(tmp_path):
                  _run(store, 3, "bfloat16")]
         # Not recorded: a float32 config is float32 anywhere; an 'auto' one cannot be told.
         old = [_run(store, 0, None, "float32"), _run(store, 1, None, "float32"), _run(store, 0, None)]
-        result = compare_groups(store, {"base": old[:2], "mixed": mixed, "old auto": old[2:]}, "base", resamples=200)
+        result = compare_groups(store, {"base": old[:2], "mixed": mixed, "old auto": old[2:]}, "base", options=Options(resamples=200))
     rows = {row.name: row for row in result.rows}
     assert set(rows) == {"base", "mixed · float32", "mixed · bfloat16", "old auto"}
     assert rows["mixed · float32"].run_ids == (mixed[0], mixed[2]) and rows["mixed · float32"].precision == "float32"
@@ -237,7 +238,7 @@ def test_compare_never_pools_runs_of_different_precision(tmp_path):
     assert rows["base"].precision == "float32" and rows["old auto"].precision == "unrecorded"
     assert any("mixed: runs with float32 and bfloat16 products" in note for note in result.notes)
     with RunStore(tmp_path) as store, pytest.raises(CompareError, match="'mixed · float32', 'mixed · bfloat16'"):
-        compare_groups(store, {"mixed": mixed, "base": old[:2]}, "mixed", resamples=200)
+        compare_groups(store, {"mixed": mixed, "base": old[:2]}, "mixed", options=Options(resamples=200))
 
 
 @pytest.mark.slow

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.stats import trim_mean
+from scipy.stats import bootstrap, trim_mean
 
 from app.store import RunStore
 from app.tuning.objective import SeedMeanCurve, trial_value
@@ -122,10 +122,11 @@ def test_a_range_is_checked_at_both_ends_and_inside_in_its_own_type():
 
 def test_a_trials_value_is_the_iqm_over_its_runs_of_compares_metric(runs_dir):
     with RunStore(runs_dir) as store:
-        run_ids = [store.create_run(build_config("pendulum-uniform", {"train": {"seed": s}}), f"run-{s}")
-                   for s in range(5)]
-        for trial, run_id in enumerate(run_ids):  # 20 episodes each, an evaluation every 10th
+        all_ids = [store.create_run(build_config("pendulum-uniform", {"train": {"seed": s}}), f"run-{s}")
+                   for s in range(10)]
+        for trial, run_id in enumerate(all_ids):  # 20 episodes each, an evaluation every 10th
             record_episodes(store, run_id, trial * 3, 1, 20)
+        run_ids = all_ids[:5]
         returns = np.array([[row["return"] for row in store.episodes(r)] for r in run_ids])
         last_evals = [store.evals(r)[-1]["mean_return"] for r in run_ids]
         expected = {"final": returns[:, -10:].mean(axis=1), "auc": returns.mean(axis=1), "eval": np.array(last_evals)}
@@ -134,6 +135,16 @@ def test_a_trials_value_is_the_iqm_over_its_runs_of_compares_metric(runs_dir):
             # 5 runs: the IQM drops the lowest and the highest and averages the other 3.
             assert estimate.iqm == pytest.approx(trim_mean(values, 0.25))
             assert estimate.iqm == pytest.approx(np.sort(values)[1:4].mean())
+            # No interval below 10 runs: a bootstrap of 5 is not a 95% interval.
+            assert all(math.isnan(v) for v in estimate.iqm_ci)
+        # From 10 runs on, the IQM's BCa bootstrap interval, seeded as compare's --seed.
+        values = np.array([np.mean([row["return"] for row in store.episodes(r)][-10:]) for r in all_ids])
+        for seed in (0, 4):
+            estimate = trial_value(store, all_ids, "final", seed=seed)
+            assert estimate.iqm == pytest.approx(trim_mean(values, 0.25))
+            bca = bootstrap((values,), lambda sample, axis=-1: trim_mean(sample, 0.25, axis=axis), method="BCa",
+                            vectorized=True, axis=-1, n_resamples=10_000, random_state=np.random.default_rng(seed))
+            assert estimate.iqm_ci == pytest.approx((bca.confidence_interval.low, bca.confidence_interval.high))
             assert estimate.iqm_ci[0] <= estimate.iqm <= estimate.iqm_ci[1]
         one = trial_value(store, run_ids[:1], "final")
         assert one.iqm == pytest.approx(expected["final"][0]) and all(math.isnan(v) for v in one.iqm_ci)

@@ -222,8 +222,9 @@ def check_pruned_and_failed(runs_dir: Path, done: subprocess.CompletedProcess) -
     assert (listed["done"], listed["status"], listed["best_value"]) == (3, "finished", trials[0]["value"])
     assert (listed["complete"], listed["pruned"], listed["failed"]) == (
         envs.count("Pendulum-v1"), envs.count("PenalizedPendulum-v0"), envs.count("ExplodingPendulum-v0"))
-    # The result on stdout: the best configuration is the base's; one seed, so no interval.
-    best = f"best: trial 0, IQM over seeds of the final return {trials[0]['value']:,.1f} (one seed: no interval)"
+    # The result on stdout: the best configuration is the base's; one seed, so no interval (the
+    # IQM's BCa bootstrap interval is given from 10 seeds on).
+    best = f"best: trial 0, IQM over seeds of the final return {trials[0]['value']:,.1f} (no interval below 10 seeds)"
     assert best in done.stdout and "Pendulum-v1" in done.stdout, done.stdout
 
 

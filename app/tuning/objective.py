@@ -2,8 +2,9 @@
 the pruner while they train.
 
 The value is the IQM over the trial's runs (one per seed) of the metric, ``final``, ``auc`` or
-``eval``, with its 95% bootstrap interval, exactly as ``ddpg-tui compare`` computes them for a
-configuration of those runs (``app.compare.compare_groups``).
+``eval``, with its 95% BCa bootstrap interval (from 10 seeds on; none below), exactly as
+``ddpg-tui compare`` computes them for a configuration of those runs
+(``app.compare.compare_groups``).
 """
 
 from __future__ import annotations
@@ -15,14 +16,15 @@ import numpy as np
 from app import stats
 from app.compare import CompareError, Estimate, compare_groups
 from app.store import RunStore
+from app.verdicts import Options
 
 
 def trial_value(store: RunStore, run_ids: Iterable[str], metric: str, seed: int = 0) -> Estimate:
     """The metric over the runs, as ``compare`` summarises one configuration: ``.iqm`` is the
-    trial's value, ``.iqm_ci`` its interval (nan with one run). CompareError where compare
+    trial's value, ``.iqm_ci`` its interval (nan below 10 runs). CompareError where compare
     would refuse the runs (fewer than 10 episodes, no evaluation for ``eval``, runs of
     different product precision)."""
-    comparison = compare_groups(store, {"trial": list(run_ids)}, metric=metric, seed=seed)
+    comparison = compare_groups(store, {"trial": list(run_ids)}, metric=metric, options=Options(seed=seed))
     if len(comparison.rows) != 1:
         raise CompareError("the trial's runs trained with different product precisions; compare refuses to pool them")
     return comparison.rows[0].estimates[metric]

@@ -99,7 +99,7 @@ def result_lines(study: StudyRow, trials: list[StudyTrial]) -> list[str]:
     best = best_trial(trials)
     if best is None:
         return lines + ["no complete trial yet"]
-    interval = ("one seed: no interval" if best.ci_low is None else f"95% bootstrap interval over its "
+    interval = ("no interval below 10 seeds" if best.ci_low is None else f"95% BCa bootstrap interval over its "
                 f"{seeds(len(best.run_ids))} {fmt_value(best.ci_low)} .. {fmt_value(best.ci_high)}")
     return lines + [f"best: trial {best.trial}, {metric_words(study)} {fmt_value(best.value)} ({interval})"]
 
