@@ -123,6 +123,9 @@ def _margin_text(margin: tuple[float, bool]) -> str:
     return f"{amount * 100:g}% of the baseline's mean" if relative else f"{amount:g}"
 
 
+WRAP_MIN_WIDTH = 9
+
+
 def _differences(v: VersusBaseline, ret) -> str:
     return " ".join(ret(d) for d in v.differences) if v.design == "paired" and v.n_pairs < SMALL_N else ""
 
@@ -149,13 +152,17 @@ def render_table(comparison: Comparison) -> Table:
         caption=_caption(c),
         title_justify="left", caption_justify="left", box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True,
     )
-    table.add_column("configuration", min_width=16)
+    # Text columns wrap (down to WRAP_MIN_WIDTH) and numbers do not, so a narrow terminal folds
+    # the names and intervals onto more lines instead of dropping whole columns.
+    table.add_column("configuration", min_width=WRAP_MIN_WIDTH, overflow="fold")
     table.add_column("metric", no_wrap=True)
     headers = ["runs", "mean [95% CI]", "IQM", *(["design"] if mixed else []), *(["interval"] if len(methods) > 1 else []),
                "Δ [95% CI]", "p", *([f"p {_short(others[0].test)}"] if others else []), "Holm",
                *(["TOST Holm"] if margin else []), "MDE", "verdict", *(["per seed"] if small else [])]
+    wrapping = ("mean [95% CI]", "Δ [95% CI]", "verdict", "per seed", "interval", "design")
     for header in headers:
-        table.add_column(header, justify="right", no_wrap=header not in ("mean [95% CI]", "verdict", "per seed"))
+        table.add_column(header, justify="right", no_wrap=header not in wrapping,
+                         min_width=WRAP_MIN_WIDTH if header in wrapping else None)
     for row in c.rows:
         for metric in c.metrics:
             e, v = row.estimates[metric], row.against[metric]
