@@ -9,12 +9,11 @@ the episode early short of the course's end.
 Per run: the final return and distance (means of the last 10 training episodes, as
 ``compare`` takes them), the stall and fall shares of its last 50 training episodes, and over
 10 noise-free episodes of its final checkpoint (seeds 0-9 of a fresh env) the mean return,
-the mean distance and the stall share. Each strategy is set against uniform paired by seed:
-the mean per-seed difference with its 95% bootstrap interval (seeds resampled), the exact
-Wilcoxon p and the paired t p, each Holm-adjusted across the two strategies per metric. Only
-the seeds that every configuration has finished are used.
+the mean distance and the stall share, written one row a run (the per-run columns of this
+folder's runs.csv). Only the seeds that every configuration has finished are used. The
+paired statistics are docs/results/regenerate.py's, from runs.csv.
 
-    python docs/results/bipedal_stalls.py RUNS_DIR SWEEP_ID docs/results/bipedal-stalls.csv
+    python docs/results/bipedal-stall/bipedal_stalls.py RUNS_DIR SWEEP_ID per-run.csv
 """
 
 from __future__ import annotations
@@ -25,14 +24,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from app import stats
+import csv
+
 from app.compare import groups_from_runs
 from app.store import RunStore
 from app.sweeps.records import SweepRecords
 from ddpg.checkpoint import load_policy
 from ddpg.config import stored_config
 from ddpg.envs import EpisodeProgress, make_env
-from figure1_paired import paired_row, write_csv  # this folder's: the paired numbers compare gives
 
 STALL_DISTANCE = 5.0
 LAST_EPISODES = 50
@@ -92,23 +91,13 @@ def main(runs_dir: str, sweep_id: str, out: str) -> None:
                 metrics.update(policy_metrics(store.run_dir(run_id) / "latest.pt"))
                 per_run[name][seed_of[run_id]] = metrics
                 print(f"{name:40} seed {seed_of[run_id]} {run_id}  " + "  ".join(f"{k} {v:.2f}" for k, v in metrics.items()))
-    baseline = next(n for n in groups if n.startswith("uniform"))
-    others = [n for n in groups if n != baseline]
-    metrics = list(next(iter(per_run[baseline].values())))
-    rows = []
-    for metric in metrics:
-        y = np.array([per_run[baseline][s][metric] for s in seeds])
-        family = [paired_row("vs-uniform", name, baseline, metric, np.array([per_run[name][s][metric] for s in seeds]), y)
-                  for name in others]
-        for row, p_holm, p_t_holm in zip(family, stats.holm([r["p"] for r in family]),
-                                         stats.holm([r["p_t"] for r in family])):
-            row["p_holm"], row["p_t_holm"] = float(p_holm), float(p_t_holm)
-        rows += family
-    write_csv(rows, out)
-    for r in rows:
-        print(f"{r['metric']:18} {r['configuration']:40} {r['mean']:8.2f} vs {r['baseline_mean']:8.2f}  "
-              f"d {r['diff_mean']:8.2f} [{r['diff_ci_low']:8.2f}, {r['diff_ci_high']:8.2f}]  wins {r['wins']}/{r['n_pairs']}  "
-              f"p {r['p']:.3g} (Holm {r['p_holm']:.3g})  p_t {r['p_t']:.3g} (Holm {r['p_t_holm']:.3g})")
+    with open(out, "w", newline="") as f:
+        writer = csv.writer(f)
+        columns = list(next(iter(next(iter(per_run.values())).values())))
+        writer.writerow(["configuration", "seed", *columns])
+        for name, by_seed in per_run.items():
+            for seed in seeds:
+                writer.writerow([name, seed, *(repr(by_seed[seed][c]) for c in columns)])
 
 
 if __name__ == "__main__":
