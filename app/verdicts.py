@@ -119,8 +119,12 @@ class VersusBaseline:
         return (self.primary.p < ALPHA) != (self.other.p < ALPHA)
 
     def verdict_text(self) -> str:
+        """The verdict in words; a difference that is detected and also shown smaller than the
+        margin says both: ``better, within ±10``."""
         if self.verdict == "equivalent":
             return f"equivalent within ±{self.margin:,.4g}"
+        if self.verdict in ("better", "worse") and self.p_equivalence_holm < ALPHA:
+            return f"{self.verdict}, within ±{self.margin:,.4g}"
         return self.verdict
 
 
