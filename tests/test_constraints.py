@@ -2,8 +2,10 @@
 project, at the version installed (``make constraints`` writes it; docs/cli.md#installing).
 Reads package metadata only: no process, fast."""
 
+import sysconfig
 import tomllib
 from importlib import metadata
+from pathlib import Path
 
 import pytest
 from packaging.requirements import Requirement
@@ -27,11 +29,17 @@ def _pins() -> dict[str, Requirement]:
     return pins
 
 
+SITE = {Path(sysconfig.get_paths()[key]).resolve() for key in ("purelib", "platlib")}
+
+
 def _installed() -> dict[str, tuple[str, str]]:
-    """(name, version) of each distribution, the first of its name on sys.path: the one imported."""
+    """(name, version) of each distribution pip installed in this environment's site-packages,
+    the first of its name: not the copies a package vendors on sys.path once imported (Ray puts
+    its own psutil and colorama there, so the test would depend on what ran before it)."""
     out: dict[str, tuple[str, str]] = {}
     for dist in metadata.distributions():
-        out.setdefault(canonicalize_name(dist.metadata["Name"]), (dist.metadata["Name"], dist.version))
+        if Path(dist.locate_file("")).resolve() in SITE:
+            out.setdefault(canonicalize_name(dist.metadata["Name"]), (dist.metadata["Name"], dist.version))
     return out
 
 
