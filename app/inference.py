@@ -557,19 +557,9 @@ def clopper_pearson(k: int, n: int, confidence: float = CONFIDENCE, *, side: str
 
 
 # -- robust aggregates ----------------------------------------------------------------------------------
-def iqm(values) -> np.ndarray | float:
-    """Interquartile mean along the last axis, ``scipy.stats.trim_mean(values, 0.25)``: drop
-    the floor(n/4) smallest and floor(n/4) largest of n values, average the rest (as
-    app/stats.iqm, which this module may not import)."""
-    from scipy.stats import trim_mean
-
-    result = trim_mean(np.asarray(values, dtype=float), 0.25, axis=-1)
-    return float(result) if np.ndim(result) == 0 else result
-
-
 def bca_interval(
     values,
-    statistic: Callable = iqm,
+    statistic: Callable,
     *,
     confidence: float = CONFIDENCE,
     resamples: int = 10_000,
@@ -577,7 +567,7 @@ def bca_interval(
     min_n: int = 10,
 ) -> tuple[float, float]:
     """Bias-corrected and accelerated (BCa) bootstrap interval of ``statistic`` (a robust
-    aggregate such as :func:`iqm`, applied along the last axis) over the values:
+    aggregate such as app.stats.iqm, applied along the last axis) over the values:
     ``scipy.stats.bootstrap((values,), statistic, method="BCa", vectorized=True, axis=-1,
     n_resamples=resamples, random_state=numpy.random.default_rng(seed))``.
 

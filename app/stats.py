@@ -1,18 +1,17 @@
 """Statistics for comparing configurations over their runs, independent or paired by seed.
 
 Per-run metrics reduce an episode-return curve to one number; aggregates summarise those
-numbers over a configuration's runs with 95% percentile-bootstrap intervals; against a
-baseline, Welch's test for independent runs, and for runs paired by seed the Wilcoxon
-signed-rank and paired t-tests on the per-seed differences; Holm's adjustment across the
-configurations set against one baseline. The aggregate choices follow rliable (Agarwal et al. 2021,
-"Deep RL at the edge of the statistical precipice"): interquartile mean, percentile
-bootstrap, probability of improvement. Functions taking ``values`` work along the last axis.
+numbers over a configuration's runs (mean, interquartile mean, Student t interval, and the
+percentile bootstrap whose undercoverage at small n tests/test_interval_coverage.py shows);
+the probability of improvement; Holm's adjustment over a family of tests. The tests against a
+baseline and their intervals are app.inference's. The aggregate choices follow rliable
+(Agarwal et al. 2021, "Deep RL at the edge of the statistical precipice"). Functions taking
+``values`` work along the last axis.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -135,134 +134,11 @@ def probability_of_improvement(x, y) -> float:
     return float(_pair_scores(np.asarray(x, float), np.asarray(y, float)).mean())
 
 
-def _resample_counts(rng: np.random.Generator, n: int, resamples: int) -> np.ndarray:
-    """How often each of n items is drawn in each resample of n draws with replacement."""
-    draws = rng.integers(0, n, size=(resamples, n))
-    flat = (draws + n * np.arange(resamples)[:, None]).ravel()
-    return np.bincount(flat, minlength=resamples * n).reshape(resamples, n)
-
-
-def probability_of_improvement_ci(
-    x, y, *, resamples: int = DEFAULT_RESAMPLES, seed: int = 0, confidence: float = CONFIDENCE
-) -> tuple[float, float]:
-    """Percentile-bootstrap interval of :func:`probability_of_improvement`.
-
-    Each resample draws n runs of ``x`` and m runs of ``y`` with replacement, independently
-    (x's indices first, then y's, from one ``default_rng(seed)``). (nan, nan) when either
-    side has fewer than two runs.
-    """
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    n, m = len(x), len(y)
-    if n < 2 or m < 2:
-        return math.nan, math.nan
-    rng = np.random.default_rng(seed)
-    counts_x = _resample_counts(rng, n, resamples)
-    counts_y = _resample_counts(rng, m, resamples)
-    # The resample's pair mean, weighting each original pair (i, j) by how often both are drawn.
-    resampled = ((counts_x @ _pair_scores(x, y)) * counts_y).sum(axis=1) / (n * m)
-    tail = 100 * (1 - confidence) / 2
-    low, high = np.percentile(resampled, [tail, 100 - tail])
-    return float(low), float(high)
-
-
-@dataclass(frozen=True)
-class WelchTest:
-    t: float
-    df: float
-    p: float
-
-
-def welch_test(x, y) -> WelchTest:
-    """Welch's two-sample t-test (unequal variances), two-sided.
-
-    t = (mean x - mean y) / sqrt(s_x^2/n + s_y^2/m) with sample variances (ddof=1); the
-    Welch-Satterthwaite degrees of freedom
-    df = (s_x^2/n + s_y^2/m)^2 / ((s_x^2/n)^2/(n-1) + (s_y^2/m)^2/(m-1));
-    p = 2 P(T_df > |t|). All nan when either side has fewer than two runs or both have zero
-    variance (the test is undefined there).
-    """
-    from scipy.special import stdtr
-
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    n, m = len(x), len(y)
-    if n < 2 or m < 2:
-        return WelchTest(math.nan, math.nan, math.nan)
-    vx, vy = x.var(ddof=1) / n, y.var(ddof=1) / m
-    se2 = vx + vy
-    if se2 == 0:
-        return WelchTest(math.nan, math.nan, math.nan)
-    t = (x.mean() - y.mean()) / math.sqrt(se2)
-    df = se2**2 / (vx**2 / (n - 1) + vy**2 / (m - 1))
-    p = 2 * stdtr(df, -abs(t))
-    return WelchTest(float(t), float(df), float(p))
-
-
 # -- paired runs: a configuration's seeds set against the same seeds of the baseline --------------
-@dataclass(frozen=True)
-class PairedTests:
-    """Per-seed differences x_i - y_i and the tests on them (nan where undefined)."""
-
-    differences: tuple[float, ...]
-    wilcoxon_w: float
-    p_wilcoxon: float
-    t: float
-    p_t: float
-
-
-def paired_t_test(x, y) -> tuple[float, float]:
-    """Student's paired t-test, two-sided: t = mean(d) / (s_d / sqrt(n)) with d = x - y, s_d with
-    ddof=1, df = n - 1, p = 2 P(T_df > |t|). (nan, nan) with fewer than two pairs or no spread."""
-    from scipy.special import stdtr
-
-    d = np.asarray(x, float) - np.asarray(y, float)
-    n = len(d)
-    if n < 2:
-        return math.nan, math.nan
-    s = d.std(ddof=1)
-    if s == 0:
-        return math.nan, math.nan
-    t = d.mean() / (s / math.sqrt(n))
-    return float(t), float(2 * stdtr(n - 1, -abs(t)))
-
-
-def paired_tests(x, y) -> PairedTests:
-    """The Wilcoxon signed-rank test of d = x - y (``scipy.stats.wilcoxon``, zero differences
-    dropped, ``method="auto"``: the exact null distribution for up to 50 pairs without ties or
-    zeros, exhaustive permutations for up to 13 with them, the normal approximation beyond)
-    and the paired t-test beside it."""
-    from scipy.stats import wilcoxon
-
-    d = np.asarray(x, float) - np.asarray(y, float)
-    t, p_t = paired_t_test(x, y)
-    if len(d) < 2 or not d.any():
-        w, p_w = math.nan, math.nan
-    else:
-        result = wilcoxon(d, zero_method="wilcox", method="auto")
-        w, p_w = float(result.statistic), float(result.pvalue)
-    return PairedTests(tuple(float(v) for v in d), w, p_w, t, p_t)
-
-
 def paired_improvement(x, y) -> np.ndarray:
     """Per pair, 1 if x_i > y_i, 0.5 if equal, 0 if less: their mean is P(improvement) over the pairs."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     return (x > y) + 0.5 * (x == y)
-
-
-def difference_of_means_ci(
-    x, y, *, resamples: int = DEFAULT_RESAMPLES, seed: int = 0, confidence: float = CONFIDENCE
-) -> tuple[float, float]:
-    """Percentile-bootstrap interval of mean(x) - mean(y) for independent runs: each resample
-    draws n runs of ``x`` and m of ``y`` with replacement (x's indices first, then y's, from one
-    ``default_rng(seed)``). (nan, nan) when either side has fewer than two runs."""
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    n, m = len(x), len(y)
-    if n < 2 or m < 2:
-        return math.nan, math.nan
-    rng = np.random.default_rng(seed)
-    resampled = x[rng.integers(0, n, size=(resamples, n))].mean(axis=1) - y[rng.integers(0, m, size=(resamples, m))].mean(axis=1)
-    tail = 100 * (1 - confidence) / 2
-    low, high = np.percentile(resampled, [tail, 100 - tail])
-    return float(low), float(high)
 
 
 # -- many configurations against one baseline ------------------------------------------------------

@@ -41,7 +41,7 @@ EVAL_EVERY = 10  # episodes; Figure 1's presets evaluate every 2,000 steps of 20
 UPDATE_EVERY = 5  # episodes between loss rows
 DAY = 86_400.0
 
-# Targets (issue 16, target 5), in wall seconds, interpreter start included.
+# The run store's targets, in wall seconds, interpreter start included.
 RUNS_TARGET_S = 1.0
 COMPARE_TARGET_S = 10.0
 

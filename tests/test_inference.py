@@ -97,10 +97,7 @@ def test_welch_is_scipys_unequal_variance_t_and_its_interval(confidence):
         assert math.isnan(result.sd)
 
 
-def test_welch_agrees_with_app_stats_welch_test_and_is_undefined_without_two_runs_a_side():
-    x, y = [1.0, 2.5, 4.0, 3.0], [0.5, 0.0, 1.0]
-    result, old = inference.welch(x, y), app_stats.welch_test(x, y)
-    assert (result.statistic, result.df, result.p) == pytest.approx((old.t, old.df, old.p), rel=1e-12)
+def test_welch_is_undefined_without_two_runs_a_side_or_without_spread():
     assert math.isnan(inference.welch([1.0], [1.0, 2.0]).p)
     assert math.isnan(inference.welch([1.0, 1.0], [2.0, 2.0]).low)
 
@@ -450,24 +447,16 @@ def test_clopper_pearson_refuses_nonsense():
 
 
 # -- robust aggregates ----------------------------------------------------------------------------------------------------
-def test_iqm_is_app_stats_iqm():
-    rng = np.random.default_rng(17)
-    for n in range(1, 25):
-        values = rng.lognormal(size=(3, n))
-        np.testing.assert_allclose(inference.iqm(values), app_stats.iqm(values))
-        assert inference.iqm(values[0]) == pytest.approx(app_stats.iqm(values[0]))
-
-
 def test_bca_is_scipys_bca_and_is_not_given_below_min_n():
     rng = np.random.default_rng(18)
     values = rng.lognormal(size=12)
-    low, high = inference.bca_interval(values, inference.iqm, resamples=2000, seed=3)
+    low, high = inference.bca_interval(values, app_stats.iqm, resamples=2000, seed=3)
     reference = scipy_stats.bootstrap((values,), lambda v, axis: scipy_stats.trim_mean(v, 0.25, axis=axis),
                                       method="BCa", vectorized=True, axis=-1, n_resamples=2000,
                                       random_state=np.random.default_rng(3)).confidence_interval
     assert (low, high) == pytest.approx((reference.low, reference.high), rel=1e-12)
-    assert low < inference.iqm(values) < high
-    assert inference.bca_interval(values, inference.iqm, resamples=2000, seed=3) == (low, high)  # seeded
-    assert all(math.isnan(v) for v in inference.bca_interval(values[:9], inference.iqm))
-    assert not math.isnan(inference.bca_interval(values[:9], inference.iqm, resamples=500, min_n=5)[0])
-    assert all(math.isnan(v) for v in inference.bca_interval(np.ones(12), inference.iqm))
+    assert low < app_stats.iqm(values) < high
+    assert inference.bca_interval(values, app_stats.iqm, resamples=2000, seed=3) == (low, high)  # seeded
+    assert all(math.isnan(v) for v in inference.bca_interval(values[:9], app_stats.iqm))
+    assert not math.isnan(inference.bca_interval(values[:9], app_stats.iqm, resamples=500, min_n=5)[0])
+    assert all(math.isnan(v) for v in inference.bca_interval(np.ones(12), app_stats.iqm))

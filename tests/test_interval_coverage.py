@@ -159,7 +159,7 @@ def bca_iqm_coverage(n: int, distribution: str, studies: int = 500, resamples: i
     rng = np.random.default_rng(4000 + n + (distribution == "lognormal"))
     values = rng.normal(size=(studies, n)) if distribution == "normal" else np.exp(rng.normal(0, SIGMA, (studies, n)))
     truth = population_iqm(distribution)
-    hits = [_covers(*inference.bca_interval(row, inference.iqm, resamples=resamples, seed=i), truth)
+    hits = [_covers(*inference.bca_interval(row, app_stats.iqm, resamples=resamples, seed=i), truth)
             for i, row in enumerate(values)]
     return float(np.mean(hits))
 

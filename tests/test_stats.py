@@ -56,17 +56,6 @@ def test_probability_of_improvement_by_counting_pairs():
     assert stats.probability_of_improvement([1, 2, 3], [2, 2, 5]) == pytest.approx(u / 9)
 
 
-def test_probability_of_improvement_ci_is_the_percentile_of_explicit_resamples():
-    x, y = np.array([1.0, 4.0, 2.0, 8.0]), np.array([3.0, 0.0, 5.0])
-    low, high = stats.probability_of_improvement_ci(x, y, resamples=500, seed=7)
-    rng = np.random.default_rng(7)
-    ix, iy = rng.integers(0, 4, size=(500, 4)), rng.integers(0, 3, size=(500, 3))
-    explicit = [stats.probability_of_improvement(x[a], y[b]) for a, b in zip(ix, iy)]
-    assert (low, high) == pytest.approx(tuple(np.percentile(explicit, [2.5, 97.5])))
-    assert stats.probability_of_improvement_ci([5, 6], [1, 2]) == (1.0, 1.0)
-    assert all(math.isnan(v) for v in stats.probability_of_improvement_ci([5], [1, 2]))
-
-
 def _t_two_sided_p_by_simpson(t: float, df: float, intervals: int = 2000) -> float:
     """p = 1 - 2 * integral_0^|t| of the Student-t density, by Simpson's rule (no scipy)."""
     c = math.gamma((df + 1) / 2) / (math.sqrt(df * math.pi) * math.gamma(df / 2))
@@ -75,44 +64,6 @@ def _t_two_sided_p_by_simpson(t: float, df: float, intervals: int = 2000) -> flo
     h = abs(t) / intervals
     integral = h / 3 * (f[0] + f[-1] + 4 * f[1:-1:2].sum() + 2 * f[2:-1:2].sum())
     return 1 - 2 * integral
-
-
-def test_welch_unequal_variances_by_hand():
-    # x = [1,2,3,4]: mean 2.5, s^2 = (2.25+0.25+0.25+2.25)/3 = 5/3, s^2/n = 5/12
-    # y = [3,6,9]:   mean 6,   s^2 = (9+0+9)/2 = 9,               s^2/m = 3
-    # t = (2.5 - 6) / sqrt(5/12 + 3) = -3.5 / sqrt(41/12) = -1.893506...
-    # df = (41/12)^2 / ((5/12)^2/3 + 3^2/2) = 11.67361 / 4.55787 = 2.561198...
-    result = stats.welch_test([1, 2, 3, 4], [3, 6, 9])
-    assert result.t == pytest.approx(-3.5 / math.sqrt(41 / 12))
-    assert result.df == pytest.approx((41 / 12) ** 2 / ((5 / 12) ** 2 / 3 + 9 / 2))
-    assert result.t == pytest.approx(-1.8935062328)
-    assert result.df == pytest.approx(2.5611985780)
-    # p by numerical integration of the t density at df = 2.5612: 0.170171...
-    assert result.p == pytest.approx(_t_two_sided_p_by_simpson(result.t, result.df), abs=1e-9)
-    assert result.p == pytest.approx(0.1701713858, abs=1e-9)
-    reference = scipy_stats.ttest_ind([1, 2, 3, 4], [3, 6, 9], equal_var=False)
-    assert (result.t, result.p) == pytest.approx((reference.statistic, reference.pvalue))
-
-
-def test_welch_p_in_closed_form_for_integer_df():
-    # Equal n and equal variances give df = 2(n-1), where the t CDF has a closed form.
-    # n=2: x=[1,3], y=[4,6], variances 2, t = -3/sqrt(2), t^2 = 4.5, df = 2;
-    #   P(|T_2| > t) = 1 - t/sqrt(2 + t^2) = 1 - sqrt(4.5/6.5) = 1 - 3/sqrt(13) = 0.167950
-    result = stats.welch_test([1, 3], [4, 6])
-    assert (result.t, result.df) == pytest.approx((-3 / math.sqrt(2), 2.0))
-    assert result.p == pytest.approx(1 - 3 / math.sqrt(13), abs=1e-12)
-    # n=3: x=[3,4,5], y=[1,2,3], variances 1, t = 2/sqrt(2/3) = sqrt(6), df = 4;
-    #   P(|T_4| > t) = 1 - (3/4) (t/sqrt(1+t^2/4)) (1 - t^2/(12(1+t^2/4)))
-    #               = 1 - 0.75 * sqrt(6/2.5) * 0.8 = 0.070484
-    result = stats.welch_test([3, 4, 5], [1, 2, 3])
-    assert (result.t, result.df) == pytest.approx((math.sqrt(6), 4.0))
-    assert result.p == pytest.approx(1 - 0.75 * math.sqrt(6 / 2.5) * 0.8, abs=1e-12)
-    assert result.p == pytest.approx(0.0704839969, abs=1e-9)
-
-
-def test_welch_is_undefined_without_spread_or_with_one_run():
-    assert all(math.isnan(v) for v in vars(stats.welch_test([1.0], [1.0, 2.0])).values())
-    assert all(math.isnan(v) for v in vars(stats.welch_test([2.0, 2.0], [2.0, 2.0])).values())
 
 
 def test_bootstrap_ci_is_the_percentile_of_explicit_resamples_and_seeded():
@@ -163,57 +114,9 @@ def _seed_shared(n: int, shift: float, seed: int) -> tuple[np.ndarray, np.ndarra
     return per_seed + shift + rng.normal(0.0, 2.0, n), per_seed + rng.normal(0.0, 2.0, n)
 
 
-def test_paired_tests_find_a_shift_that_welch_misses_and_match_scipy():
-    x, y = _seed_shared(8, shift=5.0, seed=1)
-    paired = stats.paired_tests(x, y)
-    assert paired.differences == pytest.approx(tuple(x - y))
-    wilcoxon = scipy_stats.wilcoxon(x, y)
-    t_rel = scipy_stats.ttest_rel(x, y)
-    welch = scipy_stats.ttest_ind(x, y, equal_var=False)
-    assert (paired.wilcoxon_w, paired.p_wilcoxon) == pytest.approx((wilcoxon.statistic, wilcoxon.pvalue))
-    assert (paired.t, paired.p_t) == pytest.approx((t_rel.statistic, t_rel.pvalue))
-    assert stats.welch_test(x, y).p == pytest.approx(welch.pvalue)
-    assert paired.p_wilcoxon < 0.05 and paired.p_t < 0.05  # the pairs see the shift
-    assert welch.pvalue > 0.5  # the per-seed spread hides it from the independent test
-
-
-def test_wilcoxon_is_exact_for_small_n():
-    # Six distinct positive differences: W- = 0, and of the 2^6 equally likely sign patterns
-    # only all-plus and all-minus are as extreme, so p = 2/64 exactly (a normal approximation
-    # gives 0.028 instead).
-    paired = stats.paired_tests([11.0, 12.5, 14.0, 10.7, 20.0, 13.3], [10, 10, 10, 10, 10, 10])
-    assert paired.wilcoxon_w == 0.0
-    assert paired.p_wilcoxon == 2 / 64
-    # Differences 1, -2, 3, 4, 5: W- = 2; sign patterns with a negative rank sum <= 2 are {}, {1}, {2}:
-    # 3 of 32, two-sided p = 6/32.
-    assert stats.paired_tests([1, -2, 3, 4, 5], [0] * 5).p_wilcoxon == pytest.approx(6 / 32)
-
-
-def test_paired_t_by_hand_and_undefined_cases():
-    # d = [1, 2, 3]: mean 2, s = 1, t = 2 / (1 / sqrt 3) = 2 sqrt 3, df = 2;
-    # P(|T_2| > t) = 1 - t / sqrt(2 + t^2) = 1 - sqrt(12/14)
-    t, p = stats.paired_t_test([2, 4, 6], [1, 2, 3])
-    assert t == pytest.approx(2 * math.sqrt(3))
-    assert p == pytest.approx(1 - math.sqrt(12 / 14), abs=1e-12)
-    assert all(math.isnan(v) for v in stats.paired_t_test([1.0], [2.0]))
-    assert all(math.isnan(v) for v in stats.paired_t_test([2.0, 3.0], [1.0, 2.0]))  # no spread
-    same = stats.paired_tests([1.0, 2.0, 3.0], [1.0, 2.0, 3.0])
-    assert math.isnan(same.p_wilcoxon) and math.isnan(same.p_t)
-
-
 def test_paired_improvement_counts_each_seed_against_its_partner():
     wins = stats.paired_improvement([3, 1, 2, 5], [2, 4, 2, 0])
     assert wins.tolist() == [1.0, 0.0, 0.5, 1.0]
-
-
-def test_difference_of_means_ci_is_the_percentile_of_explicit_resamples():
-    x, y = np.array([1.0, 4.0, 2.0, 8.0]), np.array([3.0, 0.0, 5.0])
-    low, high = stats.difference_of_means_ci(x, y, resamples=500, seed=7)
-    rng = np.random.default_rng(7)
-    ix, iy = rng.integers(0, 4, size=(500, 4)), rng.integers(0, 3, size=(500, 3))
-    explicit = x[ix].mean(axis=1) - y[iy].mean(axis=1)
-    assert (low, high) == pytest.approx(tuple(np.percentile(explicit, [2.5, 97.5])))
-    assert all(math.isnan(v) for v in stats.difference_of_means_ci([5.0], [1.0, 2.0]))
 
 
 def test_the_paired_difference_interval_covers_the_true_shift():
