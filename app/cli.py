@@ -21,10 +21,10 @@ from rich.console import Console
 from rich.table import Table
 
 from ddpg import __version__, strategies
-from ddpg.config import AgentConfig, RunConfig
-from ddpg.grids import grid_names
-from ddpg.spaces import space_names
-from ddpg.presets import (PresetError, build_config, describe_errors, field_overrides, list_presets, parse_set,
+from ddpg.configuration.models import AgentConfig, RunConfig
+from ddpg.configuration.grids import grid_names
+from ddpg.configuration.spaces import space_names
+from ddpg.configuration.presets import (PresetError, build_config, describe_errors, field_overrides, list_presets, parse_set,
                           preset_names)
 
 EXIT_FAILED, EXIT_INVALID, EXIT_BELOW, EXIT_INTERRUPTED = 1, 2, 3, 130
@@ -180,7 +180,7 @@ def resolve_config(preset, strategy, flags: dict, sets: list[str]) -> RunConfig:
 
 def check_preflight(config: RunConfig) -> None:
     """Device, env and memory, as the dashboard checks them before Start; exits 2."""
-    from ddpg.preflight import PreflightError, preflight
+    from ddpg.run.preflight import PreflightError, preflight
 
     try:
         preflight(config)
@@ -260,7 +260,7 @@ def _population(config: RunConfig, size: int, runs_dir: Path, json_out: bool,
                 tensorboard: Path | bool) -> tuple[str, float | None]:
     from app.headless import run_population_headless
     from app.store import StoreError
-    from ddpg.population_rules import check_population
+    from ddpg.run.population_rules import check_population
 
     configs = [config.model_copy(update={"train": config.train.model_copy(update={"seed": config.train.seed + k})})
                for k in range(size)]
@@ -297,9 +297,9 @@ def resume(
     """Continue an interrupted or crashed run from its last checkpoint to its planned end."""
     from app.headless import resume_headless
     from app.store import RunStore, StoreError, check_run_id
-    from ddpg.checkpoint_names import CheckpointError
-    from ddpg.config import stored_config
-    from ddpg.preflight import PreflightError, check_env
+    from ddpg.checkpoints.names import CheckpointError
+    from ddpg.configuration.models import stored_config
+    from ddpg.run.preflight import PreflightError, check_env
 
     tensorboard = tensorboard_option(tensorboard, no_tensorboard)
     try:
@@ -403,7 +403,7 @@ def export(
 ) -> None:
     """Export runs' per-episode (or evaluation) rows as CSV."""
     from app.store import StoreError, export_csv
-    from ddpg.atomic import atomic_write
+    from ddpg.checkpoints.atomic import atomic_write
 
     with _open_store(runs_dir) as store:
         try:
@@ -695,7 +695,7 @@ def tune(
     from app.sweeps.errors import SweepError
     from app.tuning.report import TrialPrinter
     from app.tuning.start import conclude, plan_study, resume_study, start_study, study_driver
-    from ddpg.spaces import SpaceError
+    from ddpg.configuration.spaces import SpaceError
 
     if sum(x is not None for x in (space, resume_id, confirm_id)) != 1:
         fail("invalid study", ["give a SPACE to start a study, --resume STUDY_ID to continue one, or --confirm "
@@ -843,10 +843,10 @@ def view(
 ) -> None:
     """Watch a run's policy (latest checkpoint, no noise) in the terminal, or export a GIF."""
     from app.store import StoreError, check_run_id
-    from ddpg.checkpoint_names import LATEST, CheckpointError
-    from ddpg.config import stored_config
-    from ddpg.gl_platform import NoRenderer
-    from ddpg.preflight import PreflightError, check_env
+    from ddpg.checkpoints.names import LATEST, CheckpointError
+    from ddpg.configuration.models import stored_config
+    from ddpg.envs.gl_platform import NoRenderer
+    from ddpg.run.preflight import PreflightError, check_env
 
     with _open_store(runs_dir) as store:
         try:
@@ -856,7 +856,7 @@ def view(
         checkpoint = store.run_dir(run_id) / LATEST
     if not checkpoint.exists():
         fail("cannot view", [f"run {run_id} has no checkpoint yet"])
-    from ddpg.render import renderer_for  # torch: only for a run there is something to show of
+    from ddpg.run.render import renderer_for  # torch: only for a run there is something to show of
 
     try:
         env_id = stored_config(config_json).env.id
@@ -876,7 +876,7 @@ def view(
         make_app(runs_dir_option(runs_dir), watch=run_id).run()
         return
     from app.gif import write_gif
-    from ddpg.render import policy_frames
+    from ddpg.run.render import policy_frames
 
     try:
         count = write_gif((f.rgb for f in policy_frames(checkpoint, seed=seed, max_steps=max_steps)), gif)

@@ -7,7 +7,7 @@ return (app.stats), and with ``metric="eval"`` the run's last evaluation is take
 numbers are judged by app.verdicts: each configuration against a baseline configuration,
 paired by seed where both have the same seeds (a sweep's configurations share their seeds,
 and so their warm-up, environment streams and noise), else as independent samples. Runs of
-different product precision (bfloat16 or float32, see ddpg.provenance) are never pooled.
+different product precision (bfloat16 or float32, see ddpg.run.provenance) are never pooled.
 app.compare_report shows and writes the result.
 """
 
@@ -25,9 +25,9 @@ from pydantic import ValidationError
 from app import stats
 from app.store import RunStore, StoreError, check_run_id
 from app.verdicts import Estimate, Options, VersusBaseline, estimate, judge
-from ddpg.config import RunConfig, stored_config
-from ddpg.grids import Analysis, parse_margin
-from ddpg.presets import flat_fields
+from ddpg.configuration.models import RunConfig, stored_config
+from ddpg.configuration.grids import Analysis, parse_margin
+from ddpg.configuration.presets import flat_fields
 
 FINAL_EPISODES = 10  # the final return is the mean of the last 10 episode returns
 METRICS = ("final", "auc", "eval", "distance")

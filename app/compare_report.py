@@ -18,7 +18,7 @@ from rich.text import Text
 from app import stats
 from app.compare import FINAL_EPISODES, Comparison, require_matplotlib
 from app.verdicts import SMALL_N, VersusBaseline
-from ddpg.atomic import atomic_write
+from ddpg.checkpoints.atomic import atomic_write
 
 
 # -- the terminal table ------------------------------------------------------------------------

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ddpg.atomic import atomic_write
+from ddpg.checkpoints.atomic import atomic_write
 
 
 def write_gif(frames: Iterable[np.ndarray], path: Path, *, fps: int = 30, width: int = 320) -> int:

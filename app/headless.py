@@ -17,8 +17,8 @@ from app.recording import RunRecorder, checkpoint_ahead_of_the_store, starting_o
 from app.signals import graceful_stop
 from app.stats import ROLLING_WINDOW
 from app.store import RunStore, StoreError
-from ddpg.config import RunConfig
-from ddpg.events import Episode, Eval, Event, Finished, RunStarted
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Episode, Eval, Event, Finished, RunStarted
 
 
 class _StepsPerSecond(ProgressColumn):
@@ -142,7 +142,7 @@ def drive(store: "RunStore", run_ids: list[str], events, *, json_out: bool,
     the terminal views; Ctrl-C as app.signals says.
     ``events(stop)`` yields (member index, event). Returns the worst member status and the
     lowest final evaluation's mean return."""
-    from ddpg.process import prepare_training_process
+    from ddpg.run.process import prepare_training_process
 
     prepare_training_process(len(run_ids))  # this process only trains
     err = Console(stderr=True)
@@ -187,7 +187,7 @@ def _single(events):
 def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool,
                  tensorboard: Path | bool = True) -> tuple[str, float | None]:
     """Start a new run in this process. Raises StoreError when the runs dir is unusable."""
-    from ddpg.trainer import train
+    from ddpg.run.trainer import train
 
     with RunStore(runs_dir) as store:
         run_id = store.create_run(config)
@@ -201,8 +201,8 @@ def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool,
                     tensorboard: Path | bool = True) -> tuple[str, float | None]:
     """Continue a stopped or crashed run from its last checkpoint (or from the start if it
     crashed before its first). Raises StoreError or CheckpointError before any row changes."""
-    from ddpg.checkpoint import LATEST, load_checkpoint
-    from ddpg.trainer import Trainer
+    from ddpg.checkpoints.files import LATEST, load_checkpoint
+    from ddpg.run.trainer import Trainer
 
     with RunStore(runs_dir, create=False) as store:
         run = store.get_run(run_id)
@@ -225,9 +225,9 @@ def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool,
 
 def run_population_headless(configs: list[RunConfig], runs_dir: Path, *, json_out: bool,
                             tensorboard: Path | bool = True) -> tuple[str, float | None]:
-    """K runs trained together (``ddpg.population``), each its own run in the store; the
+    """K runs trained together (``ddpg.run.population``), each its own run in the store; the
     progress bar follows the first."""
-    from ddpg.population import train_population
+    from ddpg.run.population import train_population
 
     with RunStore(runs_dir) as store:
         run_ids = [store.create_run(c) for c in configs]

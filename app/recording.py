@@ -25,10 +25,10 @@ from app.run_lock import wait_until_untrained
 from app.stats import ROLLING_WINDOW
 from app.store import RunStore
 from app.tensorboard import RunAbout, TensorBoardWriter
-from ddpg.atomic import atomic_write
-from ddpg.config import stored_config
-from ddpg.events import Event, RunStarted
-from ddpg.provenance import config_file_text
+from ddpg.checkpoints.atomic import atomic_write
+from ddpg.configuration.models import stored_config
+from ddpg.run.events import Event, RunStarted
+from ddpg.run.provenance import config_file_text
 
 CONFIG_FILE = "config.toml"
 
@@ -69,7 +69,7 @@ def tensorboard_writer(store: RunStore, run_id: str, log_dir: Path | bool,
 
 def write_config_file(store: RunStore, run_id: str, recorded: dict[str, object]) -> Path:
     """``runs/RUN_ID/config.toml``: the run's config as its machine resolved it, which
-    ``ddpg-tui run --preset`` trains again (``ddpg.provenance.config_file_text``)."""
+    ``ddpg-tui run --preset`` trains again (``ddpg.run.provenance.config_file_text``)."""
     config = stored_config(store.get_run(run_id).config_json)
     path = store.run_dir(run_id) / CONFIG_FILE
     with atomic_write(path, "w", encoding="utf-8") as out:
@@ -119,7 +119,7 @@ def set_aside_checkpoints_ahead_of_the_store(store: RunStore, run_ids: list[str]
     """Rename (not delete) the checkpoint of each run that is ahead of the store, or that
     cannot be read, so the run starts over; returns those run ids. Waits first for any
     process that still trains one of the runs."""
-    from ddpg.checkpoint import LATEST, CheckpointError, checkpoint_position
+    from ddpg.checkpoints.files import LATEST, CheckpointError, checkpoint_position
 
     restarted = []
     for run_id in run_ids:

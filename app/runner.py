@@ -19,8 +19,8 @@ from pathlib import Path
 
 from app.recording import RunRecorder
 from app.training_child import LOG_NAME, child_main, child_population_main, position
-from ddpg.config import RunConfig
-from ddpg.events import Event, Finished
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Event, Finished
 
 _SPAWN = mp.get_context("spawn")
 

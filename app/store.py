@@ -18,8 +18,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any, Iterable
 
-from ddpg.config import RunConfig
-from ddpg.events import Checkpoint, Episode, Eval, Event, Finished, Update
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Checkpoint, Episode, Eval, Event, Finished, Update
 
 DB_NAME = "runs.sqlite"
 RUN_ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
@@ -100,7 +100,7 @@ class RunRow:
     message: str | None
     config_json: str
     # The hidden-layer product precision the run trained with ("mixed": resumed under
-    # another), and what else its machine resolved (ddpg.provenance); None: not recorded.
+    # another), and what else its machine resolved (ddpg.run.provenance); None: not recorded.
     precision: str | None = None
     provenance_json: str | None = None
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from app.tfevents import HPARAMS_SUCCESS, EventFile, HParam, session_end_value, session_start_value, text_value
-from ddpg.events import Checkpoint, Episode, Eval, Event, Finished, RunStarted, Update
+from ddpg.run.events import Checkpoint, Episode, Eval, Event, Finished, RunStarted, Update
 
 FLUSH_S = 10.0  # a live `tensorboard` sees new points within this, besides at each checkpoint
 

@@ -19,8 +19,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from app.run_lock import hold_run_lock
-from ddpg.config import RunConfig
-from ddpg.events import Episode, Eval, Event, Finished, Update
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Episode, Eval, Event, Finished, Update
 
 _ORPHAN_CHECK_S = 0.5
 LOG_NAME = "train.log"  # the child's stdout and stderr, in the run's folder
@@ -53,8 +53,8 @@ def child_resume_main(config_json: str, events, running, stop, log_path: str | N
 def _child(config_json: str, events, running, stop, log_path: str | None, parent_pid: int,
            checkpoint_dir: str | None, resume: bool) -> None:
     def stream() -> Iterator[tuple[int, Event]]:
-        from ddpg.checkpoint import LATEST
-        from ddpg.trainer import resume as resume_run, train
+        from ddpg.checkpoints.files import LATEST
+        from ddpg.run.trainer import resume as resume_run, train
 
         config = RunConfig.model_validate_json(config_json)
         checkpoints = Path(checkpoint_dir) if checkpoint_dir else None
@@ -76,7 +76,7 @@ def child_population_main(configs_json: str, events, running, stop, log_path: st
     configs_json = json.loads(configs_json)
 
     def stream() -> Iterator[tuple[int, Event]]:
-        from ddpg.population import train_population
+        from ddpg.run.population import train_population
 
         configs = [RunConfig.model_validate_json(c) for c in configs_json]
         checkpoint_dirs = [Path(d) for d in json.loads(checkpoint_dirs_json)]
@@ -97,7 +97,7 @@ def _serve(stream: Callable[[], Iterator[tuple[int, Event]]], members: int, even
     put = (lambda k, event: events.put((k, event))) if tagged else (lambda k, event: events.put(event))
     where = {k: (0, 0) for k in range(members)}  # members not finished: (step, episode)
     try:
-        from ddpg.process import prepare_training_process  # torch: only in the child
+        from ddpg.run.process import prepare_training_process  # torch: only in the child
 
         prepare_training_process(members)
         for k, event in stream():

@@ -29,7 +29,7 @@ class Options:
     """How the rows are judged: fixed before the data (a grid's ``[analysis]``, or flags)."""
 
     primary_test: str = "paired-t"
-    margin: tuple[float, bool] | None = None  # (amount, relative to the baseline's mean), see ddpg.grids.parse_margin
+    margin: tuple[float, bool] | None = None  # (amount, relative to the baseline's mean), see ddpg.configuration.grids.parse_margin
     family: str = "metric"  # Holm over one metric's comparisons, or "all": every metric and comparison at once
     seed: int = 0
     resamples: int = stats.DEFAULT_RESAMPLES

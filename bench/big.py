@@ -30,7 +30,7 @@ CHECKPOINT_GAP = 10 * EPISODE
 
 
 def _config(capacity: int, strategy: str):
-    from ddpg.config import RunConfig
+    from ddpg.configuration.models import RunConfig
 
     return RunConfig.model_validate({"env": {"id": ENV}, "buffer": {"size": capacity, "strategy": STRATEGIES[strategy]}})
 
@@ -89,7 +89,7 @@ def _timed_checkpoint(trainer, folder: Path) -> tuple[float, int]:
 def measure(capacity: int, strategy: str, folder: str, reps: int = 2_000, seed: int = 0) -> dict:
     """Memory, sampling cost and checkpoint writes of one strategy's full buffer; the
     checkpoint stays in ``folder`` for ``measure_load``."""
-    from ddpg.trainer import Trainer
+    from ddpg.run.trainer import Trainer
 
     folder = Path(folder)
     trainer = Trainer(_config(capacity, strategy), folder)
@@ -110,8 +110,8 @@ def measure(capacity: int, strategy: str, folder: str, reps: int = 2_000, seed: 
 
 def measure_load(folder: str) -> dict:
     """Seconds to read the checkpoint in ``folder`` back into a trainer, as ``resume`` does."""
-    from ddpg.checkpoint import LATEST, load_checkpoint
-    from ddpg.trainer import Trainer
+    from ddpg.checkpoints.files import LATEST, load_checkpoint
+    from ddpg.run.trainer import Trainer
 
     t0 = time.perf_counter()
     trainer = Trainer.restored(*load_checkpoint(Path(folder) / LATEST), None)

@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from ddpg import strategies
-from ddpg.replay import make_buffer
+from ddpg.strategies.make_buffer import make_buffer
 
 # label, strategy, whether rewards include -100 falls: every registered strategy at its defaults,
 # then softmax where its rejection sampling works hardest.

@@ -7,7 +7,7 @@ products). Timed in the thread's CPU time, which other load on the machine stret
 
 - a trained step, and the update inside it;
 - the update's own matrix products as it runs them (each ``bmm``/``baddbmm`` call timed where
-  ``ddpg.stacked`` makes it): the ten 256x256x256 ones (critic: three forwards, two input
+  ``ddpg.algorithm.stacked`` makes it): the ten 256x256x256 ones (critic: three forwards, two input
   gradients, one weight gradient; actor: two forwards, one of each gradient) and the small
   first- and last-layer ones; what is left of the update is everything that is not a product;
 - the ten large products alone, back to back, as the floor no implementation of the same
@@ -27,11 +27,11 @@ from contextlib import contextmanager
 import torch
 
 from bench.impls import Case, ddpg_tui_config
-from ddpg.events import Update
-from ddpg.process import prepare_training_process
-from ddpg.trainer import Trainer
+from ddpg.run.events import Update
+from ddpg.run.process import prepare_training_process
+from ddpg.run.trainer import Trainer
 
-LARGE_PRODUCTS = 10  # hidden-to-hidden products of one update (ddpg/fused.py)
+LARGE_PRODUCTS = 10  # hidden-to-hidden products of one update (ddpg/algorithm/fused.py)
 
 
 @contextmanager

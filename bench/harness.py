@@ -100,7 +100,7 @@ def plan(mode: Mode, impls: list[str], strategies: list[str]) -> list[Row]:
 def float32_stand_ins(impls: list[str]) -> dict[str, str]:
     """{"ddpg-tui-float32": "ddpg-tui"} where both are asked for and "auto" means float32 here
     (no native bfloat16 products): the two would time the same path."""
-    from ddpg.device import bf16_products_available
+    from ddpg.algorithm.device import bf16_products_available
 
     if {"ddpg-tui", "ddpg-tui-float32"} <= set(impls) and not bf16_products_available():
         return {"ddpg-tui-float32": "ddpg-tui"}

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import gymnasium as gym
 
 from bench.settings import EPISODE, STRATEGIES, Settings, synthetic
-from ddpg.resources import env_dims
+from ddpg.run.resources import env_dims
 
 
 @dataclass(frozen=True)
@@ -67,7 +67,7 @@ LOG_EVERY = 50  # Update events come every LOG_EVERY updates: skip and window ar
 def ddpg_tui_config(case: Case, threads: int, seed: int | None = None, matmul: str = "auto"):
     """The RunConfig every ddpg-tui row trains with (``seed``: the case's by default;
     ``matmul``: agent.matmul, "auto" as a user's run has it)."""
-    from ddpg.presets import build_config
+    from ddpg.configuration.presets import build_config
 
     s = case.settings
     if case.skip % LOG_EVERY or case.window % LOG_EVERY:
@@ -84,8 +84,8 @@ def ddpg_tui_config(case: Case, threads: int, seed: int | None = None, matmul: s
 
 
 def ddpg_tui(case: Case, threads: int, matmul: str = "auto") -> dict[str, float]:
-    from ddpg.events import Finished, Update
-    from ddpg.trainer import Trainer
+    from ddpg.run.events import Finished, Update
+    from ddpg.run.trainer import Trainer
 
     config = ddpg_tui_config(case, threads, matmul=matmul)
     trainer = Trainer(config)

@@ -74,9 +74,9 @@ def sb3_run(seed: int, steps: int) -> Result:
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.noise import NormalActionNoise
 
-    from ddpg.envs import create_env
-    from ddpg.presets import build_config
-    from ddpg.process import prepare_training_process
+    from ddpg.envs.make import create_env
+    from ddpg.configuration.presets import build_config
+    from ddpg.run.process import prepare_training_process
 
     config = build_config(PRESET)
     a, t = config.agent, config.train

@@ -23,8 +23,8 @@ TARGET = 2.0  # population / separate processes, aggregate steps/s, at least
 
 def measure_population(case: Case, members: int, threads: int, device: str) -> dict[str, float]:
     """One process, ``threads`` torch threads (the machine's cores for a fair CPU comparison)."""
-    from ddpg.events import Update
-    from ddpg.population import Population
+    from ddpg.run.events import Update
+    from ddpg.run.population import Population
 
     configs = []
     for k in range(members):
@@ -57,9 +57,9 @@ def measure_batching(env: str, members: int, rounds: int = 10, updates: int = 40
 
     import torch
 
-    from ddpg.config import AgentConfig
-    from ddpg.fused import FusedDDPG
-    from ddpg.resources import env_dims
+    from ddpg.configuration.models import AgentConfig
+    from ddpg.algorithm.fused import FusedDDPG
+    from ddpg.run.resources import env_dims
 
     s, (obs_dim, act_dim) = Settings(), env_dims(env)
     torch.manual_seed(0)

@@ -227,7 +227,7 @@ class Report:
             f"update and one policy update per env step, gamma {s.gamma:g}, tau {s.tau:g}, CPU.",
             f"- Strategies (ddpg-tui): {_strategies()}; SB3 and the CleanRL-style loop sample uniformly.",
             "- Every impl's process is set up as ddpg-tui's training processes are "
-            "(`ddpg.process.prepare_training_process`): denormal floats flushed to zero, freed memory "
+            "(`ddpg.run.process.prepare_training_process`): denormal floats flushed to zero, freed memory "
             "kept in the heap (16 MiB per agent).",
             f"- Each buffer is first pre-filled with min(capacity, {m.prefill:,}) synthetic transitions "
             "(random observations and actions, rewards in the env's range, 200-step episodes); the "

@@ -4,7 +4,7 @@ set by in the MuJoCo presets (docs/cli.md, "MuJoCo"):
     python -m bench.reward_scale Pendulum-v1 HalfCheetah-v5 Hopper-v5 Walker2d-v5
 
 Each env: STEPS steps from seed 0 (its first reset and its action space seeded by
-``ddpg.envs.make_env``, as a run's are), resetting as episodes end; the population standard
+``ddpg.envs.make.make_env``, as a run's are), resetting as episodes end; the population standard
 deviation of the rewards, and beta = sigma * TUNED_BETA / sigma(Pendulum-v1).
 """
 
@@ -14,7 +14,7 @@ import argparse
 
 import numpy as np
 
-from ddpg.envs import make_env
+from ddpg.envs.make import make_env
 
 STEPS = 10_000
 # The best beta of `tune pendulum-softmax-beta`, confirmed on fresh seeds (docs/results/README.md).

@@ -28,10 +28,10 @@ import numpy as np
 from app.store import DB_NAME, RunStore
 from app.sweeps.records import SweepRecords
 from bench.cli_process import CLI, cli_env
-from ddpg.config import RunConfig
-from ddpg.events import Episode, Eval, Finished, Update
-from ddpg.grids import grid_to_json, load_grid, trials
-from ddpg.presets import build_config, preset_names
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Episode, Eval, Finished, Update
+from ddpg.configuration.grids import grid_to_json, load_grid, trials
+from ddpg.configuration.presets import build_config, preset_names
 
 GRID = "seed-figure1"  # 12 configurations; at SEEDS seeds, the 360-run comparison
 SEEDS = 30

@@ -14,7 +14,7 @@ import sys
 def run(job: dict) -> dict:
     import torch
 
-    from ddpg.process import prepare_training_process
+    from ddpg.run.process import prepare_training_process
 
     torch.set_num_threads(job["threads"])
     prepare_training_process(job.get("members", 1))  # for every impl alike, as ddpg-tui's own processes do

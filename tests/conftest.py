@@ -84,7 +84,7 @@ def runs_dir(tmp_path: Path) -> Path:
 
 @pytest.fixture(autouse=True)
 def _keep_subnormal_floats():
-    """Training entry points flush denormals process-wide (ddpg.process.flush_denormals);
+    """Training entry points flush denormals process-wide (ddpg.run.process.flush_denormals);
     in-process tests of them must not leave that on for the tests after them."""
     yield
     torch.set_flush_denormal(False)
@@ -116,9 +116,9 @@ needs_mujoco = pytest.mark.skipif(importlib.util.find_spec("mujoco") is None,
 
 
 def require_renderer() -> str:
-    """The first of EGL and OSMesa that starts a context here (ddpg.gl_platform's own probe);
+    """The first of EGL and OSMesa that starts a context here (ddpg.envs.gl_platform's own probe);
     skips the calling test where neither does."""
-    from ddpg.gl_platform import PLATFORMS, why_not
+    from ddpg.envs.gl_platform import PLATFORMS, why_not
 
     for platform in PLATFORMS:
         if why_not(platform.name) is None:

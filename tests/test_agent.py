@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import torch
 
-from ddpg.agent import DDPGAgent, make_agent
+from ddpg.algorithm.agent import DDPGAgent, make_agent
 from ddpg.buffers import Batch
-from ddpg.config import AgentConfig, NoiseConfig
-from ddpg.networks import Critic
-from ddpg.noise import make_noise
+from ddpg.configuration.models import AgentConfig, NoiseConfig
+from ddpg.algorithm.networks import Critic
+from ddpg.algorithm.noise import make_noise
 
 
 def random_batch(n=64, obs_dim=3, act_dim=1, terminated=0.0, seed=0) -> Batch:
@@ -149,8 +149,8 @@ def test_ou_noise_is_correlated_and_gaussian_is_not():
 def test_checkpoint_round_trips_the_policy_and_refuses_pickles(tmp_path):
     import pickle
 
-    from ddpg.checkpoint import CheckpointError, load_policy, save_checkpoint
-    from ddpg.config import RunConfig
+    from ddpg.checkpoints.files import CheckpointError, load_policy, save_checkpoint
+    from ddpg.configuration.models import RunConfig
 
     config = RunConfig.model_validate({"agent": {"hidden": [16]}})
     agent = DDPGAgent(3, 1, config.agent)

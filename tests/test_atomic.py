@@ -5,7 +5,7 @@ import stat
 
 import pytest
 
-from ddpg.atomic import atomic_write
+from ddpg.checkpoints.atomic import atomic_write
 
 
 def test_a_written_file_has_the_umask_permissions_and_no_temp_file_stays(tmp_path):

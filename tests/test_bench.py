@@ -135,7 +135,7 @@ def test_ratio_lines_mark_each_target():
 
 def test_where_auto_is_float32_the_default_rows_stand_for_the_float32_ones():
     from bench.harness import float32_stand_ins
-    from ddpg.device import bf16_products_available
+    from ddpg.algorithm.device import bf16_products_available
 
     both = float32_stand_ins(["ddpg-tui", "ddpg-tui-float32", "sb3"])
     assert both == ({} if bf16_products_available() else {"ddpg-tui-float32": "ddpg-tui"})
@@ -148,7 +148,7 @@ def test_where_auto_is_float32_the_default_rows_stand_for_the_float32_ones():
 
 
 def test_array_bytes_counts_storage_and_sampler():
-    from ddpg.replay import make_buffer
+    from ddpg.strategies.make_buffer import make_buffer
 
     uniform = make_buffer({"kind": "uniform"}, 1000, 24, 4)
     assert array_bytes(uniform) == raw_bytes(1000, 24, 4)
@@ -223,8 +223,8 @@ def test_float32_profile_splits_a_step_into_its_update_and_the_products_floor():
                       r"([\d.]+) ms\), everything else (-?[\d.]+) ms: at most (\d+) steps/s", proc.stdout)
     assert found, proc.stdout
     in_situ, large_calls, large, small_calls, small, rest, steps_per_s = map(float, found.groups())
-    # Every update makes the ten large products (ddpg/fused.py) and the small first- and
-    # last-layer ones; they are the update's, timed where ddpg.stacked makes them.
+    # Every update makes the ten large products (ddpg/algorithm/fused.py) and the small first- and
+    # last-layer ones; they are the update's, timed where ddpg.algorithm.stacked makes them.
     assert large_calls == 10 and small_calls >= 10
     assert 0 < small < large and in_situ == pytest.approx(large + small, abs=0.011)
     assert rest == pytest.approx(update - in_situ, abs=0.011)

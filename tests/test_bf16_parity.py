@@ -19,10 +19,10 @@ AVX512-BF16) against the plain reference; it needs such a CPU.
 import pytest
 import torch
 
-from ddpg.agent import DDPGAgent
-from ddpg.config import AgentConfig
-from ddpg.device import bf16_products_available
-from ddpg.fused import FusedAgent
+from ddpg.algorithm.agent import DDPGAgent
+from ddpg.configuration.models import AgentConfig
+from ddpg.algorithm.device import bf16_products_available
+from ddpg.algorithm.fused import FusedAgent
 from test_agent import random_batch
 
 REL = 5 * 2.0**-8

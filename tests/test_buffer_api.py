@@ -13,8 +13,8 @@ import pytest
 import torch
 
 from ddpg.buffers import Batch, ReplayBuffer
-from ddpg.replay import make_buffer
-from ddpg.config import SoftmaxStrategy, StratifiedStrategy, UniformStrategy
+from ddpg.strategies.make_buffer import make_buffer
+from ddpg.configuration.models import SoftmaxStrategy, StratifiedStrategy, UniformStrategy
 
 KINDS = {
     "uniform": {"kind": "uniform"},

@@ -15,9 +15,9 @@ from test_buffer_sampling import P_MIN, P_WRONG, chi_square_pvalue
 from test_buffer_state import _set, assert_refused_unchanged, check_continuation, roundtrip
 
 from ddpg.buffers import Batch, ReplayBuffer
-from ddpg.replay import make_buffer
-from ddpg.config import DEFAULT_BETA_STEPS, PerStrategy, RunConfig
-from ddpg.presets import build_config, describe_errors
+from ddpg.strategies.make_buffer import make_buffer
+from ddpg.configuration.models import DEFAULT_BETA_STEPS, PerStrategy, RunConfig
+from ddpg.configuration.presets import build_config, describe_errors
 
 OBS, ACT = 3, 2
 

@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ddpg.replay import make_buffer
+from ddpg.strategies.make_buffer import make_buffer
 from ddpg.buffers.level_tree import TOP_NODES
 from ddpg.buffers.sumtree import SumTree
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from ddpg.replay import make_buffer
+from ddpg.strategies.make_buffer import make_buffer
 
 OBS, ACT = 5, 2
 UNIFORM = {"kind": "uniform"}

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from ddpg.replay import make_buffer
+from ddpg.strategies.make_buffer import make_buffer
 
 
 class Episodes:

@@ -14,11 +14,11 @@ import pytest
 import torch
 
 from conftest import ROOT
-from ddpg import storage_chunks
+from ddpg.checkpoints import buffer_chunks
 from ddpg.buffers.storage import COLUMNS, RingStorage
-from ddpg.checkpoint import INLINE_FORMAT, LATEST, CheckpointError, load_checkpoint
-from ddpg.storage_chunks import ChunkWriter, read
-from ddpg.trainer import resume, train
+from ddpg.checkpoints.files import INLINE_FORMAT, LATEST, CheckpointError, load_checkpoint
+from ddpg.checkpoints.buffer_chunks import ChunkWriter, read
+from ddpg.run.trainer import resume, train
 from test_resume import config, in_three_pieces, outcome, stop_after
 
 CAPACITY, OBS, ACT, K = 50, 3, 2, 8
@@ -81,7 +81,7 @@ def test_a_storage_loaded_from_its_chunks_goes_on_incrementally(tmp_path):
 
 @pytest.fixture
 def small_chunks(monkeypatch):
-    monkeypatch.setattr(storage_chunks, "CHUNK_SLOTS", 64)  # a 500-slot ring in 8 chunks
+    monkeypatch.setattr(buffer_chunks, "CHUNK_SLOTS", 64)  # a 500-slot ring in 8 chunks
 
 
 def test_resumed_twice_from_chunked_checkpoints_equals_uninterrupted(tmp_path, small_chunks):
@@ -118,11 +118,11 @@ import io, sys, time
 from pathlib import Path
 import numpy as np, torch
 sys.path.insert(0, {tests!r})
-from ddpg import storage_chunks
-from ddpg.trainer import train
+from ddpg.checkpoints import buffer_chunks
+from ddpg.run.trainer import train
 from test_resume import config
 
-storage_chunks.CHUNK_SLOTS = 64
+buffer_chunks.CHUNK_SLOTS = 64
 where, folder = sys.argv[1], Path(sys.argv[2])
 real_np_save, real_torch_save, committed = np.save, torch.save, []
 

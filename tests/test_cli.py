@@ -208,7 +208,7 @@ def test_runs_lists_the_newest_and_every_run_on_request(runs_dir):
 
     from app.cli import RUNS_LIMIT
     from app.store import RunStore
-    from ddpg.config import RunConfig
+    from ddpg.configuration.models import RunConfig
 
     count = RUNS_LIMIT + 5
     with RunStore(runs_dir) as store, store.transaction():

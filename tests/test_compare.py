@@ -14,8 +14,8 @@ from scipy import stats as scipy_stats
 
 from app.compare import compare_groups, groups_from_runs
 from app.store import RunStore
-from ddpg.config import RunConfig
-from ddpg.events import Episode, Finished
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Episode, Finished
 from conftest import CLI, ROOT, run_cli
 
 UNIFORM, SOFTMAX = "uniform · buffer 1M", "softmax beta=1 · buffer 1M"

@@ -13,8 +13,8 @@ from app import stats
 from app.compare import compare_groups, groups_from_runs
 from app.verdicts import seed_partners
 from app.store import RunStore
-from ddpg.config import RunConfig
-from ddpg.events import Episode, Eval, Finished
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Episode, Eval, Finished
 from conftest import TINY, run_cli
 from sweep_helpers import PLAN, SWEEP_ID, make_sweep
 from test_sweep import SMALL_GRID  # seeds 0 and 1 of uniform and softmax

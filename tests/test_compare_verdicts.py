@@ -21,8 +21,8 @@ from statsmodels.stats.power import TTestPower
 from app.store import RunStore
 from app.sweeps.records import SweepRecords
 from conftest import CLI, run_cli
-from ddpg.events import Episode, Finished
-from ddpg.grids import grid_to_json, parse_grid, trials
+from ddpg.run.events import Episode, Finished
+from ddpg.configuration.grids import grid_to_json, parse_grid, trials
 from test_compare_paired import _record
 
 BASELINE = "uniform · buffer 1M"

@@ -6,8 +6,8 @@ import multiprocessing as mp
 import pytest
 
 from app.store import RunStore
-from ddpg.config import RunConfig
-from ddpg.events import Episode, Eval, Finished, Update
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Episode, Eval, Finished, Update
 
 pytestmark = pytest.mark.slow  # training processes writing at once
 

@@ -3,8 +3,8 @@ import math
 import pytest
 from pydantic import ValidationError
 
-from ddpg.config import RunConfig, SoftmaxStrategy, StratifiedStrategy, UniformStrategy
-from ddpg.presets import PresetError, build_config, describe_errors, load_preset, parse_set, preset_names
+from ddpg.configuration.models import RunConfig, SoftmaxStrategy, StratifiedStrategy, UniformStrategy
+from ddpg.configuration.presets import PresetError, build_config, describe_errors, load_preset, parse_set, preset_names
 
 REQUIRED = {"pendulum-uniform", "pendulum-softmax", "pendulum-stratified",
             "bipedal-uniform", "bipedal-softmax", "bipedal-stratified"}

@@ -5,8 +5,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from ddpg.config import RunConfig
-from ddpg.reference import COMMAND, configuration_markdown
+from ddpg.configuration.models import RunConfig
+from ddpg.configuration.reference_page import COMMAND, configuration_markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]

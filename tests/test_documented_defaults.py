@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import pytest
 
-from ddpg.config import DEFAULT_BETA_STEPS, RunConfig
-from ddpg.presets import build_config, preset_names
+from ddpg.configuration.models import DEFAULT_BETA_STEPS, RunConfig
+from ddpg.configuration.presets import build_config, preset_names
 
 # docs/configuration.md, table by table. Literal values: not read back from the code.
 DEFAULTS = {

@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 
 from conftest import TINY, run_cli
-from ddpg.checkpoint import LATEST, load_checkpoint, save_checkpoint
-from ddpg.config import RunConfig, stored_config
-from ddpg.preflight import PreflightError, check_env
+from ddpg.checkpoints.files import LATEST, load_checkpoint, save_checkpoint
+from ddpg.configuration.models import RunConfig, stored_config
+from ddpg.run.preflight import PreflightError, check_env
 
 pytestmark = pytest.mark.slow  # the CLI through its entry point
 

@@ -16,10 +16,10 @@ from scipy import stats as scipy_stats
 from app.store import RunStore, export_csv
 from app.tui.history import RunHistory
 from conftest import TINY, run_cli
-from ddpg.config import RunConfig
-from ddpg.envs import make_env
-from ddpg.events import Episode, Finished
-from ddpg.trainer import train
+from ddpg.configuration.models import RunConfig
+from ddpg.envs.make import make_env
+from ddpg.run.events import Episode, Finished
+from ddpg.run.trainer import train
 
 LIMIT = 20
 PACE = 0.25  # x gained per step when the action is 0; the action adds to it

@@ -7,8 +7,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from ddpg.config import RunConfig
-from ddpg.trainer import Trainer
+from ddpg.configuration.models import RunConfig
+from ddpg.run.trainer import Trainer
 
 HORIZON, AIM = 5, 0.5
 

@@ -14,7 +14,7 @@ import torch
 
 from app.store import RunStore
 from conftest import CLI, TINY, checkpoint_growth, run_cli
-from ddpg.checkpoint import load_checkpoint
+from ddpg.checkpoints.files import load_checkpoint
 
 pytestmark = pytest.mark.slow  # real processes signalled, killed and starved of disk
 

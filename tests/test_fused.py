@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from ddpg.agent import DDPGAgent
-from ddpg.config import AgentConfig
-from ddpg.fused import FusedAgent, FusedDDPG
-from ddpg.device import bf16_products_available
+from ddpg.algorithm.agent import DDPGAgent
+from ddpg.configuration.models import AgentConfig
+from ddpg.algorithm.fused import FusedAgent, FusedDDPG
+from ddpg.algorithm.device import bf16_products_available
 from test_agent import random_batch
 
 
@@ -127,9 +127,9 @@ def test_bfloat16_hidden_products_stay_close_to_float32():
 
 
 def test_bfloat16_without_hardware_support_is_refused(monkeypatch):
-    import ddpg.device
+    import ddpg.algorithm.device
 
-    monkeypatch.setattr(ddpg.device, "bf16_products_available", lambda: False)
+    monkeypatch.setattr(ddpg.algorithm.device, "bf16_products_available", lambda: False)
     with pytest.raises(ValueError, match="agent.matmul 'bfloat16' needs a CPU"):
         FusedAgent(3, 1, AgentConfig(hidden=[16], matmul="bfloat16"))
     assert not FusedAgent(3, 1, AgentConfig(hidden=[16, 16], matmul="auto")).fused.actor.bf16_hidden
@@ -166,10 +166,10 @@ def test_cuda_without_a_gpu_is_refused():
 
 
 def test_the_machine_check_refuses_what_building_the_networks_would(monkeypatch):
-    import ddpg.device
-    from ddpg.device import check_machine
+    import ddpg.algorithm.device
+    from ddpg.algorithm.device import check_machine
 
-    monkeypatch.setattr(ddpg.device, "bf16_products_available", lambda: False)
+    monkeypatch.setattr(ddpg.algorithm.device, "bf16_products_available", lambda: False)
     with pytest.raises(ValueError, match="agent.matmul 'bfloat16' needs a CPU"):
         check_machine(AgentConfig(matmul="bfloat16"))
     check_machine(AgentConfig(matmul="bfloat16", batch_norm=True))  # autograd has no matmul setting

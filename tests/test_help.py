@@ -11,8 +11,8 @@ import typer
 from app.cli import app, complete_compare_targets, complete_run_ids, complete_sweep_ids
 from app.sweeps.reader import SweepReader
 from conftest import CLI, run_cli
-from ddpg.grids import grid_names
-from ddpg.presets import preset_names
+from ddpg.configuration.grids import grid_names
+from ddpg.configuration.presets import preset_names
 from sweep_helpers import SWEEP_ID, make_sweep
 
 pytestmark = pytest.mark.slow  # help and completion through the entry point

@@ -1,5 +1,5 @@
 """The Ornstein-Uhlenbeck exploration noise is the AR(1) chain its own discretization says
-(ddpg/noise.py):
+(ddpg/algorithm/noise.py):
 
     x_{t+1} = x_t + theta (mu - x_t) dt + sigma sqrt(dt) eps_t,   mu = 0, eps_t ~ N(0, 1),
 
@@ -26,8 +26,8 @@ import math
 import numpy as np
 import pytest
 
-from ddpg.config import NoiseConfig
-from ddpg.noise import OrnsteinUhlenbeckNoise, make_noise
+from ddpg.configuration.models import NoiseConfig
+from ddpg.algorithm.noise import OrnsteinUhlenbeckNoise, make_noise
 
 SE_TOLERANCE = 5.0
 

@@ -15,12 +15,12 @@ from test_buffer_per import LEAF_RTOL, leaves
 from test_resume import config as resume_config, outcome, stop_after
 
 from ddpg.buffers import ReplayBuffer
-from ddpg.checkpoint import LATEST, load_checkpoint
-from ddpg.config import RunConfig
-from ddpg.events import Finished
-from ddpg.fused import FusedDDPG
-from ddpg.population import Population
-from ddpg.trainer import Trainer, resume, train
+from ddpg.checkpoints.files import LATEST, load_checkpoint
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Finished
+from ddpg.algorithm.fused import FusedDDPG
+from ddpg.run.population import Population
+from ddpg.run.trainer import Trainer, resume, train
 
 PER = {"kind": "per", "alpha": 0.6, "beta0": 0.4, "eps": 1e-3}
 UNIFORM = {"kind": "uniform"}

@@ -5,12 +5,12 @@ import json
 import pytest
 import torch
 
-from ddpg.checkpoint import BUFFER_FILES, LATEST, load_checkpoint
-from ddpg.config import RunConfig
-from ddpg.events import Episode, Eval, Finished
-from ddpg.population import Population, train_population
-from ddpg.population_rules import check_population
-from ddpg.trainer import resume, train
+from ddpg.checkpoints.files import BUFFER_FILES, LATEST, load_checkpoint
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Episode, Eval, Finished
+from ddpg.run.population import Population, train_population
+from ddpg.run.population_rules import check_population
+from ddpg.run.trainer import resume, train
 
 
 def config(seed=0, strategy=None, warmup=150, **agent) -> RunConfig:

@@ -8,9 +8,9 @@ from typing import Any
 import pytest
 from pydantic import BaseModel
 
-from ddpg.config import RunConfig
-from ddpg.grids import grid_names, load_grid, trials
-from ddpg.presets import build_config, load_preset, preset_names
+from ddpg.configuration.models import RunConfig
+from ddpg.configuration.grids import grid_names, load_grid, trials
+from ddpg.configuration.presets import build_config, load_preset, preset_names
 
 # Fields that cannot change a run's numbers: how often it logs and checkpoints.
 NOT_TRAINING = {"description", "train.log_every", "train.checkpoint_every"}

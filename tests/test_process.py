@@ -15,9 +15,9 @@ pytestmark = pytest.mark.slow  # a training process of its own
 # update for one agent measured here.
 _FAULTS = """
 import resource, sys, torch
-from ddpg.config import AgentConfig
-from ddpg.fused import FusedDDPG
-from ddpg.process import keep_freed_memory
+from ddpg.configuration.models import AgentConfig
+from ddpg.algorithm.fused import FusedDDPG
+from ddpg.run.process import keep_freed_memory
 k = int(sys.argv[2])
 if sys.argv[1] == "keep":
     assert keep_freed_memory(k)

@@ -18,13 +18,13 @@ from app.compare import CompareError, compare_groups
 from app.verdicts import Options
 from app.store import RunStore
 from conftest import ROOT, TINY, run_cli
-from ddpg.checkout import checkout_state
-from ddpg.config import RunConfig
-from ddpg.device import bf16_products_available
-from ddpg.events import Episode, Finished
-from ddpg.machine import machine
-from ddpg.presets import build_config
-from ddpg.provenance import config_file_text, reproducing_config, resolved_precision
+from ddpg.run.checkout import checkout_state
+from ddpg.configuration.models import RunConfig
+from ddpg.algorithm.device import bf16_products_available
+from ddpg.run.events import Episode, Finished
+from ddpg.run.machine import machine
+from ddpg.configuration.presets import build_config
+from ddpg.run.provenance import config_file_text, reproducing_config, resolved_precision
 
 # What a run records beside its precision, by key, with the distribution it names.
 VERSIONS = {"torch": "torch", "gymnasium": "gymnasium", "numpy": "numpy", "box2d": "box2d", "mujoco": "mujoco",

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from ddpg.checkpoint import LATEST, load_checkpoint
-from ddpg.config import RunConfig
-from ddpg.events import Episode, Eval, Finished
-from ddpg.trainer import resume, train
+from ddpg.checkpoints.files import LATEST, load_checkpoint
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Episode, Eval, Finished
+from ddpg.run.trainer import resume, train
 
 STRATEGIES = {
     "uniform": {"kind": "uniform"},

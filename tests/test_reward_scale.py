@@ -8,7 +8,7 @@ import pytest
 
 from bench import reward_scale
 from conftest import needs_mujoco
-from ddpg.presets import presets_dir
+from ddpg.configuration.presets import presets_dir
 from test_mujoco_presets import ENVS, PENDULUM_SIGMA, TUNED_BETA
 
 

@@ -17,7 +17,7 @@ from test_faults import episode_rows
 
 from app.headless import run_headless
 from app.store import RunRow, RunStore
-from ddpg.config import RunConfig
+from ddpg.configuration.models import RunConfig
 
 pytestmark = pytest.mark.slow  # the installed entry point, a training child
 

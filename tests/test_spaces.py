@@ -1,4 +1,4 @@
-"""Search spaces (ddpg/spaces.py), a trial's value and pruning curve (app/tuning/objective.py)
+"""Search spaces (ddpg/configuration/spaces.py), a trial's value and pruning curve (app/tuning/objective.py)
 and the seeded sampler (app/tuning/study.py), in-process: `tune` itself is in test_tune.py."""
 
 import math
@@ -10,8 +10,8 @@ from scipy.stats import bootstrap, trim_mean
 from app.store import RunStore
 from app.tuning.objective import SeedMeanCurve, trial_value
 from app.tuning.study import OptunaStudy
-from ddpg.presets import build_config, parse_set
-from ddpg.spaces import (SpaceError, base_values, check_space, load_space, parse_space, space_base, space_names,
+from ddpg.configuration.presets import build_config, parse_set
+from ddpg.configuration.spaces import (SpaceError, base_values, check_space, load_space, parse_space, space_base, space_names,
                          trial_configs)
 from sweep_helpers import record_episodes
 

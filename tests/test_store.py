@@ -7,8 +7,8 @@ import pytest
 
 from app.store import DB_NAME, RunStore, StoreError, export_csv
 from app.tui.history import RunHistory
-from ddpg.config import RunConfig
-from ddpg.events import Episode, Eval, Finished, Update
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Episode, Eval, Finished, Update
 
 
 def fill_store(store: RunStore) -> str:
@@ -129,7 +129,7 @@ def test_a_restart_drops_the_rows_its_crashed_process_wrote_after_the_checkpoint
     crashed process stored after it is gone before the resumed run trains a step, and stays
     gone where the resumed run stops short of where the crash was."""
     from app.recording import RunRecorder
-    from ddpg.events import Checkpoint, RunStarted
+    from ddpg.run.events import Checkpoint, RunStarted
 
     def started(step=0, episode=0):
         return RunStarted("Pendulum-v1", "uniform", 3, 1, 1000, None, 0, step, episode)

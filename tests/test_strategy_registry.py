@@ -17,9 +17,9 @@ from toy_strategy import ToyStrategy
 
 from conftest import ROOT, TINY, run_cli
 from ddpg import strategies
-from ddpg.replay import make_buffer
-from ddpg.config import RunConfig
-from ddpg.presets import build_config, describe_errors
+from ddpg.strategies.make_buffer import make_buffer
+from ddpg.configuration.models import RunConfig
+from ddpg.configuration.presets import build_config, describe_errors
 
 TESTS = Path(__file__).resolve().parent
 
@@ -63,7 +63,7 @@ def test_make_buffer_and_the_memory_check_use_its_declaration(toy):
     for i in range(10):
         buf.add([0.0] * 3, [0.0] * 2, float(i), [0.0] * 3, False)
     assert set(buf.sample(64).indices.tolist()) <= set(range(5, 10))
-    from ddpg.resources import buffer_bytes
+    from ddpg.run.resources import buffer_bytes
 
     config = build_config(None, {"buffer": {"size": 100, "strategy": {"kind": "toy"}}})
     assert buffer_bytes(config) == 100 * 4 * (2 * 3 + 1 + 2)  # Pendulum, no sampler bytes

@@ -14,8 +14,8 @@ from app.store import RunStore, StoreError
 from app.sweeps.curves import seed_band
 from app.sweeps.feed import SweepFeed
 from app.sweeps.reader import SweepReader
-from ddpg.events import Episode
-from ddpg.presets import build_config
+from ddpg.run.events import Episode
+from ddpg.configuration.presets import build_config
 
 
 def test_band_averages_the_trials_that_reached_each_episode():

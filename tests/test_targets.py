@@ -1,6 +1,6 @@
 """The target networks: the TD target bootstraps from them, not from the online networks, on
 both update paths; and with batch norm the targets carry the online networks' running
-statistics (ddpg.agent.DDPGAgent._soft_update copies them).
+statistics (ddpg.algorithm.agent.DDPGAgent._soft_update copies them).
 
 A fresh agent's targets are copies of its online networks, so a check on a fresh agent cannot
 tell which pair the target used: here the targets are first moved away from the online
@@ -13,10 +13,10 @@ import dataclasses
 import pytest
 import torch
 
-from ddpg.agent import DDPGAgent, make_agent
-from ddpg.config import AgentConfig
-from ddpg.fused import FusedAgent
-from ddpg.networks import Actor, Critic
+from ddpg.algorithm.agent import DDPGAgent, make_agent
+from ddpg.configuration.models import AgentConfig
+from ddpg.algorithm.fused import FusedAgent
+from ddpg.algorithm.networks import Actor, Critic
 from test_agent import random_batch
 
 OBS, ACT, GAMMA = 4, 2, 0.9

@@ -29,8 +29,8 @@ from app.tensorboard import NAME_TAG, RunAbout, TensorBoardWriter, check_log_dir
 from app.tfevents import (HPARAMS_SUCCESS, crc32c, event, masked_crc32c, new_event_file_path, session_end_value,
                           session_start_value, text_value, tfrecord)
 from conftest import CLI, TINY, checkpoint_growth, run_cli
-from ddpg.config import RunConfig
-from ddpg.events import Checkpoint, Episode, Eval, Finished, RunStarted, Update
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Checkpoint, Episode, Eval, Finished, RunStarted, Update
 
 
 def f32(value: float) -> float:

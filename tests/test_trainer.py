@@ -6,9 +6,9 @@ import pytest
 
 from app.headless import run_headless
 from app.store import RunStore
-from ddpg.config import RunConfig
-from ddpg.events import Checkpoint, Episode, Eval, Finished, RunStarted, Update
-from ddpg.trainer import Trainer, train
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Checkpoint, Episode, Eval, Finished, RunStarted, Update
+from ddpg.run.trainer import Trainer, train
 
 
 class CountdownEnv(gym.Env):
@@ -133,7 +133,7 @@ def test_checkpoints_are_written_at_episode_boundaries(tmp_path):
 @pytest.mark.slow
 def test_pendulum_uniform_preset_learns():
     """The shipped preset on a CI budget: noise-free evaluation better than -400."""
-    from ddpg.presets import build_config
+    from ddpg.configuration.presets import build_config
 
     # 5,000 steps: seed 0 evaluates at -515 after 3,000 steps, -251 after 4,000, -183 after
     # 5,000 and -166 after 7,000 here, so the bar is cleared a phase of learning early.
@@ -158,7 +158,7 @@ gym.register("TestPoisoned-v0", entry_point=PoisonedEnv)
 
 
 def test_nan_losses_fail_the_run_with_the_step_and_keep_the_last_good_checkpoint(tmp_path):
-    from ddpg.checkpoint import LATEST, load_checkpoint
+    from ddpg.checkpoints.files import LATEST, load_checkpoint
 
     events = list(train(config(env="TestPoisoned-v0", steps=2000, checkpoint_every=2, eval_every=10_000),
                         checkpoint_dir=tmp_path))

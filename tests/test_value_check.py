@@ -7,8 +7,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from ddpg.config import RunConfig
-from ddpg.trainer import Trainer, _tail_steps, _value_states
+from ddpg.configuration.models import RunConfig
+from ddpg.run.trainer import Trainer, _tail_steps, _value_states
 
 REWARD, LIMIT = -2.0, 100
 

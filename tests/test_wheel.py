@@ -91,7 +91,7 @@ def test_the_wheel_carries_every_module_the_presets_and_the_grids(wheel):
 
 def test_the_installed_package_is_the_wheel_not_the_checkout(fresh_venv):
     python = fresh_venv / "bin" / "python"
-    where = check_call(python, "-c", "import ddpg, app; from ddpg.presets import presets_dir; "
+    where = check_call(python, "-c", "import ddpg, app; from ddpg.configuration.presets import presets_dir; "
                                      "print(ddpg.__file__, app.__file__, presets_dir(), sep='\\n')",
                        cwd=fresh_venv, env=outside_the_checkout())
     for path in where.stdout.split():

@@ -22,7 +22,7 @@ from app.recording import RunRecorder, set_aside_checkpoints_ahead_of_the_store,
 from app.signals import graceful_stop
 from app.store import RunStore, StoreError
 from app.sweeps.records import SweepRecords, TrialRow
-from ddpg.events import Episode, Event, Finished, RunStarted
+from ddpg.run.events import Episode, Event, Finished, RunStarted
 
 Backend = Callable[[RunStore, list[TrialRow], Callable[[], bool]], Iterator[tuple[int, Event]]]
 

@@ -17,10 +17,10 @@ from app.runner import PopulationProcess, TrainingProcess
 from app.store import RunStore
 from app.sweeps.records import TrialRow
 from app.training_child import LOG_NAME, child_resume_main
-from ddpg.checkpoint_names import LATEST
-from ddpg.config import RunConfig
-from ddpg.events import Event
-from ddpg.population_rules import population_key
+from ddpg.checkpoints.names import LATEST
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Event
+from ddpg.run.population_rules import population_key
 
 _IDLE_S = 0.05
 

@@ -22,8 +22,8 @@ from app.store import RunStore
 from app.sweeps.driver import Backend
 from app.sweeps.errors import SweepError
 from app.sweeps.records import TrialRow
-from ddpg.config import RunConfig
-from ddpg.events import Event, Finished, RunStarted
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Event, Finished, RunStarted
 
 try:
     import ray

@@ -20,8 +20,8 @@ from ray import tune
 
 from app.run_lock import hold_run_lock
 from app.training_child import LOG_NAME, redirect_output
-from ddpg.config import RunConfig
-from ddpg.events import Checkpoint, Episode, Event, Finished
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Checkpoint, Episode, Event, Finished
 
 POINTER = "checkpoint.json"
 
@@ -84,8 +84,8 @@ def claim_run(run_dir: Path) -> None:
 def run_events(config: RunConfig, run_dir: Path, should_stop) -> Iterator[Event]:
     """The run's events: continued from ``latest.pt`` in its folder where there is one (a
     retry, or a resumed sweep or study: RunStarted says where it restarts), else fresh."""
-    from ddpg.checkpoint import LATEST
-    from ddpg.trainer import resume, train
+    from ddpg.checkpoints.files import LATEST
+    from ddpg.run.trainer import resume, train
 
     if (run_dir / LATEST).exists():
         return resume(run_dir / LATEST, should_stop=should_stop, checkpoint_dir=run_dir)
@@ -94,7 +94,7 @@ def run_events(config: RunConfig, run_dir: Path, should_stop) -> Iterator[Event]
 
 def train_trial(params: dict, *, channel, trials: dict[int, tuple[str, str]]) -> None:
     """``params["trial"]``: the trial's index; ``trials``: index -> (run folder, config JSON)."""
-    from ddpg.process import prepare_training_process
+    from ddpg.run.process import prepare_training_process
 
     trial = params["trial"]
     run_dir, config_json = Path(trials[trial][0]), trials[trial][1]

@@ -12,7 +12,7 @@ import time
 from dataclasses import dataclass
 
 from app.store import RunStore, StoreError, check_run_id
-from ddpg.grids import Trial
+from ddpg.configuration.grids import Trial
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS sweeps (

@@ -10,7 +10,7 @@ from app.sweeps.cores import default_workers
 from app.sweeps.driver import Backend, drive_sweep, local_backend
 from app.sweeps.errors import SweepError
 from app.sweeps.records import SweepRecords
-from ddpg.grids import GridError, Trial, grid_to_json, load_grid, trials
+from ddpg.configuration.grids import GridError, Trial, grid_to_json, load_grid, trials
 
 
 def plan(grid: str, overrides: list[dict[str, Any]], seeds: int | None, seed_start: int | None = None) -> list[Trial]:

@@ -13,8 +13,8 @@ from pathlib import Path
 from textual.app import App
 from textual.binding import Binding
 
-from ddpg.config import RunConfig
-from ddpg.events import Finished
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Finished
 from app.runner import RecordedRun
 from app.training_child import child_main
 from app.store import RunStore, StoreError
@@ -155,7 +155,7 @@ class DashboardApp(App, inherit_bindings=False):
 
     def watch_agent(self, run_id: str) -> None:
         """The run's policy from its latest checkpoint, played in the terminal."""
-        from ddpg.checkpoint import LATEST
+        from ddpg.checkpoints.files import LATEST
 
         from app.tui.screens.agent import AgentScreen
 

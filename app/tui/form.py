@@ -16,9 +16,9 @@ from typing import Any
 from pydantic import ValidationError
 
 from ddpg import strategies
-from ddpg.atomic import atomic_write
-from ddpg.config import RunConfig
-from ddpg.presets import (
+from ddpg.checkpoints.atomic import atomic_write
+from ddpg.configuration.models import RunConfig
+from ddpg.configuration.presets import (
     PresetError, build_config, config_to_toml, describe_errors, field_overrides, parse_set, parse_value,
 )
 

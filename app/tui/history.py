@@ -13,8 +13,8 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from app.stats import ROLLING_WINDOW
-from ddpg.config import RunConfig, StratifiedStrategy, stored_config
-from ddpg.events import Episode, Eval, Event, Finished, RunStarted, Update
+from ddpg.configuration.models import RunConfig, StratifiedStrategy, stored_config
+from ddpg.run.events import Episode, Eval, Event, Finished, RunStarted, Update
 
 RATE_WINDOW_S = 30.0  # steps/s is measured over the last half minute of arrivals
 

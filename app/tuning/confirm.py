@@ -23,10 +23,10 @@ from app.store import RunStore, StoreError
 from app.sweeps.records import SweepRecords
 from app.tuning.records import StudyRecords, StudyRow
 from app.tuning.report import best_trial
-from ddpg.config import RunConfig, stored_config
-from ddpg.grids import Configuration, GridError, Trial, base_data, build_configuration
-from ddpg.presets import describe_errors
-from ddpg.spaces import space_from_json
+from ddpg.configuration.models import RunConfig, stored_config
+from ddpg.configuration.grids import Configuration, GridError, Trial, base_data, build_configuration
+from ddpg.configuration.presets import describe_errors
+from ddpg.configuration.spaces import space_from_json
 
 DEFAULT_SEEDS = 10
 BEST = "best"

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 from app.sweeps.reader import Budget, SweepReader
 from app.tuning.records import ENDED, StudyRow, StudyTrial, find_study, read_study_trials
-from ddpg.spaces import space_from_json
+from ddpg.configuration.spaces import space_from_json
 
 
 @dataclass

@@ -25,7 +25,7 @@ from ray.tune.search.optuna import OptunaSearch
 from app.sweeps.ray_backend import Channel
 from app.tuning.ray_trial import REPORTED, SEEDS, TRIAL
 from app.tuning.study import OptunaStudy, suggest
-from ddpg.events import Episode, Event, RunStarted
+from ddpg.run.events import Episode, Event, RunStarted
 
 METRIC, TIME = "value", "episode"  # what a trial reports to Tune (app.tuning.ray_trial)
 REDUCTION = 2  # ASHA keeps the better half at each rung, as the median pruner keeps trials above the median

@@ -24,8 +24,8 @@ from app.sweeps.ray_trial import (DriverLink, check_retry_sees_its_checkpoint, c
                                   run_events)
 from app.tuning.objective import SeedMeanCurve
 from app.tuning.records import run_id_of
-from ddpg.events import Checkpoint, Episode, Event, Finished, RunStarted
-from ddpg.spaces import space_from_json, trial_configs
+from ddpg.run.events import Checkpoint, Episode, Event, Finished, RunStarted
+from ddpg.configuration.spaces import space_from_json, trial_configs
 
 # The keys of a Tune trial's config beside its parameters (dotted fields, never these).
 TRIAL, SEEDS, REPORTED = "trial", "seeds", "reported"  # Optuna's number; the seeds to train; the last episode reported
@@ -34,10 +34,10 @@ TRIAL, SEEDS, REPORTED = "trial", "seeds", "reported"  # Optuna's number; the se
 def train_study_trial(config: dict, *, channel, study: dict) -> None:
     """``config``: the trial's parameters and number, the seeds to train and the episode its
     curve was reported up to; ``study``: its id, runs folder, space, base and overrides."""
-    from ddpg.checkpoint import LATEST
-    from ddpg.population import train_population
-    from ddpg.population_rules import population_key
-    from ddpg.process import prepare_training_process
+    from ddpg.checkpoints.files import LATEST
+    from ddpg.run.population import train_population
+    from ddpg.run.population_rules import population_key
+    from ddpg.run.process import prepare_training_process
 
     number, todo = config[TRIAL], config[SEEDS]
     link = DriverLink(channel, number)

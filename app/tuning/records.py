@@ -19,7 +19,7 @@ from typing import Any
 
 from app.store import RUN_ID_PATTERN, RunStore, StoreError
 from app.sweeps.records import TrialRow
-from ddpg.grids import Trial
+from ddpg.configuration.grids import Trial
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS studies (

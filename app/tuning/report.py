@@ -15,9 +15,9 @@ from rich.table import Table
 
 from app.store import RunStore
 from app.tuning.records import StudyRow, StudyTrial
-from ddpg.atomic import atomic_write
-from ddpg.config import stored_config
-from ddpg.provenance import config_file_text
+from ddpg.checkpoints.atomic import atomic_write
+from ddpg.configuration.models import stored_config
+from ddpg.run.provenance import config_file_text
 
 TOP = 5
 
@@ -141,7 +141,7 @@ def print_result(console: Console, study: StudyRow, trials: list[StudyTrial],
 
 def best_preset_text(store: RunStore, study: StudyRow, best: StudyTrial, trials: int) -> str:
     """The best trial's first run (seed 0) as a preset: its config as the run resolved it
-    (``ddpg.provenance.config_file_text``), under a head naming the study and the value."""
+    (``ddpg.run.provenance.config_file_text``), under a head naming the study and the value."""
     run = store.get_run(best.run_ids[0])
     recorded = json.loads(run.provenance_json) if run.provenance_json else {}
     interval = "" if best.ci_low is None else f" (95% interval {fmt_value(best.ci_low)} .. {fmt_value(best.ci_high)})"

@@ -23,7 +23,7 @@ import optuna
 from optuna.distributions import BaseDistribution, CategoricalDistribution, FloatDistribution, IntDistribution
 from optuna.trial import FrozenTrial, TrialState
 
-from ddpg.spaces import Param, Space
+from ddpg.configuration.spaces import Param, Space
 
 STORAGE_NAME = "optuna.sqlite"
 PRUNERS = ("median", "none")

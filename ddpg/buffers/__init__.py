@@ -1,5 +1,5 @@
 """Replay buffers: ring storage plus one sampler per strategy (declared in ddpg.strategies;
-``ddpg.replay.make_buffer`` builds one from a strategy)."""
+``ddpg.strategies.make_buffer.make_buffer`` builds one from a strategy)."""
 
 from ddpg.buffers.base import Batch, ReplayBuffer, Sampler
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, ClassVar
 
-from ddpg.model import ConfigModel
+from ddpg.strict_model import ConfigModel
 
 if TYPE_CHECKING:
     from ddpg.buffers.base import Sampler

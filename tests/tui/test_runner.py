@@ -12,7 +12,7 @@ from tui_helpers import tiny_config
 from app.runner import RecordedRun, TrainingProcess
 from app.store import RunStore
 from app.training_child import redirect_output
-from ddpg.events import Finished
+from ddpg.run.events import Finished
 
 pytestmark = pytest.mark.slow  # training children
 

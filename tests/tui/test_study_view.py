@@ -28,7 +28,7 @@ from app.tui.screens.sweep import SweepScreen
 from app.tui.widgets.study_chart import StudyChart
 from app.tui.widgets.study_table import StudyTable
 from app.tuning.records import StudyRecords
-from ddpg.spaces import space_from_json, trial_configs
+from ddpg.configuration.spaces import space_from_json, trial_configs
 from test_tui_terminal import SOCKET, TMUX, keys, tmux, wait_screen
 from test_tune import SHORT, STEPS, _runs, _trials
 

@@ -23,7 +23,7 @@ from app.tui.screens.sweep import SweepScreen
 from app.tui.widgets.sweep_chart import SweepChart
 from app.tui.widgets.sweep_legend import SweepLegend
 from app.tui.widgets.trials_table import TrialsTable
-from ddpg.events import Finished
+from ddpg.run.events import Finished
 
 SIZES = [(80, 24), (160, 48)]
 UNIFORM, SOFTMAX = [0, 1, 2], [3, 4, 5]  # trials of each configuration (configuration-major)

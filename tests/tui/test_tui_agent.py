@@ -11,8 +11,8 @@ from app.tui.app import make_app
 from app.tui.screens.agent import AgentScreen
 from app.tui.widgets.agent_view import HALF_BLOCK, AgentView, fit_pixels
 from conftest import needs_mujoco, require_renderer, run_cli
-from ddpg.render import policy_frames
-from ddpg.trainer import train
+from ddpg.run.render import policy_frames
+from ddpg.run.trainer import train
 
 
 def trained_run(runs_dir, run_id="watched", preset="pendulum-uniform") -> str:

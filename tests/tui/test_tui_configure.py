@@ -7,7 +7,7 @@ from tui_helpers import run_async
 from app.tui.app import make_app
 from app.tui.screens.configure import ConfigureScreen
 from app.tui.screens.live import LiveScreen
-from ddpg.presets import build_config
+from ddpg.configuration.presets import build_config
 from textual.widgets import Button, Input, Select
 
 
@@ -133,7 +133,7 @@ def _idle_child(config_json, events, running, stop, *rest):
 
 
 def test_start_runs_the_clis_preflight_and_shows_why_it_cannot_start(runs_dir, monkeypatch):
-    monkeypatch.setattr("ddpg.resources.available_bytes", lambda: 2**30)
+    monkeypatch.setattr("ddpg.run.resources.available_bytes", lambda: 2**30)
 
     async def scenario():
         app = make_app(runs_dir, target=_idle_child)

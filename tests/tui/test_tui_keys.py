@@ -17,7 +17,7 @@ from app.tui.app import QUIT_MESSAGE, make_app
 from app.tui.screens.configure import ConfigureScreen
 from app.tui.screens.confirm import ConfirmScreen
 from app.tui.screens.live import LiveScreen
-from ddpg.checkpoint import LATEST
+from ddpg.checkpoints.files import LATEST
 from test_tui_terminal import SOCKET, TMUX, episodes, keys, tmux, wait_screen
 
 pytestmark = pytest.mark.slow  # a real training child under the dashboard, a terminal

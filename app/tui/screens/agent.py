@@ -42,7 +42,7 @@ class AgentScreen(Screen):
 
     @work(thread=True, exclusive=True, exit_on_error=False)
     def play(self) -> None:
-        from ddpg.render import policy_frames
+        from ddpg.run.render import policy_frames
 
         worker = get_current_worker()
         for frame in policy_frames(self.checkpoint, seed=self.seed, max_steps=self.max_steps):

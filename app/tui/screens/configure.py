@@ -15,10 +15,10 @@ from textual.suggester import SuggestFromList
 from textual.widgets import Button, Footer, Input, Label, Select, Static
 
 from ddpg import strategies
-from ddpg.config import RunConfig
-from ddpg.envs import continuous_env_ids
-from ddpg.preflight import PreflightError, preflight
-from ddpg.presets import PresetError, build_config, describe_errors, load_preset, preset_names
+from ddpg.configuration.models import RunConfig
+from ddpg.envs.make import continuous_env_ids
+from ddpg.run.preflight import PreflightError, preflight
+from ddpg.configuration.presets import PresetError, build_config, describe_errors, load_preset, preset_names
 from app.tui.form import (
     BUDGET_KINDS,
     FormResult,

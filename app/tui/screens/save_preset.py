@@ -12,7 +12,7 @@ from textual.containers import Horizontal, Vertical
 from textual.screen import ModalScreen
 from textual.widgets import Button, Input, Label, Static
 
-from ddpg.config import RunConfig
+from ddpg.configuration.models import RunConfig
 from app.tui.form import save_preset
 
 

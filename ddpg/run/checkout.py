@@ -13,7 +13,7 @@ import os
 import subprocess
 from pathlib import Path
 
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
 UNKNOWN = "unknown"
 TIMEOUT_S = 10.0
 # Where these are set (a git hook, say), git would read another repository than the one asked.

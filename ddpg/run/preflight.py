@@ -3,10 +3,10 @@ is allocated or spawned. The CLI and the dashboard both call it on the config th
 
 from __future__ import annotations
 
-from ddpg.config import RunConfig
-from ddpg.device import check_machine
-from ddpg.envs import check_continuous_env
-from ddpg.resources import InsufficientMemory, check_buffer_fits
+from ddpg.configuration.models import RunConfig
+from ddpg.algorithm.device import check_machine
+from ddpg.envs.make import check_continuous_env
+from ddpg.run.resources import InsufficientMemory, check_buffer_fits
 
 
 class PreflightError(ValueError):
@@ -27,7 +27,7 @@ def check_env(env_id: str) -> None:
 
 
 def preflight(config: RunConfig) -> None:
-    """This machine can train the agent as configured (``ddpg.device``: the GPU asked for is there,
+    """This machine can train the agent as configured (``ddpg.algorithm.device``: the GPU asked for is there,
     bfloat16 products where asked for), the env can be made (``check_env``), and a full buffer
     fits in the memory free now; raises PreflightError otherwise."""
     try:

@@ -35,10 +35,10 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, ValidationError, field_validator, model_validator
 
-from ddpg.config import RunConfig
-from ddpg.grids import (FIELD_PATTERN, GridError, Trial, base_data, build_configuration, load_shipped_or_path,
+from ddpg.configuration.models import RunConfig
+from ddpg.configuration.grids import (FIELD_PATTERN, GridError, Trial, base_data, build_configuration, load_shipped_or_path,
                         toml_names)
-from ddpg.presets import describe_errors, flat_fields, presets_dir
+from ddpg.configuration.presets import describe_errors, flat_fields, presets_dir
 
 
 

@@ -8,7 +8,7 @@ from functools import lru_cache
 import gymnasium as gym
 import numpy as np
 
-from ddpg.gl_platform import choose_platform
+from ddpg.envs.gl_platform import choose_platform
 
 # Shown first in pickers; any other registered continuous-action id works too.
 FEATURED_ENVS = ("Pendulum-v1", "BipedalWalker-v3")
@@ -145,7 +145,7 @@ def uses_mujoco(env_id: str) -> bool:
 
 def create_env(env_id: str, render_mode: str | None = None) -> gym.Env:
     """``gym.make``, the process readied for a MuJoCo env first: MuJoCo's warnings routed,
-    and, to render, an OpenGL platform chosen (``ddpg.gl_platform``: raises NoRenderer)."""
+    and, to render, an OpenGL platform chosen (``ddpg.envs.gl_platform``: raises NoRenderer)."""
     if uses_mujoco(env_id):
         _route_mujoco_warnings()
         if render_mode is not None:

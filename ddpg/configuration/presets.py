@@ -19,7 +19,7 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from ddpg import strategies
-from ddpg.config import RunConfig
+from ddpg.configuration.models import RunConfig
 
 MAX_PRESET_BYTES = 256 * 1024
 
@@ -38,7 +38,7 @@ def presets_dir() -> Path:
     packaged = resources.files("ddpg") / "_presets"
     if isinstance(packaged, Path) and packaged.is_dir():
         return packaged
-    return Path(__file__).resolve().parents[1] / "presets"
+    return Path(__file__).resolve().parents[2] / "presets"
 
 
 def preset_names() -> list[str]:

@@ -1,4 +1,4 @@
-"""The DDPG update of ``ddpg.agent`` without autograd, for K agents at once.
+"""The DDPG update of ``ddpg.algorithm.agent`` without autograd, for K agents at once.
 
 Each network's layers are stacked along a leading member dimension (weights ``(K, in, out)``),
 so one batched matrix product serves a whole population; a single run is K = 1. Gradients
@@ -14,11 +14,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ddpg.config import AgentConfig
-from ddpg.device import resolve_bf16, resolve_device
-from ddpg.networks import Actor, Critic
-from ddpg.stacked import StackedAdam, StackedMLP
-from ddpg.update_stats import UpdateStats
+from ddpg.configuration.models import AgentConfig
+from ddpg.algorithm.device import resolve_bf16, resolve_device
+from ddpg.algorithm.networks import Actor, Critic
+from ddpg.algorithm.stacked import StackedAdam, StackedMLP
+from ddpg.algorithm.update_stats import UpdateStats
 
 
 class StackedPolicy:
@@ -133,7 +133,7 @@ class FusedDDPG(StackedPolicy):
             self.critic_target.flat.lerp_(self.critic.flat, self.critic_tau)
         return UpdateStats(critic_loss, -q_pi.mean(dim=(1, 2)), q.mean(dim=(1, 2)), td)
 
-    # -- one member in the layout of ddpg.agent.DDPGAgent.state_dict ----------------------
+    # -- one member in the layout of ddpg.algorithm.agent.DDPGAgent.state_dict ----------------------
     def member_state_dict(self, k: int) -> dict:
         state = {"actor": self.actor.member_state_dict(k), "critic": self.critic.member_state_dict(k),
                  "actor_opt": self.actor_opt.member_state_dict(k),
@@ -155,7 +155,7 @@ class FusedDDPG(StackedPolicy):
 
 class MemberAgent:
     """Member k of a ``FusedDDPG``, with the single agent's interface for acting, evaluating
-    and checkpoints; whoever owns the ``FusedDDPG`` updates it (``ddpg.population``)."""
+    and checkpoints; whoever owns the ``FusedDDPG`` updates it (``ddpg.run.population``)."""
 
     def __init__(self, fused: FusedDDPG, k: int = 0):
         self.fused, self.k = fused, k
@@ -178,7 +178,7 @@ class MemberAgent:
 
 
 class FusedAgent(MemberAgent):
-    """One agent on the fused path, with ``ddpg.agent.DDPGAgent``'s interface: the only
+    """One agent on the fused path, with ``ddpg.algorithm.agent.DDPGAgent``'s interface: the only
     member of its own ``FusedDDPG``, which it updates itself."""
 
     def __init__(self, obs_dim: int, act_dim: int, config: AgentConfig):

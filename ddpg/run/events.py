@@ -1,4 +1,4 @@
-"""Typed events yielded by ``ddpg.trainer.train``: the one stream every view and sink reads.
+"""Typed events yielded by ``ddpg.run.trainer.train``: the one stream every view and sink reads.
 
 Each event turns into a flat JSON-able dict with ``to_dict()``; ``event`` names its kind.
 """
@@ -46,14 +46,14 @@ class RunStarted(Event):
     seed: int
     start_step: int = 0  # > 0 when resumed from a checkpoint
     start_episode: int = 0
-    # What this machine resolved the run to: product precision, versions (ddpg.provenance).
+    # What this machine resolved the run to: product precision, versions (ddpg.run.provenance).
     provenance: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, slots=True)
 class Episode(Event):
     """A training episode ended. ``distance``: how far it carried the body along x, in the
-    env's length unit, for envs that report a position (``ddpg.envs.EpisodeProgress``)."""
+    env's length unit, for envs that report a position (``ddpg.envs.make.EpisodeProgress``)."""
 
     name: ClassVar[str] = "episode"
     episode: int

@@ -10,10 +10,10 @@ import numpy as np
 import torch
 
 from ddpg.buffers import Batch
-from ddpg.config import AgentConfig
-from ddpg.fused import FusedAgent
-from ddpg.networks import Actor, Critic
-from ddpg.update_stats import UpdateStats
+from ddpg.configuration.models import AgentConfig
+from ddpg.algorithm.fused import FusedAgent
+from ddpg.algorithm.networks import Actor, Critic
+from ddpg.algorithm.update_stats import UpdateStats
 
 
 def _adam(params, lr: float) -> torch.optim.Adam:
@@ -36,7 +36,7 @@ def _decayed_groups(module: torch.nn.Module, weight_decay: float):
 
 
 def make_agent(obs_dim: int, act_dim: int, config: AgentConfig):
-    """The fused path (``ddpg.fused``) unless the config asks for autograd or batch norm."""
+    """The fused path (``ddpg.algorithm.fused``) unless the config asks for autograd or batch norm."""
     if config.resolved_implementation == "fused":
         return FusedAgent(obs_dim, act_dim, config)
     return DDPGAgent(obs_dim, act_dim, config)

@@ -30,8 +30,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from ddpg.config import RunConfig
-from ddpg.presets import PresetError, deep_merge, describe_errors, load_preset, presets_dir, read_toml
+from ddpg.configuration.models import RunConfig
+from ddpg.configuration.presets import PresetError, deep_merge, describe_errors, load_preset, presets_dir, read_toml
 
 MAX_TRIALS = 100_000
 

@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ddpg.checkpoint import load_policy
-from ddpg.envs import make_env, uses_mujoco
-from ddpg.gl_platform import choose_platform
+from ddpg.checkpoints.files import load_policy
+from ddpg.envs.make import make_env, uses_mujoco
+from ddpg.envs.gl_platform import choose_platform
 
 # Envs draw with pygame; without these it looks for a display and prints to stderr, which
 # would scribble over a terminal dashboard.
@@ -22,7 +22,7 @@ os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
 def renderer_for(env_id: str) -> str | None:
     """How frames of the env are drawn here: the OpenGL platform a MuJoCo env renders with
-    ('EGL', 'OSMesa'; chosen now, ``ddpg.gl_platform``), or None for an env that draws
+    ('EGL', 'OSMesa'; chosen now, ``ddpg.envs.gl_platform``), or None for an env that draws
     without OpenGL (pygame's, Box2D's and the classic ones). Raises NoRenderer."""
     return choose_platform() if uses_mujoco(env_id) else None
 

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ddpg.atomic import atomic_write
+from ddpg.checkpoints.atomic import atomic_write
 from ddpg.buffers.state_checks import check, check_keys, integer
 from ddpg.buffers.storage import COLUMNS, RingStorage
 

@@ -11,7 +11,7 @@ from typing import Annotated, Literal
 from pydantic import Field, GetCoreSchemaHandler, ValidationInfo, field_validator, model_validator
 
 from ddpg import strategies
-from ddpg.model import ConfigModel as _Model
+from ddpg.strict_model import ConfigModel as _Model
 from ddpg.strategies.base import StrategyModel
 from ddpg.strategies.per import DEFAULT_BETA_STEPS, PerStrategy
 from ddpg.strategies.softmax import SoftmaxStrategy
@@ -44,11 +44,11 @@ class EnvConfig(_Model):
     def _usable_here(cls, env_id: str, info: ValidationInfo) -> str:
         """A config given here must name a registered env with continuous actions. Whether
         this machine can make it (its package, mujoco say, is installed) is checked before a
-        run starts (``ddpg.preflight``), as a GPU is, so a preset of a MuJoCo env still reads
+        run starts (``ddpg.run.preflight``), as a GPU is, so a preset of a MuJoCo env still reads
         and lists where MuJoCo is missing. A stored config (``stored_config``) skips the
         check, so runs of an env not registered here still list, export and compare."""
         if not (info.context or {}).get("stored"):
-            from ddpg.envs import EnvNotCreatable, check_continuous_env  # gymnasium: not for commands that only read
+            from ddpg.envs.make import EnvNotCreatable, check_continuous_env  # gymnasium: not for commands that only read
 
             try:
                 check_continuous_env(env_id)

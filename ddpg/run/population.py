@@ -1,5 +1,5 @@
 """K independent DDPG agents trained in one process: one env, buffer, strategy, noise and
-random streams each, and one batched update for all of them (``ddpg.fused``).
+random streams each, and one batched update for all of them (``ddpg.algorithm.fused``).
 
 Each member is a ``Trainer`` whose agent is a view into the shared ``FusedDDPG``, so a
 member behaves, checkpoints and resumes like a single run; with K = 1 it *is* one.
@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ddpg.config import RunConfig
-from ddpg.events import Event
-from ddpg.fused import FusedDDPG, MemberAgent
-from ddpg.population_rules import check_population
-from ddpg.trainer import Trainer, run_loop
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Event
+from ddpg.algorithm.fused import FusedDDPG, MemberAgent
+from ddpg.run.population_rules import check_population
+from ddpg.run.trainer import Trainer, run_loop
 
 
 class Population:

@@ -1,4 +1,4 @@
-"""K MLPs of one shape as stacked tensors, and Adam over them, for ``ddpg.fused``.
+"""K MLPs of one shape as stacked tensors, and Adam over them, for ``ddpg.algorithm.fused``.
 
 Each network's parameters live in one flat tensor, layer by layer: layer i's weights are a
 contiguous ``(K, in, out)`` block, its biases a ``(K, 1, out)`` block. A side input (the
@@ -24,7 +24,7 @@ _FUSED_ADAM = getattr(torch, "_fused_adam_", None)
 
 class _Bf16Products:
     """float32 in and out, bfloat16 multiplies with float32 accumulation (oneDNN; only where
-    ``ddpg.device.bf16_products_available``). A plain class, not @contextmanager: it is
+    ``ddpg.algorithm.device.bf16_products_available``). A plain class, not @contextmanager: it is
     entered for every hidden-layer product of an update."""
 
     def __enter__(self):
@@ -202,7 +202,7 @@ class StackedMLP:
         return all(bool(torch.isfinite(p).all()) for p in self.params)
 
     def member_state_dict(self, k: int) -> dict[str, torch.Tensor]:
-        """Member k in ``nn.Sequential`` layout (``net.{2i}.weight``), as ``ddpg.networks`` saves."""
+        """Member k in ``nn.Sequential`` layout (``net.{2i}.weight``), as ``ddpg.algorithm.networks`` saves."""
         state = {}
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             state[f"net.{2 * i}.weight"] = w[k].t().cpu().clone()  # checkpoints hold CPU tensors

@@ -1,6 +1,6 @@
 """The configuration reference (docs/configuration.md), generated from the pydantic models.
 
-    python -m ddpg.reference > docs/configuration.md
+    python -m ddpg.configuration.reference_page > docs/configuration.md
 
 Everything comes from the models themselves: field names, annotations, defaults, the
 constraints pydantic keeps in ``FieldInfo.metadata``, descriptions, aliases and model
@@ -18,9 +18,9 @@ from typing import Annotated, Any, Literal, Union, get_args, get_origin
 from pydantic import AliasChoices, AliasPath, BaseModel
 from pydantic.fields import FieldInfo
 
-from ddpg.config import RunConfig
+from ddpg.configuration.models import RunConfig
 
-COMMAND = "python -m ddpg.reference > docs/configuration.md"
+COMMAND = "python -m ddpg.configuration.reference_page > docs/configuration.md"
 
 INTRO = """\
 # Configuration reference

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ddpg.config import NoiseConfig
+from ddpg.configuration.models import NoiseConfig
 
 
 class GaussianNoise:

@@ -1,5 +1,5 @@
 """The machine a run trains on, as its provenance records it: the OS, the CPU model and the
-instruction sets that decide the products' precision (``ddpg.device.resolve_bf16``).
+instruction sets that decide the products' precision (``ddpg.algorithm.device.resolve_bf16``).
 
 Read from ``/proc/cpuinfo`` on Linux, from ``platform`` elsewhere; never raises.
 """

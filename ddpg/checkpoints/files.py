@@ -1,5 +1,5 @@
 """Checkpoints: a torch file of tensors and plain values, never a pickle of objects, and the
-replay buffer's rows in chunk files beside it (``ddpg.storage_chunks``).
+replay buffer's rows in chunk files beside it (``ddpg.checkpoints.buffer_chunks``).
 
 Saved with ``torch.save`` and loaded with ``torch.load(weights_only=True)``, which refuses
 anything but tensors, numbers, strings and containers of them, so a tampered file cannot
@@ -17,12 +17,12 @@ from typing import Any
 
 import torch
 
-from ddpg import storage_chunks
-from ddpg.atomic import atomic_write
+from ddpg.checkpoints import buffer_chunks
+from ddpg.checkpoints.atomic import atomic_write
 from ddpg.buffers.storage import RingStorage
-from ddpg.checkpoint_names import LATEST, CheckpointError, CheckpointWriteError
-from ddpg.config import RunConfig, stored_config
-from ddpg.networks import Actor
+from ddpg.checkpoints.names import LATEST, CheckpointError, CheckpointWriteError
+from ddpg.configuration.models import RunConfig, stored_config
+from ddpg.algorithm.networks import Actor
 
 FORMAT = "ddpg-tui-checkpoint/2"  # the buffer's storage in chunk files
 INLINE_FORMAT = "ddpg-tui-checkpoint/1"  # the buffer's storage inside the file; still read
@@ -40,7 +40,7 @@ def _write_failed(path: Path, exc: BaseException) -> CheckpointWriteError:
 
 
 def save_checkpoint(path: Path, config: RunConfig, meta: dict[str, Any], state: dict[str, Any],
-                    chunks: storage_chunks.ChunkWriter | None = None, storage: RingStorage | None = None) -> None:
+                    chunks: buffer_chunks.ChunkWriter | None = None, storage: RingStorage | None = None) -> None:
     """``meta``: JSON-able counters; ``state``: name -> state dict (tensors and plain values).
     With ``chunks`` (a writer for ``path``'s folder's ``buffer/``), the rows of ``storage``
     (the buffer's, whose ``state_dict()`` is ``state["buffer"]``) go to chunk files, only those
@@ -102,14 +102,14 @@ def load_checkpoint(path: Path, buffer: bool = True) -> tuple[RunConfig, dict[st
 
 def _read_chunks(path: Path, payload: dict[str, Any]) -> None:
     """Put the storage the manifest in ``payload["buffer"]`` names back in its place."""
-    folder = path.parent / storage_chunks.FOLDER
+    folder = path.parent / buffer_chunks.FOLDER
     try:
         buffer = payload["buffer"]
         sizes = [buffer[k] for k in ("capacity", "obs_dim", "act_dim")]
         if not all(type(v) is int and 1 <= v <= 2**40 for v in sizes):
             raise ValueError(f"buffer sizes must be positive ints, got {sizes}")
         manifest = buffer["storage"]
-        buffer["storage"] = storage_chunks.read(folder, manifest, *sizes)
+        buffer["storage"] = buffer_chunks.read(folder, manifest, *sizes)
     except (KeyError, TypeError, ValueError, MemoryError) as exc:
         raise CheckpointError(f"{path}: damaged buffer: {exc}".splitlines()[0]) from None
     payload[BUFFER_FILES] = {"folder": str(folder), "manifest": manifest}

@@ -1,4 +1,4 @@
-"""What one DDPG update reports, on either update path (``ddpg.agent``, ``ddpg.fused``)."""
+"""What one DDPG update reports, on either update path (``ddpg.algorithm.agent``, ``ddpg.algorithm.fused``)."""
 
 from __future__ import annotations
 

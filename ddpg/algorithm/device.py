@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     import torch
 
-    from ddpg.config import AgentConfig
+    from ddpg.configuration.models import AgentConfig
 
 
 def bf16_products_available() -> bool:

@@ -1,9 +1,9 @@
-"""Which runs can train as one population (``ddpg.population``), decided without torch: a
+"""Which runs can train as one population (``ddpg.run.population``), decided without torch: a
 sweep's driver packs its trials with it before any of them trains."""
 
 from __future__ import annotations
 
-from ddpg.config import RunConfig
+from ddpg.configuration.models import RunConfig
 
 # What members stack or step together, so must share.
 _SHARED = {

@@ -16,17 +16,17 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ddpg import rng
-from ddpg.agent import make_agent
-from ddpg.replay import make_buffer
-from ddpg.checkpoint import BUFFER_FILES, LATEST, CheckpointError, load_checkpoint, save_checkpoint
-from ddpg.config import RunConfig
-from ddpg.envs import EpisodeProgress, make_env
-from ddpg.events import Checkpoint, Episode, Eval, Event, Finished, RunStarted, Update
-from ddpg.noise import make_noise
-from ddpg.provenance import provenance
-from ddpg.storage_chunks import FOLDER, ChunkWriter
-from ddpg.update_stats import UpdateStats
+from ddpg.run import rng
+from ddpg.algorithm.agent import make_agent
+from ddpg.strategies.make_buffer import make_buffer
+from ddpg.checkpoints.files import BUFFER_FILES, LATEST, CheckpointError, load_checkpoint, save_checkpoint
+from ddpg.configuration.models import RunConfig
+from ddpg.envs.make import EpisodeProgress, make_env
+from ddpg.run.events import Checkpoint, Episode, Eval, Event, Finished, RunStarted, Update
+from ddpg.algorithm.noise import make_noise
+from ddpg.run.provenance import provenance
+from ddpg.checkpoints.buffer_chunks import FOLDER, ChunkWriter
+from ddpg.algorithm.update_stats import UpdateStats
 
 # Offsets keep the env, the evaluation env and the buffer on independent random streams.
 _EVAL_SEED_OFFSET = 1_000_003
@@ -71,7 +71,7 @@ class TrainingDiverged(RuntimeError):
 
 class Learner(Protocol):
     """What updates the networks of the trainers that step together: a single run's own
-    agent (``Trainer``) or a population's batched update (``ddpg.population``)."""
+    agent (``Trainer``) or a population's batched update (``ddpg.run.population``)."""
 
     def policy(self) -> Sequence[np.ndarray]:
         """mu(s) of each member's current state, in [-1, 1]."""

@@ -3,8 +3,8 @@
 ``agent.matmul = "auto"`` means bfloat16 products on some CPUs and float32 on others, so one
 config and seed give different runs on different machines. Each run records the precision
 it actually used, whether the CPU multiplies bfloat16 natively, the project's commit
-(``ddpg.checkout``), the versions of the libraries that shape its numbers, and the OS, CPU
-and instruction sets of the machine (``ddpg.machine``): ``provenance``, sent with RunStarted.
+(``ddpg.run.checkout``), the versions of the libraries that shape its numbers, and the OS, CPU
+and instruction sets of the machine (``ddpg.run.machine``): ``provenance``, sent with RunStarted.
 It also gets a config with every machine-dependent choice written out (``reproducing_config``).
 """
 
@@ -15,10 +15,10 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from ddpg.checkout import checkout_state
-from ddpg.config import AgentConfig, RunConfig
-from ddpg.device import bf16_products_available, resolve_bf16
-from ddpg.machine import machine
+from ddpg.run.checkout import checkout_state
+from ddpg.configuration.models import AgentConfig, RunConfig
+from ddpg.algorithm.device import bf16_products_available, resolve_bf16
+from ddpg.run.machine import machine
 
 PRECISIONS = ("float32", "bfloat16")
 # The libraries recorded beside torch, gymnasium and numpy, by key: their distribution names
@@ -35,7 +35,7 @@ LIBRARIES = {
 
 def resolved_precision(agent: AgentConfig) -> str:
     """The hidden layers' product precision this machine trains ``agent`` with: only the
-    fused path on a CPU has a choice (``ddpg.device.resolve_bf16``)."""
+    fused path on a CPU has a choice (``ddpg.algorithm.device.resolve_bf16``)."""
     if agent.resolved_implementation != "fused":
         return "float32"
     return "bfloat16" if resolve_bf16([agent]) else "float32"

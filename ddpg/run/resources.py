@@ -6,8 +6,8 @@ import os
 
 import numpy as np
 
-from ddpg.config import RunConfig
-from ddpg.envs import create_env
+from ddpg.configuration.models import RunConfig
+from ddpg.envs.make import create_env
 
 
 class InsufficientMemory(ValueError):

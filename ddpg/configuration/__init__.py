@@ -1,0 +1,1 @@
+"""Configuration: the pydantic models, presets, grids, search spaces and the generated reference."""
