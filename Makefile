@@ -6,7 +6,7 @@ RUN_ARGS ?= run --preset pendulum-uniform --no-ui
 # pytest-xdist processes for `make test` (3 on 2 cores: a test often waits on its subprocesses).
 TEST_WORKERS ?= 3
 
-.PHONY: install constraints run test test-fast soak soak-short clean
+.PHONY: install constraints run test test-fast bench soak soak-short clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -32,6 +32,10 @@ test: $(STAMP)
 
 test-fast: $(STAMP)  # the in-process tests: no CLI, training child, sweep, Ray, terminal or wheel (tests/README.md)
 	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
+
+# The benchmark harness (bench/harness.py, writes BENCHMARKS.md): e.g. BENCH_ARGS=--quick, or --help.
+bench: $(STAMP)
+	$(BIN)/python -m bench $(BENCH_ARGS)
 
 # The fault soak (bench/soak.py): 20 kills of a sweep, 2 of the dashboard (~10 min on 2 cores).
 soak: $(STAMP)

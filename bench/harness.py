@@ -108,8 +108,8 @@ def float32_stand_ins(impls: list[str]) -> dict[str, str]:
 
 
 def run_job(job: dict) -> dict:
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
-    proc = subprocess.run([sys.executable, "-m", "bench.worker", json.dumps(job)], cwd=ROOT, env=env,
+    # -m from the checkout: bench and the checkout's ddpg/app first on sys.path
+    proc = subprocess.run([sys.executable, "-m", "bench.worker", json.dumps(job)], cwd=ROOT,
                           capture_output=True, text=True, timeout=3_600)
     if proc.returncode != 0:
         tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]

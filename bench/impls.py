@@ -67,7 +67,7 @@ LOG_EVERY = 50  # Update events come every LOG_EVERY updates: skip and window ar
 def ddpg_tui_config(case: Case, threads: int, seed: int | None = None, matmul: str = "auto"):
     """The RunConfig every ddpg-tui row trains with (``seed``: the case's by default;
     ``matmul``: agent.matmul, "auto" as a user's run has it)."""
-    from ddpg.configuration.presets import build_config
+    from ddpg.configuration.builder import build_config
 
     s = case.settings
     if case.skip % LOG_EVERY or case.window % LOG_EVERY:

@@ -75,7 +75,7 @@ def sb3_run(seed: int, steps: int) -> Result:
     from stable_baselines3.common.noise import NormalActionNoise
 
     from ddpg.envs.make import create_env
-    from ddpg.configuration.presets import build_config
+    from ddpg.configuration.builder import build_config
     from ddpg.run.process import prepare_training_process
 
     config = build_config(PRESET)

@@ -9,7 +9,6 @@ population's wall time, and the sum of the separate processes' own rates.
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 import time
@@ -58,7 +57,7 @@ def measure_batching(env: str, members: int, rounds: int = 10, updates: int = 40
     import torch
 
     from ddpg.configuration.models import AgentConfig
-    from ddpg.algorithm.fused import FusedDDPG
+    from ddpg.algorithm.build import make_fused
     from ddpg.run.resources import env_dims
 
     s, (obs_dim, act_dim) = Settings(), env_dims(env)
@@ -68,7 +67,7 @@ def measure_batching(env: str, members: int, rounds: int = 10, updates: int = 40
     for k in timings:
         config = AgentConfig(hidden=list(s.hidden), batch_size=s.batch_size, actor_lr=s.lr, critic_lr=s.lr,
                              gamma=s.gamma, tau=s.tau)
-        agents[k] = FusedDDPG(obs_dim, act_dim, [config] * k)
+        agents[k] = make_fused(obs_dim, act_dim, [config] * k)
         b = s.batch_size
         batches[k] = (torch.randn(k, b, obs_dim), torch.rand(k, b, act_dim) * 2 - 1, -10 * torch.rand(k, b),
                       torch.randn(k, b, obs_dim), torch.zeros(k, b))
@@ -84,12 +83,11 @@ def measure_batching(env: str, members: int, rounds: int = 10, updates: int = 40
 
 def measure_separate(case: Case, members: int, root: str) -> dict[str, float]:
     """K ``bench.worker`` processes at once, one torch thread each; their rates summed."""
-    env = {**os.environ, "PYTHONPATH": root}
     procs = []
     for k in range(members):
         job = {"kind": "speed", "threads": 1, "settings": case.settings.to_dict(),
                "case": {**{f: v for f, v in asdict(case).items() if f != "settings"}, "seed": case.seed + k}}
-        procs.append(subprocess.Popen([sys.executable, "-m", "bench.worker", json.dumps(job)], cwd=root, env=env,
+        procs.append(subprocess.Popen([sys.executable, "-m", "bench.worker", json.dumps(job)], cwd=root,
                                       stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
     results = []
     for proc in procs:

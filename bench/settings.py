@@ -12,7 +12,7 @@ from ddpg import strategies
 
 @dataclass(frozen=True)
 class Settings:
-    """Identical for every impl (the issue's settings); gamma and tau are SB3's defaults."""
+    """Identical for every impl; gamma and tau are SB3's defaults."""
 
     hidden: tuple[int, ...] = (256, 256)
     batch_size: int = 256

@@ -31,11 +31,12 @@ from bench.cli_process import CLI, cli_env
 from ddpg.configuration.models import RunConfig
 from ddpg.run.events import Episode, Eval, Finished, Update
 from ddpg.configuration.grids import grid_to_json, load_grid, trials
-from ddpg.configuration.presets import build_config, preset_names
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.presets import preset_names
 
-GRID = "seed-figure1"  # 12 configurations; at SEEDS seeds, the issue's 360-run comparison
+GRID = "seed-figure1"  # 12 configurations; at SEEDS seeds, a 360-run comparison
 SEEDS = 30
-RUNS, EPISODES = 2_000, 500  # the issue's store
+RUNS, EPISODES = 2_000, 500  # the full mode's store
 QUICK_RUNS, QUICK_EPISODES = 2_000, 100
 EVAL_EVERY = 10  # episodes; Figure 1's presets evaluate every 2,000 steps of 200-step episodes
 UPDATE_EVERY = 5  # episodes between loss rows
@@ -245,7 +246,7 @@ class Result:
 
     def section(self) -> list[str]:
         """The "Run store at scale" section of BENCHMARKS.md."""
-        from app.cli import RUNS_LIMIT
+        from app.cli.records import RUNS_LIMIT
 
         s = self.store
         repeats = max((len(t.seconds) for t in self.timings), default=0)

@@ -10,18 +10,15 @@ from pathlib import Path
 
 import pytest
 
+from bench.harness import FULL, Row, plan
+from bench.impls import Case
+from bench.memory import array_bytes, raw_bytes
+from bench.report import Report
+from bench.settings import Settings
+from bench.store_scale import Result, Store, Timing
 from conftest import ROOT, run_cli
 
-sys.path.insert(0, str(ROOT))  # bench/ lives beside the packages, not inside the install
-
-from bench.harness import FULL, Row, plan  # noqa: E402
-from bench.impls import Case  # noqa: E402
-from bench.memory import array_bytes, raw_bytes  # noqa: E402
-from bench.report import Report  # noqa: E402
-from bench.settings import Settings  # noqa: E402
-from bench.store_scale import Result, Store, Timing  # noqa: E402
-
-KEYS = {"env", "strategy", "buffer", "impl", "sps", "peak_mb"}  # the issue's; more may follow
+KEYS = {"env", "strategy", "buffer", "impl", "sps", "peak_mb"}  # every row has these; it may have more
 WINDOW = 50  # timed steps
 TINY = ["--env", "Pendulum-v1", "--buffer", "1000", "--strategy", "uniform", "--warmup", "300",
         "--skip", "50", "--window", str(WINDOW), "--prefill", "1000", "--repeats", "1", "--memory-size", "2000", "--population", "2",

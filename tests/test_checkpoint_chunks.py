@@ -117,7 +117,6 @@ CHILD = """
 import io, sys, time
 from pathlib import Path
 import numpy as np, torch
-sys.path.insert(0, {tests!r})
 from ddpg.checkpoints import buffer_chunks
 from ddpg.run.trainer import train
 from test_resume import config
@@ -155,9 +154,9 @@ for _ in train(config("stratified"), checkpoint_dir=folder):
 def test_a_kill_mid_write_leaves_the_previous_checkpoint_loadable_and_the_run_resumes_identically(tmp_path, where):
     cfg = config("stratified")
     reference = outcome(train(cfg))
-    script = CHILD.format(tests=str(ROOT / "tests"))
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
-    child = subprocess.Popen([sys.executable, "-c", textwrap.dedent(script), where, str(tmp_path)], env=env)
+    path = [str(ROOT), str(ROOT / "tests"), os.environ.get("PYTHONPATH", "")]  # the child imports test_resume
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path)}
+    child = subprocess.Popen([sys.executable, "-c", textwrap.dedent(CHILD), where, str(tmp_path)], env=env)
     try:
         deadline = time.monotonic() + 300
         while not (tmp_path / "hanging").exists():

@@ -206,7 +206,7 @@ def test_device_cuda_trains_where_a_gpu_exists(runs_dir):
 def test_runs_lists_the_newest_and_every_run_on_request(runs_dir):
     import re
 
-    from app.cli import RUNS_LIMIT
+    from app.cli.records import RUNS_LIMIT
     from app.store import RunStore
     from ddpg.configuration.models import RunConfig
 

@@ -8,8 +8,9 @@ from types import SimpleNamespace
 import pytest
 import typer
 
-from app.cli import app, complete_compare_targets, complete_run_ids, complete_sweep_ids
-from app.sweeps.reader import SweepReader
+from app.cli import app
+from app.cli.completion import complete_compare_targets, complete_run_ids, complete_sweep_ids
+from app.sweeps.read_only_store import ReadOnlyStore
 from conftest import CLI, run_cli
 from ddpg.configuration.grids import grid_names
 from ddpg.configuration.presets import preset_names
@@ -102,7 +103,7 @@ def test_run_and_sweep_id_completions_read_the_store_and_leave_it_untouched(runs
     before = store_hash(runs_dir)
     ctx = SimpleNamespace(params={"runs_dir": runs_dir})
     runs = complete_run_ids(ctx)
-    with SweepReader(runs_dir) as reader:
+    with ReadOnlyStore(runs_dir) as reader:
         assert sorted(run_id for run_id, _ in runs) == sorted(t.run_id for t in reader.trials(SWEEP_ID))
     assert all("Pendulum-v1" in about for _, about in runs)
     assert complete_sweep_ids(ctx) == [(SWEEP_ID, "tests/small.toml")]

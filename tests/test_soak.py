@@ -9,11 +9,9 @@ import sys
 
 import pytest
 
+from bench.soak import SHORT
+from bench.soak_checks import EPISODE_LENGTH
 from conftest import ROOT
-
-sys.path.insert(0, str(ROOT))
-from bench.soak import SHORT  # noqa: E402
-from bench.soak_checks import EPISODE_LENGTH  # noqa: E402
 
 
 @pytest.mark.slow

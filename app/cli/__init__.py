@@ -1,0 +1,20 @@
+"""The ``ddpg-tui`` command line: one module per command group, registered on one Typer app.
+
+``root`` holds the app; ``training`` (run, resume), ``records`` (presets, runs, export),
+``sweeps`` (compare, sweep, sweeps), ``tuning`` (tune, studies), ``bench`` and ``policy``
+(view) add their commands as they are imported, in the order ``--help`` lists them.
+"""
+
+from __future__ import annotations
+
+import inspect
+
+from app.cli.root import app
+from app.cli import training, records, sweeps, tuning, bench, policy  # noqa: E402,F401,I001  (this order is --help's)
+
+for _command in app.registered_commands:  # listed whole in `ddpg-tui --help`, not cut at 45 characters
+    _command.short_help = inspect.getdoc(_command.callback).split("\n\n")[0]
+
+
+def entry() -> None:
+    app()
