@@ -25,12 +25,12 @@ from pydantic import ValidationError
 from app import stats
 from app.store import RunStore, StoreError, check_run_id
 from app.verdicts import Estimate, Options, VersusBaseline, estimate, judge
+from ddpg import strategies
 from ddpg.configuration.models import RunConfig, stored_config
-from ddpg.configuration.grids import Analysis, parse_margin
+from ddpg.configuration.grids import METRICS, Analysis, parse_margin
 from ddpg.configuration.presets import flat_fields
 
 FINAL_EPISODES = 10  # the final return is the mean of the last 10 episode returns
-METRICS = ("final", "auc", "eval", "distance")
 TRAINING_METRICS = ("final", "auc")  # from the episode-return curves, always reported
 PLOTS_EXTRA = "pip install 'ddpg-tui[plots]'"
 
@@ -325,7 +325,7 @@ def compare_groups(
                 raise CompareError(f"RUN_ID {run_id}: {len(curve)} episodes; compare needs at least "
                                    f"{FINAL_EPISODES} per run (the final return is the mean of the last {FINAL_EPISODES})")
     names = list(groups)
-    uniform = [n for n in names if all(c.buffer.strategy.kind == "uniform" for c in configs[n])]
+    uniform = [n for n in names if all(c.buffer.strategy.kind == strategies.DEFAULT_KIND for c in configs[n])]
     chosen = choose_baseline(names, uniform, baseline, baseline_option)
 
     episodes = min(len(c) for curves in raw.values() for c in curves)

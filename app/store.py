@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any, Iterable
 
+from ddpg import strategies
 from ddpg.configuration.models import RunConfig
 from ddpg.run.events import Checkpoint, Episode, Eval, Event, Finished, Update
 
@@ -407,8 +408,13 @@ def _run_row(row: sqlite3.Row) -> RunRow:
     return RunRow(**{k: row[k] for k in RunRow.__dataclass_fields__})
 
 
-EPISODE_COLUMNS = ["run_id", "env_id", "strategy", "episode", "step", "return", "length",
-                   "fill_all", "fill_good", "fill_bad", "threshold", "distance"]
+def episode_columns() -> list[str]:
+    """The episode export's header: a ``fill_<part>`` column for each buffer part a registered
+    strategy declares (``ddpg.strategies.part_names``), empty in the rows of runs without it."""
+    return ["run_id", "env_id", "strategy", "episode", "step", "return", "length",
+            *(f"fill_{part}" for part in strategies.part_names()), "threshold", "distance"]
+
+
 EVAL_COLUMNS = ["run_id", "env_id", "strategy", "step", "episode", "mean_return", "std_return",
                 "q_estimate", "discounted_return", "value_states"]
 
@@ -417,7 +423,8 @@ def export_csv(store: RunStore, run_ids: list[str], out: IO[str], *, evals: bool
     """Write the episode (or evaluation) rows of the runs as CSV; returns the row count."""
     runs = [store.get_run(r) for r in run_ids]  # every id checked before anything is written
     writer = csv.writer(out)
-    writer.writerow(EVAL_COLUMNS if evals else EPISODE_COLUMNS)
+    parts = strategies.part_names()
+    writer.writerow(EVAL_COLUMNS if evals else episode_columns())
     count = 0
     for run in runs:
         head = [run.run_id, run.env_id, run.strategy]
@@ -430,7 +437,7 @@ def export_csv(store: RunStore, run_ids: list[str], out: IO[str], *, evals: bool
         for r in store.episodes(run.run_id):
             fill = json.loads(r["fill_json"])
             writer.writerow(head + [r["episode"], r["step"], r["return"], r["length"],
-                                    fill.get("all", ""), fill.get("good", ""), fill.get("bad", ""),
+                                    *(fill.get(part, "") for part in parts),
                                     "" if r["threshold"] is None else r["threshold"],
                                     "" if r["distance"] is None else r["distance"]])
             count += 1

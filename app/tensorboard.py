@@ -36,7 +36,8 @@ def scalars(event: Event) -> dict[str, float]:
         out = {"episode/return": event.return_, "episode/length": event.length,
                "speed/steps_per_second": event.steps_per_second,
                "buffer/size": sum(event.fill.values())}
-        out.update({f"buffer/fill_{part}": n for part, n in event.fill.items() if part != "all"})
+        if len(event.fill) > 1:  # a buffer of several parts (StrategyModel.buffer_parts): each one's count
+            out.update({f"buffer/fill_{part}": n for part, n in event.fill.items()})
         if event.threshold is not None and math.isfinite(event.threshold):  # -inf: no returns yet
             out["buffer/threshold"] = event.threshold
         if event.distance is not None:

@@ -12,15 +12,11 @@ import pydantic
 import pytest
 import torch
 
+from ddpg import strategies
 from ddpg.buffers import Batch, ReplayBuffer
 from ddpg.strategies.make_buffer import make_buffer
-from ddpg.configuration.models import SoftmaxStrategy, StratifiedStrategy, UniformStrategy
 
-KINDS = {
-    "uniform": {"kind": "uniform"},
-    "softmax": {"kind": "softmax", "beta": 0.5},
-    "stratified": {"kind": "stratified", "x": 0.0, "ratio": 0.7, "window": 5},
-}
+KINDS = {kind: {"kind": kind} for kind in strategies.kinds()}  # every registered strategy, at its defaults
 
 
 def fill(buf, n, obs_dim=3, act_dim=2, episode=10, seed=0):
@@ -36,8 +32,7 @@ def fill(buf, n, obs_dim=3, act_dim=2, episode=10, seed=0):
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_make_buffer_from_dict_and_model(kind):
-    model = {"uniform": UniformStrategy(), "softmax": SoftmaxStrategy(beta=0.5),
-             "stratified": StratifiedStrategy(x=0.0, ratio=0.7, window=5)}[kind]
+    model = strategies.get(kind).model_validate(KINDS[kind])
     for strategy in (KINDS[kind], model):
         buf = make_buffer(strategy, capacity=50, obs_dim=3, act_dim=2, seed=0)
         assert isinstance(buf, ReplayBuffer)
@@ -118,20 +113,17 @@ def test_len_fill_and_threshold(kind):
     fill(buf, 10)
     assert len(buf) == 10
     fill(buf, 35)  # 45 added: the ring keeps the last 25, of which the last 5 are unended
-    if kind == "stratified":
-        assert len(buf) == 20  # the running episode is staged
-        assert set(buf.fill()) == {"good", "bad"} and sum(buf.fill().values()) == 20
-        assert isinstance(buf.threshold, float)
-    else:
-        assert len(buf) == 25
-        assert buf.fill() == {"all": 25}
-        assert buf.threshold is None
+    model = strategies.get(kind)
+    # stratified holds the running episode back (it goes to a part when it ends); the others sample it at once
+    assert len(buf) == (20 if kind == "stratified" else 25)
+    assert list(buf.fill()) == [part.name for part in model.buffer_parts] and sum(buf.fill().values()) == len(buf)
+    assert isinstance(buf.threshold, float) if model.buffer_level else buf.threshold is None
     buf.end_episode()
     assert len(buf) == 25
 
 
 def test_staged_transitions_do_not_count_and_fifo_spans_whole_capacity():
-    buf = make_buffer(KINDS["stratified"], capacity=25, obs_dim=3, act_dim=2)
+    buf = make_buffer({"kind": "stratified"}, capacity=25, obs_dim=3, act_dim=2)
     fill(buf, 27)  # two episodes ended (20 transitions, 2 of them overwritten), 7 staged
     assert len(buf) == 18 and sum(buf.fill().values()) == 18
 

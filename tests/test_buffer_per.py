@@ -16,8 +16,10 @@ from test_buffer_state import _set, assert_refused_unchanged, check_continuation
 
 from ddpg.buffers import Batch, ReplayBuffer
 from ddpg.strategies.make_buffer import make_buffer
-from ddpg.configuration.models import DEFAULT_BETA_STEPS, PerStrategy, RunConfig
-from ddpg.configuration.presets import build_config, describe_errors
+from ddpg.configuration.models import RunConfig
+from ddpg.strategies.per import DEFAULT_BETA_STEPS, PerStrategy
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.presets import describe_errors
 
 OBS, ACT = 3, 2
 

@@ -19,7 +19,8 @@ from conftest import ROOT, TINY, run_cli
 from ddpg import strategies
 from ddpg.strategies.make_buffer import make_buffer
 from ddpg.configuration.models import RunConfig
-from ddpg.configuration.presets import build_config, describe_errors
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.presets import describe_errors
 
 TESTS = Path(__file__).resolve().parent
 

@@ -12,7 +12,7 @@ import numpy as np
 from pydantic import Field
 
 from ddpg.buffers.state_checks import check_keys, integer
-from ddpg.strategies.base import StrategyModel
+from ddpg.strategies.base import StrategyModel, param
 
 
 class ToySampler:
@@ -56,10 +56,9 @@ class ToyStrategy(StrategyModel):
     """Replay only the newest transitions."""
 
     kind: Literal["toy"] = Field("toy", description="sampling strategy")
-    share: float = Field(0.5, gt=0, le=1, description="newest share of the buffer sampled")
+    share: float = param(0.5, gt=0, le=1, help="newest share of the buffer sampled", form="share")
 
     bytes_per_slot = 0
-    form_fields = {"share": "share"}
 
     def make_sampler(self, storage, run_steps):
         return ToySampler(storage.capacity, self.share)

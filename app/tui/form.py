@@ -2,7 +2,8 @@
 
 The form edits a *base* (a preset's TOML data, or the config of the run it was opened
 from); every field the user sets is an override on top of it, as a flag is on the CLI.
-A strategy's parameter fields are the ones it declares (``StrategyModel.form_fields``).
+A strategy's parameter fields are the parameters it declares with a form label
+(``StrategyModel.parameters``).
 Errors come back per form field, worded by ``describe_errors``.
 """
 
@@ -18,9 +19,8 @@ from pydantic import ValidationError
 from ddpg import strategies
 from ddpg.checkpoints.atomic import atomic_write
 from ddpg.configuration.models import RunConfig
-from ddpg.configuration.presets import (
-    PresetError, build_config, config_to_toml, describe_errors, field_overrides, parse_set, parse_value,
-)
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.presets import PresetError, config_to_toml, describe_errors, field_overrides, parse_set, parse_value
 
 BUDGET_KINDS = ("steps", "episodes")
 
@@ -51,9 +51,8 @@ def strategy_fields(kind: str) -> list[ParamField]:
     """The form fields of strategy ``kind`` (none for an unknown kind)."""
     if kind not in strategies.kinds():
         return []
-    model = strategies.get(kind)
-    return [ParamField(name, label, model.model_fields[name].description or "", _text(model.model_fields[name].default))
-            for name, label in model.form_fields.items()]
+    return [ParamField(p.name, p.form_label, p.help, _text(p.default))
+            for p in strategies.get(kind).parameters() if p.form_label is not None]
 
 
 def param_names() -> list[str]:
@@ -73,7 +72,7 @@ class FormValues:
     ``params``: the selected strategy's parameter fields, by name."""
 
     env: str = ""
-    strategy: str = "uniform"
+    strategy: str = strategies.DEFAULT_KIND
     params: dict[str, str] = field(default_factory=dict)
     buffer_size: str = ""
     budget_kind: str = "steps"
@@ -110,7 +109,7 @@ def values_from_config(config: RunConfig) -> FormValues:
     return FormValues(
         env=config.env.id,
         strategy=s.kind,
-        params={name: _text(getattr(s, name)) for name in s.form_fields},
+        params={f.name: _text(getattr(s, f.name)) for f in strategy_fields(s.kind)},
         buffer_size=str(config.buffer.size),
         budget_kind="steps" if t.steps is not None else "episodes",
         budget=str(t.steps if t.steps is not None else t.episodes),

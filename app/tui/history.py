@@ -13,7 +13,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from app.stats import ROLLING_WINDOW
-from ddpg.configuration.models import RunConfig, StratifiedStrategy, stored_config
+from ddpg.configuration.models import RunConfig, stored_config
 from ddpg.run.events import Episode, Eval, Event, Finished, RunStarted, Update
 
 RATE_WINDOW_S = 30.0  # steps/s is measured over the last half minute of arrivals
@@ -59,7 +59,9 @@ class RunHistory:
     def __init__(self, run_id: str, config: RunConfig, status: str = "running", message: str | None = None):
         self.run_id = run_id
         self.config = config
-        self.stratified = isinstance(config.buffer.strategy, StratifiedStrategy)
+        # The buffer's parts and level, as the run's strategy declares them (StrategyModel).
+        self.parts = type(config.buffer.strategy).buffer_parts
+        self.level = type(config.buffer.strategy).buffer_level
         self.status = status
         self.message = message
         self.step = 0
@@ -70,8 +72,8 @@ class RunHistory:
         # Episode distances (the body's x progress) and their rolling mean, for envs that report one.
         self.distance = Series()
         self._distance_window: deque[float] = deque(maxlen=ROLLING_WINDOW)
-        self.fill = {name: Series() for name in (("good", "bad") if self.stratified else ("all",))}
-        self.threshold = Series()
+        self.fill = {part.name: Series() for part in self.parts}  # each part's count over steps
+        self.threshold = Series()  # the level's value over steps, for a strategy that declares one
         self.last_threshold: float | None = None
         self.evals: list[Eval] = []
         self.critic_loss = Series()

@@ -57,7 +57,9 @@ class Sampler(Protocol):
 
     def size(self) -> int: ...
 
-    def fill(self) -> dict[str, int]: ...
+    def fill(self) -> dict[str, int]:
+        """Transitions per buffer part, keyed by the parts its strategy declares
+        (``StrategyModel.buffer_parts``; ``{"all": n}`` by default)."""
 
     def state_dict(self) -> dict: ...
 

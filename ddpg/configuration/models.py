@@ -1,7 +1,7 @@
 """Run configuration: pydantic models shared by the CLI, the TUI and the trainer.
 
 Every model forbids unknown keys (``ConfigModel``). The strategies are declared in
-``ddpg.strategies``; their models are re-exported here.
+``ddpg.strategies``: a config's strategy is any registered one, chosen by its ``kind``.
 """
 
 from __future__ import annotations
@@ -13,14 +13,9 @@ from pydantic import Field, GetCoreSchemaHandler, ValidationInfo, field_validato
 from ddpg import strategies
 from ddpg.strict_model import ConfigModel as _Model
 from ddpg.strategies.base import StrategyModel
-from ddpg.strategies.per import DEFAULT_BETA_STEPS, PerStrategy
-from ddpg.strategies.softmax import SoftmaxStrategy
-from ddpg.strategies.stratified import StratifiedStrategy
-from ddpg.strategies.uniform import UniformStrategy
 
 __all__ = [
-    "DEFAULT_BETA_STEPS", "AgentConfig", "BufferConfig", "EnvConfig", "NoiseConfig", "PerStrategy", "RunConfig",
-    "SoftmaxStrategy", "Strategy", "StratifiedStrategy", "TrainConfig", "UniformStrategy", "stored_config",
+    "AgentConfig", "BufferConfig", "EnvConfig", "NoiseConfig", "RunConfig", "Strategy", "TrainConfig", "stored_config",
 ]
 
 
@@ -129,9 +124,13 @@ class AgentConfig(_Model):
         return self.implementation or ("autograd" if self.batch_norm else "fused")
 
 
+def _default_strategy() -> StrategyModel:
+    return strategies.get(strategies.DEFAULT_KIND)()
+
+
 class BufferConfig(_Model):
     size: int = Field(1_000_000, ge=1, le=100_000_000, description="replay capacity in transitions (FIFO)")
-    strategy: Strategy = Field(default_factory=UniformStrategy, description="sampling strategy, chosen by its kind")
+    strategy: Strategy = Field(default_factory=_default_strategy, description="sampling strategy, chosen by its kind")
 
 
 class TrainConfig(_Model):

@@ -2,7 +2,9 @@
 
 Each module names its ``StrategyModel`` subclass ``STRATEGY`` (see ``base``); the config's
 strategy union, the kinds the CLI and the form offer, preset error messages, ``make_buffer``,
-the memory check, run summaries and the benchmark's strategies all come from this registry.
+the memory check, run summaries and the benchmark's strategies all come from this registry,
+and so do the parameters' CLI flags and form fields (``parameters_by_name``) and the buffer
+parts' chart series and export columns (``part_names``).
 A new strategy is a new module and its line in ``BUILTIN``; one kept outside this package is
 named in the ``DDPG_TUI_STRATEGIES`` environment variable instead (comma-separated module
 names, imported with the built-in ones; child processes inherit it), or passed to
@@ -18,8 +20,9 @@ from typing import Annotated, Union
 
 from pydantic import Field
 
-from ddpg.strategies.base import StrategyModel
+from ddpg.strategies.base import StrategyModel, StrategyParameter
 
+DEFAULT_KIND = "uniform"  # the strategy of a config that names none; the only place it is named
 BUILTIN = (
     "ddpg.strategies.uniform",
     "ddpg.strategies.softmax",
@@ -69,6 +72,27 @@ def kinds() -> tuple[str, ...]:
 
 def models() -> tuple[type[StrategyModel], ...]:
     return tuple(_MODELS.values())
+
+
+def parameters_by_name() -> dict[str, list[tuple[str, StrategyParameter]]]:
+    """Each parameter name of the registered strategies -> the (kind, parameter) pairs that
+    declare it, in registry order (``StrategyModel.parameters``).
+
+    One name is one setting, ``buffer.strategy.NAME``, whichever strategy declares it: the CLI
+    gives each name one flag ``--NAME`` (underscores as dashes), which sets that field of the
+    run's strategy; a strategy that does not declare it refuses it as an unknown field. The
+    pairs give each flag its help (the parameters' help, rule and default, per kind)."""
+    out: dict[str, list[tuple[str, StrategyParameter]]] = {}
+    for kind, model in _MODELS.items():
+        for parameter in model.parameters():
+            out.setdefault(parameter.name, []).append((kind, parameter))
+    return out
+
+
+def part_names() -> tuple[str, ...]:
+    """Every registered strategy's buffer part names (``StrategyModel.buffer_parts``), each
+    once, in registry order: the keys a sampler's ``fill()`` may have."""
+    return tuple(dict.fromkeys(part.name for model in _MODELS.values() for part in model.buffer_parts))
 
 
 def union():

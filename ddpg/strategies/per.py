@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from ddpg.strategies.base import StrategyModel
+from ddpg.strategies.base import StrategyModel, param
 
 DEFAULT_BETA_STEPS = 100_000  # the annealing horizon when neither beta_steps nor the budget gives one
 
@@ -22,12 +22,12 @@ class PerStrategy(StrategyModel):
     that is unknown (``RunConfig.step_budget``)."""
 
     kind: Literal["per"] = Field("per", description="sampling strategy")
-    alpha: float = Field(0.6, ge=0, le=1, description="priority exponent; 0 is uniform")
-    beta0: float = Field(0.4, ge=0, le=1, description="initial importance-sampling exponent")
-    beta_steps: int | None = Field(
-        None, ge=1, le=1_000_000_000, description="env steps over which beta anneals to 1 (None: the run's budget)"
+    alpha: float = param(0.6, ge=0, le=1, help="priority exponent; 0 is uniform")
+    beta0: float = param(0.4, ge=0, le=1, help="initial importance-sampling exponent")
+    beta_steps: int | None = param(
+        None, ge=1, le=1_000_000_000, help="env steps over which beta anneals to 1 (None: the run's budget)"
     )
-    eps: float = Field(1e-6, gt=0, le=1, description="added to |TD error|, so no priority is 0")
+    eps: float = param(1e-6, gt=0, le=1, help="added to |TD error|, so no priority is 0")
 
     # A float32 leaf per slot, and the internal nodes of a float64 sum tree and a float32 min
     # tree (about one node each per slot: ddpg.buffers.level_tree).

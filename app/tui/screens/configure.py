@@ -18,7 +18,8 @@ from ddpg import strategies
 from ddpg.configuration.models import RunConfig
 from ddpg.envs.make import continuous_env_ids
 from ddpg.run.preflight import PreflightError, preflight
-from ddpg.configuration.presets import PresetError, build_config, describe_errors, load_preset, preset_names
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.presets import PresetError, describe_errors, load_preset, preset_names
 from app.tui.form import (
     BUDGET_KINDS,
     FormResult,
@@ -85,7 +86,7 @@ class ConfigureScreen(Screen):
                             Select([(e, e) for e in env_ids], id="env-list", prompt="list", compact=True))
             yield Static(id="env-error", classes="field-error")
             yield self._row("strategy", Select([(k, k) for k in strategies.kinds()], id="strategy",
-                                               allow_blank=False, value="uniform", compact=True))
+                                               allow_blank=False, value=strategies.DEFAULT_KIND, compact=True))
             for name in param_names():  # labels, hints and defaults: the selected strategy's
                 yield self._row(name, Input(id=name, compact=True), Static(id=f"{name}-default", classes="field-default"))
                 yield Static(id=f"{name}-error", classes="field-error")

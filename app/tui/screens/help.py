@@ -18,8 +18,8 @@ Sections = list[tuple[str, list]]
 CHARTS = f"""\
 return   every episode's return (dots), their rolling mean over {ROLLING_WINDOW} episodes (line) and the
          noise-free evaluations (◆)
-buffer   stratified: good and bad fill, and the threshold t on the right axis;
-         other strategies: the transitions stored
+buffer   the transitions stored in each buffer part its strategy declares, and
+         its level, if it declares one (a threshold t), on the right axis
 losses   critic loss (left axis) and actor loss (right axis), means over each loss report
 Q        mean Q of the training batches; at each evaluation the critic's estimate Q(s, μ(s))
          (◆) against the discounted return actually observed from those states (+)

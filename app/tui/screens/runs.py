@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 from rich.cells import cell_len
 from rich.text import Text
 from textual.app import ComposeResult
@@ -12,6 +14,7 @@ from textual.widgets.data_table import ColumnKey
 
 from app.store import RunRow
 from app.tui.tables import STATUS_STYLES, cursor_key
+from ddpg import strategies
 
 REFRESH_S = 2.0
 PAGE = 100  # runs read into the table at a time: the next page as the cursor nears the last loaded row
@@ -22,8 +25,14 @@ CHANGE_SLACK_S = 10.0
 COLUMNS = ("", "run", "status", "episodes", "best eval", "strategy", "env", "steps", "last return")
 
 
-def short_strategy(summary: str) -> str:
-    return summary.replace("stratified", "strat").replace("ratio=", "r=").replace("beta=", "β=")
+def short_strategy(row: RunRow) -> str:
+    """The run's strategy as its model abbreviates it (``StrategyModel.short_summary``); the
+    summary stored with the run where its strategy is not registered here."""
+    try:
+        data = json.loads(row.config_json)["buffer"]["strategy"]
+        return strategies.get(data["kind"]).model_validate(data).short_summary()
+    except (ValueError, KeyError, TypeError):  # pydantic's ValidationError is a ValueError
+        return row.strategy
 
 
 def _number(value: float | None) -> Text:
@@ -32,7 +41,7 @@ def _number(value: float | None) -> Text:
 
 def _cells(r: RunRow, marked: bool) -> tuple:
     return ("✓" if marked else " ", r.run_id, Text(r.status, style=STATUS_STYLES.get(r.status, "")),
-            Text(f"{r.episodes:,}", justify="right"), _number(r.best_eval), short_strategy(r.strategy), r.env_id,
+            Text(f"{r.episodes:,}", justify="right"), _number(r.best_eval), short_strategy(r), r.env_id,
             Text(f"{r.steps:,}", justify="right"), _number(r.last_return))
 
 

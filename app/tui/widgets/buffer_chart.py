@@ -1,5 +1,7 @@
-"""Replay-buffer fill over env steps: good and bad parts and the threshold for stratified
-sampling (threshold on the right axis), the total for the other strategies."""
+"""Replay-buffer fill over env steps: a line per part the run's strategy declares
+(``StrategyModel.buffer_parts``, coloured by its tone) and its level, if it declares one
+(``buffer_level``), on the right axis. The title says how full a one-part buffer is, or how
+the parts share it, and the level's last value."""
 
 from __future__ import annotations
 
@@ -30,19 +32,19 @@ class BufferChart(Chart):
     def draw(self, plt, buckets: int) -> None:
         h = self.source
         capacity = h.config.buffer.size
-        if h.stratified:
-            good, bad = h.fill["good"], h.fill["bad"]
-            self.line(*means(good.x, good.y, buckets), "good", "good")
-            self.line(*means(bad.x, bad.y, buckets), "bad", "bad")
-            self.line(*means(h.threshold.x, h.threshold.y, buckets), "threshold", "threshold →", yside="right")
+        for part in h.parts:
+            series = h.fill[part.name]
+            self.line(*means(series.x, series.y, buckets), part.tone, part.label)
+        if h.level is not None:
+            self.line(*means(h.threshold.x, h.threshold.y, buckets), "level", f"{h.level.name} →", yside="right")
+        last = [(part.label, h.fill[part.name].y[-1]) for part in h.parts if len(h.fill[part.name])]
+        if len(h.parts) == 1:  # how full the buffer is
+            parts = [f"buffer {_compact(last[0][1]) if last else 0} / {_compact(capacity)}"]
+        else:  # how its parts share it
             parts = [f"buffer {_compact(capacity)}"]
-            if len(good):
-                parts.append(f"good {_compact(good.y[-1])} bad {_compact(bad.y[-1])}")
-            if h.last_threshold is not None:
-                parts.append(f"t={h.last_threshold:,.1f}")
-        else:
-            total = h.fill["all"]
-            self.line(*means(total.x, total.y, buckets), "all", "stored")
-            parts = [f"buffer {_compact(total.y[-1]) if len(total) else 0} / {_compact(capacity)}"]
+            if last:
+                parts.append(" ".join(f"{label} {_compact(n)}" for label, n in last))
+        if h.level is not None and h.last_threshold is not None:
+            parts.append(f"{h.level.label}={h.last_threshold:,.1f}")
         plt.title(fit_title(parts, self.size.width - 4))
         plt.xlabel("step")

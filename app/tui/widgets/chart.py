@@ -12,16 +12,17 @@ from typing import Any
 from rich.text import Text
 from textual_plotext import PlotextPlot
 
-# Series colours by role, for dark and for light backgrounds (both checked for contrast).
+# Series colours by role, for dark and for light backgrounds (both checked for contrast). A
+# buffer part's role is its tone (ddpg.strategies.base.TONES), a strategy's level is "level".
 DARK = {
-    "raw": (135, 150, 170), "rolling": (80, 170, 255), "eval": (255, 190, 60), "threshold": (240, 90, 110),
-    "good": (90, 200, 120), "bad": (240, 120, 90), "all": (80, 170, 255),
+    "raw": (135, 150, 170), "rolling": (80, 170, 255), "eval": (255, 190, 60), "level": (240, 90, 110),
+    "positive": (90, 200, 120), "negative": (240, 120, 90), "total": (80, 170, 255), "neutral": (230, 220, 90),
     "critic": (80, 170, 255), "actor": (255, 150, 60), "mean_q": (190, 140, 255),
     "q_estimate": (255, 190, 60), "observed": (90, 200, 120), "distance": (90, 200, 120),
 }
 LIGHT = {
-    "raw": (95, 95, 110), "rolling": (0, 70, 160), "eval": (160, 85, 0), "threshold": (170, 20, 50),
-    "good": (0, 115, 40), "bad": (175, 50, 20), "all": (0, 70, 160),
+    "raw": (95, 95, 110), "rolling": (0, 70, 160), "eval": (160, 85, 0), "level": (170, 20, 50),
+    "positive": (0, 115, 40), "negative": (175, 50, 20), "total": (0, 70, 160), "neutral": (110, 100, 0),
     "critic": (0, 70, 160), "actor": (165, 75, 0), "mean_q": (110, 40, 170),
     "q_estimate": (160, 85, 0), "observed": (0, 115, 40), "distance": (0, 115, 40),
 }
