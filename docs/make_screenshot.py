@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 
 from app.tui.app import make_app
-from ddpg.configuration.presets import build_config
+from ddpg.configuration.builder import build_config
 
 OUT = Path(__file__).with_name("live-view.svg")
 CONFIG = build_config("pendulum-stratified", {

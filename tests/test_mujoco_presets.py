@@ -7,7 +7,8 @@ import re
 import pytest
 
 from ddpg.configuration.grids import configurations, load_grid
-from ddpg.configuration.presets import build_config, load_preset, presets_dir
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.presets import load_preset, presets_dir
 from test_lillicrap2015 import field
 
 ENVS = {"halfcheetah": "HalfCheetah-v5", "hopper": "Hopper-v5", "walker2d": "Walker2d-v5"}

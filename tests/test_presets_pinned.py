@@ -10,7 +10,8 @@ from pydantic import BaseModel
 
 from ddpg.configuration.models import RunConfig
 from ddpg.configuration.grids import grid_names, load_grid, trials
-from ddpg.configuration.presets import build_config, load_preset, preset_names
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.presets import load_preset, preset_names
 
 # Fields that cannot change a run's numbers: how often it logs and checkpoints.
 NOT_TRAINING = {"description", "train.log_every", "train.checkpoint_every"}

@@ -23,7 +23,7 @@ from ddpg.configuration.models import RunConfig
 from ddpg.algorithm.device import bf16_products_available
 from ddpg.run.events import Episode, Finished
 from ddpg.run.machine import machine
-from ddpg.configuration.presets import build_config
+from ddpg.configuration.builder import build_config
 from ddpg.run.provenance import config_file_text, reproducing_config, resolved_precision
 
 # What a run records beside its precision, by key, with the distribution it names.

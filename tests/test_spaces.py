@@ -10,7 +10,8 @@ from scipy.stats import bootstrap, trim_mean
 from app.store import RunStore
 from app.tuning.objective import SeedMeanCurve, trial_value
 from app.tuning.study import OptunaStudy
-from ddpg.configuration.presets import build_config, parse_set
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.presets import parse_set
 from ddpg.configuration.spaces import (SpaceError, base_values, check_space, load_space, parse_space, space_base, space_names,
                          trial_configs)
 from sweep_helpers import record_episodes
@@ -23,7 +24,7 @@ def checked(data: dict, overrides: list[dict] = ()) -> list:
     return check_space(space, space_base(space), list(overrides))
 
 
-def test_the_shipped_spaces_search_the_issues_ranges_from_the_reports_settings():
+def test_the_shipped_spaces_search_their_ranges_from_the_reports_settings():
     assert space_names() == ["bipedal-stratified", "pendulum-softmax-beta", "pendulum-stratified"]
     ranges = {}
     for name in space_names():
@@ -197,7 +198,7 @@ def test_a_seeded_study_proposes_the_same_trials_and_a_resumed_one_goes_on_drawi
 def test_studies_are_listed_and_completed_from_the_store_without_writing_it(runs_dir):
     from types import SimpleNamespace
 
-    from app.cli import complete_study_ids
+    from app.cli.completion import complete_study_ids
     from app.tuning.listing import read_studies, study_records
     from app.tuning.records import StudyRecords
 

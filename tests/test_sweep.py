@@ -12,7 +12,7 @@ import pytest
 
 from conftest import CLI, TINY, run_cli, wait_until
 from ddpg.configuration.grids import GridError, configurations, load_grid, parse_grid, trials
-from ddpg.configuration.presets import build_config
+from ddpg.configuration.builder import build_config
 
 SMALL_GRID = """
 description = "two strategies, for tests"

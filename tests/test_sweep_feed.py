@@ -13,9 +13,9 @@ from sweep_helpers import SWEEP_ID, make_sweep, record_episodes, run_id_of, tria
 from app.store import RunStore, StoreError
 from app.sweeps.curves import seed_band
 from app.sweeps.feed import SweepFeed
-from app.sweeps.reader import SweepReader
+from app.sweeps.read_only_store import ReadOnlyStore
 from ddpg.run.events import Episode
-from ddpg.configuration.presets import build_config
+from ddpg.configuration.builder import build_config
 
 
 def test_band_averages_the_trials_that_reached_each_episode():
@@ -41,7 +41,7 @@ def _returns_in_store(runs_dir, trial):
 
 def test_polls_read_only_what_moved_and_follow_a_rewound_trial(runs_dir):
     make_sweep(runs_dir)
-    with SweepReader(runs_dir) as reader, RunStore(runs_dir) as writer:
+    with ReadOnlyStore(runs_dir) as reader, RunStore(runs_dir) as writer:
         feed = SweepFeed(reader, SWEEP_ID)
         first = feed.poll()
         assert first.trials == set(range(6)) and first.configurations == {"uniform", "softmax"}
@@ -71,7 +71,7 @@ def test_polls_read_only_what_moved_and_follow_a_rewound_trial(runs_dir):
 def test_the_reader_never_writes(runs_dir):
     with RunStore(runs_dir) as store:  # a store with runs but no sweep tables yet
         store.create_run(build_config("pendulum-uniform"), run_id="plain-run")
-    with SweepReader(runs_dir) as reader:
+    with ReadOnlyStore(runs_dir) as reader:
         assert reader.sweeps() == []
         with pytest.raises(StoreError, match="no sweep 'sweep-x'.*has no sweeps"):
             reader.get("sweep-x")
@@ -81,4 +81,4 @@ def test_the_reader_never_writes(runs_dir):
         tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
     assert "sweeps" not in tables and "trials" not in tables
     with pytest.raises(StoreError, match="no run store"):
-        SweepReader(runs_dir.parent / "elsewhere")
+        ReadOnlyStore(runs_dir.parent / "elsewhere")

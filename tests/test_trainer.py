@@ -133,7 +133,7 @@ def test_checkpoints_are_written_at_episode_boundaries(tmp_path):
 @pytest.mark.slow
 def test_pendulum_uniform_preset_learns():
     """The shipped preset on a CI budget: noise-free evaluation better than -400."""
-    from ddpg.configuration.presets import build_config
+    from ddpg.configuration.builder import build_config
 
     # 5,000 steps: seed 0 evaluates at -515 after 3,000 steps, -251 after 4,000, -183 after
     # 5,000 and -166 after 7,000 here, so the bar is cleared a phase of learning early.

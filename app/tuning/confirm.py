@@ -23,8 +23,9 @@ from app.store import RunStore, StoreError
 from app.sweeps.records import SweepRecords
 from app.tuning.records import StudyRecords, StudyRow
 from app.tuning.report import best_trial
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.grids import Configuration, GridError, Trial, base_data
 from ddpg.configuration.models import RunConfig, stored_config
-from ddpg.configuration.grids import Configuration, GridError, Trial, base_data, build_configuration
 from ddpg.configuration.presets import describe_errors
 from ddpg.configuration.spaces import space_from_json
 
@@ -89,7 +90,7 @@ def plan_confirmation(store: RunStore, study_id: str, seeds: int, against: list[
     contenders = [Configuration(BEST, best_config)]
     notes = []
     base_name = Path(space.base).stem if space.base else "defaults"
-    base_config = build_configuration(base, [], overrides, f"study {study_id}'s base, {base_name}")
+    base_config = build_config(base, *overrides, description=f"study {study_id}'s base, {base_name}")
     if _same_training(base_config, best_config):
         notes.append(f"the best trial ({best.trial}) trains the base's own setting: no base to set against it")
     else:
@@ -109,7 +110,7 @@ def _against_config(name: str, fixed: dict[str, Any], overrides: list[dict[str, 
                     best: RunConfig) -> RunConfig:
     """The preset with the study's ``[set]`` and overrides, so it trains on the best's budget."""
     try:
-        config = build_configuration(base_data(name, fixed, "--against"), [], overrides, f"{name}, beside a study")
+        config = build_config(base_data(name, fixed, "--against"), *overrides, description=f"{name}, beside a study")
     except GridError as exc:
         raise CompareError(str(exc)) from None
     except ValidationError as exc:

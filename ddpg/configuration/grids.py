@@ -26,12 +26,13 @@ import itertools
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ddpg.configuration.models import RunConfig
-from ddpg.configuration.presets import PresetError, deep_merge, describe_errors, load_preset, presets_dir, read_toml
+from ddpg.configuration.builder import assign, build_config
+from ddpg.configuration.presets import PresetError, describe_errors, load_preset, presets_dir, read_toml
 
 MAX_TRIALS = 100_000
 
@@ -63,8 +64,13 @@ class Axis(BaseModel):
         return self.labels if self.labels is not None else [_label(v) for v in self.values]
 
 
-PRIMARY_TESTS = ("paired-t", "wilcoxon")
-FAMILIES = ("metric", "all")
+# The analysis a grid can declare, written once: compare, tune and the CLI's choices read these.
+Metric = Literal["final", "auc", "eval", "distance"]
+PrimaryTest = Literal["paired-t", "wilcoxon"]
+Family = Literal["metric", "all"]
+METRICS: tuple[str, ...] = get_args(Metric)
+PRIMARY_TESTS: tuple[str, ...] = get_args(PrimaryTest)
+FAMILIES: tuple[str, ...] = get_args(Family)
 MARGIN_PATTERN = r"^\d+(\.\d+)?%$"  # a share of the baseline's mean, "5%"
 
 
@@ -95,10 +101,10 @@ class Analysis(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     baseline: str | None = Field(None, description="the configuration the others are set against")
-    metric: Literal["final", "auc", "eval", "distance"] = Field("final", description="the primary metric")
-    primary_test: Literal["paired-t", "wilcoxon"] = Field("paired-t", description="the test of paired differences")
+    metric: Metric = Field("final", description="the primary metric")
+    primary_test: PrimaryTest = Field("paired-t", description="the test of paired differences")
     margin: float | str | None = Field(None, description="equivalence margin: a return, or a share such as '5%'")
-    family: Literal["metric", "all"] = Field("metric", description="Holm's family: per metric, or every row")
+    family: Family = Field("metric", description="Holm's family: per metric, or every row")
 
     @field_validator("margin")
     @classmethod
@@ -138,18 +144,6 @@ def _label(value: Any) -> str:
     if isinstance(value, dict):
         return "-".join(f"{v}" if k == "kind" else f"{k}{v}" for k, v in value.items())
     return str(value)
-
-
-def _assign(data: dict[str, Any], dotted: str, value: Any) -> dict[str, Any]:
-    """A copy of ``data`` with the field at ``dotted`` replaced (not merged) by ``value``."""
-    head, _, rest = dotted.partition(".")
-    out = dict(data)
-    if rest:
-        inner = out.get(head)
-        out[head] = _assign(inner if isinstance(inner, dict) else {}, rest, value)
-    else:
-        out[head] = value
-    return out
 
 
 def grids_dir() -> Path:
@@ -205,20 +199,8 @@ def base_data(base: str | None, fixed: dict[str, Any], where: str = "grid base")
     except PresetError as exc:
         raise GridError(f"{where}: {exc}") from None
     for dotted, value in fixed.items():
-        data = _assign(data, dotted, value)
+        data = assign(data, dotted, value)
     return data
-
-
-def build_configuration(base: dict[str, Any], assignments: list[tuple[str, Any]],
-                        overrides: list[dict[str, Any]], description: str) -> RunConfig:
-    """``base`` with each (dotted field, value) assigned, then ``overrides`` merged, validated
-    (ValidationError): one configuration of a grid, or one trial of a search space."""
-    data = base
-    for dotted, value in assignments:
-        data = _assign(data, dotted, value)
-    for override in overrides:
-        data = deep_merge(data, override)
-    return RunConfig.model_validate({**data, "description": description})
 
 
 def configurations(grid: Grid, overrides: list[dict[str, Any]] = ()) -> list[Configuration]:
@@ -233,8 +215,8 @@ def configurations(grid: Grid, overrides: list[dict[str, Any]] = ()) -> list[Con
         name = "-".join(label for label, _ in combo) or "base"
         assignments = [(axis.field, value) for axis, (_, value) in zip(grid.axes, combo)]
         try:
-            config = build_configuration(base, assignments, list(overrides),
-                                         f"{name}: {grid.description}" if grid.description else name)
+            config = build_config(base, *overrides, assignments=assignments,
+                                  description=f"{name}: {grid.description}" if grid.description else name)
         except ValidationError as exc:
             raise GridError(f"configuration {name!r}: " + "; ".join(describe_errors(exc))) from None
         out.append(Configuration(name, config))

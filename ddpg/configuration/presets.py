@@ -11,7 +11,6 @@ from __future__ import annotations
 import difflib
 import os
 import tomllib
-from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -146,52 +145,6 @@ def parse_value(raw: str) -> Any:
         return raw.strip()
 
 
-def build_config(
-    preset: str | dict[str, Any] | None = None, *overrides: dict[str, Any], strategy_kind: str | None = None
-) -> RunConfig:
-    """The one way to a RunConfig, for the CLI's flags and ``--set`` pairs, the dashboard's
-    form and sweep grids alike: defaults <- preset <- each override in turn, then validation
-    (raises ValidationError; PresetError for a preset that cannot be read).
-
-    ``preset``: a preset's name or path, or data read already (the form's base: a preset's
-    TOML, or the config of the run it was opened from). A ``strategy_kind`` other than the
-    preset's starts that strategy from its own defaults, so the preset's parameters of
-    another kind (``x`` for a softmax run) do not leak in.
-    """
-    if isinstance(preset, dict):
-        data = preset
-    else:
-        data = load_preset(preset) if preset else {}
-    if strategy_kind is not None:
-        buffer = dict(data.get("buffer") or {})
-        current = buffer.get("strategy") if isinstance(buffer.get("strategy"), dict) else {}
-        if current.get("kind", "uniform") != strategy_kind:
-            buffer["strategy"] = {"kind": strategy_kind}
-        else:
-            buffer["strategy"] = {**current, "kind": strategy_kind}
-        data = {**data, "buffer": buffer}
-    for override in overrides:
-        data = deep_merge(data, override)
-    return RunConfig.model_validate(data)
-
-
-@dataclass(frozen=True)
-class PresetInfo:
-    name: str
-    config: RunConfig | None
-    error: str | None = None
-
-
-def list_presets() -> list[PresetInfo]:
-    infos = []
-    for name in preset_names():
-        try:
-            infos.append(PresetInfo(name, build_config(name)))
-        except (PresetError, ValidationError) as exc:
-            infos.append(PresetInfo(name, None, str(exc).splitlines()[0]))
-    return infos
-
-
 def _clean_loc(loc: tuple) -> tuple:
     """Drop the tag pydantic inserts after a discriminated union, as in strategy.softmax.beta."""
     return tuple(p for i, p in enumerate(loc) if not (i and loc[i - 1] == "strategy" and p in strategies.kinds()))
@@ -236,7 +189,7 @@ def describe_errors(exc: ValidationError) -> list[str]:
 
 
 def config_to_toml(config: RunConfig) -> str:
-    """A preset file holding the whole config; ``build_config(path)`` reads it back equal."""
+    """A preset file holding the whole config; ``builder.build_config(path)`` reads it back equal."""
     import tomli_w
 
     return tomli_w.dumps(config.model_dump(mode="json", exclude_none=True))

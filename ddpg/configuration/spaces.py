@@ -35,9 +35,9 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, ValidationError, field_validator, model_validator
 
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.grids import FIELD_PATTERN, GridError, Trial, base_data, load_shipped_or_path, toml_names
 from ddpg.configuration.models import RunConfig
-from ddpg.configuration.grids import (FIELD_PATTERN, GridError, Trial, base_data, build_configuration, load_shipped_or_path,
-                        toml_names)
 from ddpg.configuration.presets import describe_errors, flat_fields, presets_dir
 
 
@@ -150,6 +150,9 @@ def _on_grid(value: float, low: float, step: float) -> bool:
     return (Decimal(str(value)) - Decimal(str(low))) % Decimal(str(step)) == 0
 
 
+PRUNERS = ("median", "none")  # how a study stops a poor trial early: the median rule, or never
+
+
 class PrunerSettings(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
@@ -241,7 +244,7 @@ def trial_configs(space: Space, base: dict[str, Any], overrides: list[dict[str, 
     ``overrides`` (``--set``, ``--steps``), once per seed 0 .. seeds-1; ValidationError where
     the config does not validate."""
     description = f"{name}: {space.description}" if space.description else name
-    config = build_configuration(base, list(values.items()), overrides, description)
+    config = build_config(base, *overrides, assignments=values.items(), description=description)
     out = []
     for seed in range(space.seeds):
         run = config.model_copy(deep=True)
@@ -252,7 +255,7 @@ def trial_configs(space: Space, base: dict[str, Any], overrides: list[dict[str, 
 
 def base_values(space: Space, base: dict[str, Any], overrides: list[dict[str, Any]]) -> dict[str, Any]:
     """The base config's own value of each searched field (what ``base_first`` trains first)."""
-    fields = flat_fields(build_configuration(base, [], overrides, "base").model_dump(mode="json"))
+    fields = flat_fields(build_config(base, *overrides, description="base").model_dump(mode="json"))
     return {p.field: fields.get(p.field) for p in space.params}
 
 
@@ -266,7 +269,7 @@ def check_space(space: Space, base: dict[str, Any], overrides: list[dict[str, An
                 raise SpaceError(f"--set {key}: params[{i}] {p.field} is searched; "
                                  "each trial's value comes from the study")
     try:
-        build_configuration(base, [], overrides, "base")
+        build_config(base, *overrides, description="base")
     except ValidationError as exc:
         raise SpaceError(*(f"the base with [set] and --set: {line}" for line in describe_errors(exc))) from None
     first = {p.field: p.sample_values()[0] for p in space.params}
@@ -274,7 +277,7 @@ def check_space(space: Space, base: dict[str, Any], overrides: list[dict[str, An
     for i, p in enumerate(space.params):
         for value in p.sample_values():
             try:
-                checked.append(build_configuration(base, list({**first, p.field: value}.items()), overrides, "check"))
+                checked.append(build_config(base, *overrides, assignments={**first, p.field: value}.items(), description="check"))
             except ValidationError as exc:
                 raise SpaceError(f"params[{i}] {p.field} = {value!r}: " + "; ".join(describe_errors(exc))) from None
     if space.base_first:

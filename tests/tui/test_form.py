@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from app.tui.form import save_preset, split_assignments, validate, values_from_config
-from ddpg.configuration.presets import build_config, config_to_toml, load_preset
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.presets import config_to_toml, load_preset
 
 
 def test_values_round_trip_through_the_form():

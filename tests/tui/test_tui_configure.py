@@ -7,7 +7,7 @@ from tui_helpers import run_async
 from app.tui.app import make_app
 from app.tui.screens.configure import ConfigureScreen
 from app.tui.screens.live import LiveScreen
-from ddpg.configuration.presets import build_config
+from ddpg.configuration.builder import build_config
 from textual.widgets import Button, Input, Select
 
 

@@ -9,7 +9,7 @@ from tui_helpers import run_async, store_run
 from app.tui.app import make_app
 from app.tui.screens.live import LiveScreen
 from app.tui.widgets.return_chart import ReturnChart
-from ddpg.configuration.presets import build_config
+from ddpg.configuration.builder import build_config
 
 EPISODES = 40
 

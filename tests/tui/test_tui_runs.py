@@ -12,7 +12,7 @@ from app.tui.screens.runs import RunsScreen
 from app.tui.widgets.overlay_chart import OverlayChart
 from app.tui.widgets.return_chart import ReturnChart
 from ddpg.run.events import Episode
-from ddpg.configuration.presets import build_config
+from ddpg.configuration.builder import build_config
 from textual.widgets import DataTable
 
 

@@ -9,7 +9,7 @@ import pytest
 from tui_helpers import store_run
 
 from app.tui.app import make_app
-from ddpg.configuration.presets import build_config
+from ddpg.configuration.builder import build_config
 
 SIZES = [(80, 24), (160, 48)]
 
