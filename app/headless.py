@@ -135,7 +135,7 @@ def summary_table(run_id: str, summary: RunSummary) -> Table:
     return table
 
 
-def drive(store: "RunStore", run_ids: list[str], events, *, json_out: bool,
+def record_members(store: "RunStore", run_ids: list[str], events, *, json_out: bool,
           tensorboard: Path | bool = True) -> tuple[str, float | None]:
     """Feed the events of one run, or of a population's runs, to a recorder per run (the
     store, JSON lines on stdout given ``json_out``, TensorBoard as ``tensorboard`` says) and to
@@ -179,8 +179,8 @@ def drive(store: "RunStore", run_ids: list[str], events, *, json_out: bool,
     return status, min(finals) if finals else None
 
 
-def _single(events):
-    """A single run's event iterator factory as drive() takes it: (0, event) pairs."""
+def as_one_member(events):
+    """A single run's event iterator factory as record_members() takes it: (0, event) pairs."""
     return lambda stop: ((0, event) for event in events(stop))
 
 
@@ -192,9 +192,9 @@ def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool,
     with RunStore(runs_dir) as store:
         run_id = store.create_run(config)
         checkpoints = store.make_run_dir(run_id)
-        return drive(store, [run_id],
-                     _single(lambda stop: train(config, should_stop=stop, checkpoint_dir=checkpoints)),
-                     json_out=json_out, tensorboard=tensorboard)
+        return record_members(store, [run_id],
+                              as_one_member(lambda stop: train(config, should_stop=stop, checkpoint_dir=checkpoints)),
+                              json_out=json_out, tensorboard=tensorboard)
 
 
 def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool,
@@ -202,6 +202,7 @@ def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool,
     """Continue a stopped or crashed run from its last checkpoint (or from the start if it
     crashed before its first). Raises StoreError or CheckpointError before any row changes."""
     from ddpg.checkpoints.files import LATEST, load_checkpoint
+    from ddpg.checkpoints.names import has_checkpoint
     from ddpg.run.trainer import Trainer
 
     with RunStore(runs_dir, create=False) as store:
@@ -209,9 +210,8 @@ def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool,
         if run.status == "finished":
             raise StoreError(f"run {run_id} already finished; nothing to resume")
         checkpoints = store.run_dir(run_id)
-        latest = checkpoints / LATEST
-        if latest.exists():
-            config, meta, tensors = load_checkpoint(latest)
+        if has_checkpoint(checkpoints):
+            config, meta, tensors = load_checkpoint(checkpoints / LATEST)
             if checkpoint_ahead_of_the_store(store, run_id, int(meta["episode"])):
                 Console(stderr=True).print(starting_over(run_id), markup=False)
                 trainer = Trainer(config, checkpoints)
@@ -220,7 +220,7 @@ def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool,
             del tensors  # a copy of the buffer as large as it: not held while the run goes on
         else:
             trainer = Trainer(RunConfig.model_validate_json(run.config_json), checkpoints)
-        return drive(store, [run_id], _single(trainer.run), json_out=json_out, tensorboard=tensorboard)
+        return record_members(store, [run_id], as_one_member(trainer.run), json_out=json_out, tensorboard=tensorboard)
 
 
 def run_population_headless(configs: list[RunConfig], runs_dir: Path, *, json_out: bool,
@@ -232,6 +232,6 @@ def run_population_headless(configs: list[RunConfig], runs_dir: Path, *, json_ou
     with RunStore(runs_dir) as store:
         run_ids = [store.create_run(c) for c in configs]
         dirs = [store.make_run_dir(r) for r in run_ids]
-        return drive(store, run_ids,
-                     lambda stop: train_population(configs, should_stop=stop, checkpoint_dirs=dirs),
-                     json_out=json_out, tensorboard=tensorboard)
+        return record_members(store, run_ids,
+                              lambda stop: train_population(configs, should_stop=stop, checkpoint_dirs=dirs),
+                              json_out=json_out, tensorboard=tensorboard)

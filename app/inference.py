@@ -78,10 +78,6 @@ class TestResult:
     sd: float
     se: float
 
-    def excludes_zero(self) -> bool:
-        """Whether the interval lies wholly on one side of 0 (False where it is nan)."""
-        return bool(self.low > 0 or self.high < 0)
-
 
 def _check_confidence(confidence: float) -> None:
     if not 0 < confidence < 1:

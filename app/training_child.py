@@ -1,4 +1,4 @@
-"""The training process's side (spawned by ``app.runner``): train, and put every event on
+"""The training process's side (spawned by ``app.training_process``): train, and put every event on
 the parent's queue.
 
 The child waits on ``running`` between two events, so a pause takes effect at the next
@@ -53,15 +53,14 @@ def child_resume_main(config_json: str, events, running, stop, log_path: str | N
 def _child(config_json: str, events, running, stop, log_path: str | None, parent_pid: int,
            checkpoint_dir: str | None, resume: bool) -> None:
     def stream() -> Iterator[tuple[int, Event]]:
-        from ddpg.checkpoints.files import LATEST
-        from ddpg.run.trainer import resume as resume_run, train
+        from ddpg.run.trainer import resume_or_train, train
 
         config = RunConfig.model_validate_json(config_json)
         checkpoints = Path(checkpoint_dir) if checkpoint_dir else None
         if checkpoints is not None:  # an orphan of a killed driver may still be finishing here
             hold_run_lock(checkpoints)
-        if resume and checkpoints is not None and (checkpoints / LATEST).exists():
-            run = resume_run(checkpoints / LATEST, should_stop=stop.is_set, checkpoint_dir=checkpoints)
+        if resume and checkpoints is not None:
+            run = resume_or_train(config, checkpoints, should_stop=stop.is_set)
         else:
             run = train(config, should_stop=stop.is_set, checkpoint_dir=checkpoints)
         return ((0, event) for event in run)

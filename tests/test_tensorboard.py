@@ -457,7 +457,7 @@ def test_the_dashboards_recorded_run_writes_its_folder(tmp_path):
         "env": {"id": "Pendulum-v1"}, "agent": {"hidden": [32, 32], "batch_size": 32},
         "train": {"steps": 400, "warmup_steps": 100, "eval_every": 200, "eval_episodes": 1, "log_every": 50},
     })
-    from app.runner import RecordedRun
+    from app.training_process import RecordedRun
 
     runs_dir, tb = tmp_path / "runs", tmp_path / "tb"
     with RunStore(runs_dir) as store:

@@ -13,7 +13,7 @@ import sqlite3
 from dataclasses import dataclass, field
 
 from app.sweeps.curves import SeedBand, seed_band
-from app.sweeps.reader import Budget, SweepReader, TrialState
+from app.sweeps.read_only_store import Budget, ReadOnlyStore, TrialState
 from app.sweeps.records import SweepRow, TrialRow
 
 BULK_READ = 16  # more trials moved than this (the first poll, say): read their returns in one query
@@ -30,7 +30,7 @@ class Changes:
 
 
 class SweepFeed:
-    def __init__(self, reader: SweepReader, sweep_id: str):
+    def __init__(self, reader: ReadOnlyStore, sweep_id: str):
         """Raises StoreError for an unknown sweep."""
         self.reader, self.sweep_id = reader, sweep_id
         self.sweep: SweepRow = reader.get(sweep_id)

@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.table import Table
 
 from app.sweeps.feed import SweepFeed
-from app.sweeps.reader import SweepReader, SweepSummary
+from app.sweeps.read_only_store import ReadOnlyStore, SweepSummary
 from app.sweeps.records import SweepRow
 
 
@@ -103,7 +103,7 @@ def trial_records(feed: SweepFeed) -> list[dict]:
 
 def print_sweeps(runs_dir: Path, *, json_out: bool) -> None:
     """Raises StoreError where there is no store."""
-    with SweepReader(runs_dir) as reader:
+    with ReadOnlyStore(runs_dir) as reader:
         summaries = reader.sweeps()
     if json_out:
         for record in sweep_records(summaries):
@@ -115,7 +115,7 @@ def print_sweeps(runs_dir: Path, *, json_out: bool) -> None:
 def print_feed(runs_dir: Path, open_feed: Callable, records: Callable, tables: tuple[Callable, ...], *,
                json_out: bool) -> None:
     """A feed read once (``open_feed(reader)``): its ``records`` as JSON lines, or its ``tables``."""
-    with SweepReader(runs_dir) as reader:
+    with ReadOnlyStore(runs_dir) as reader:
         feed = open_feed(reader)
         feed.poll()
     if json_out:
@@ -135,5 +135,5 @@ def print_sweep(runs_dir: Path, sweep_id: str, *, json_out: bool) -> None:
 
 def check_sweep(runs_dir: Path, sweep_id: str) -> None:
     """StoreError unless the store holds the sweep."""
-    with SweepReader(runs_dir) as reader:
+    with ReadOnlyStore(runs_dir) as reader:
         reader.get(sweep_id)

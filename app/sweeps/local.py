@@ -13,11 +13,11 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator
 
-from app.runner import PopulationProcess, TrainingProcess
+from app.training_process import PopulationProcess, TrainingProcess
 from app.store import RunStore
 from app.sweeps.records import TrialRow
 from app.training_child import LOG_NAME, child_resume_main
-from ddpg.checkpoints.names import LATEST
+from ddpg.checkpoints.names import has_checkpoint
 from ddpg.configuration.models import RunConfig
 from ddpg.run.events import Event
 from ddpg.run.population_rules import population_key
@@ -65,7 +65,7 @@ class LocalPool:
         return process
 
     def _resumes(self, trial: TrialRow) -> bool:
-        return (self.store.run_dir(trial.run_id) / LATEST).exists()
+        return has_checkpoint(self.store.run_dir(trial.run_id))
 
     def run(self, stop: Callable[[], bool]) -> Iterator[tuple[int, Event]]:
         """(trial index, event) pairs until every trial has ended, or, after ``stop()``, until

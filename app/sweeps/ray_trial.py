@@ -82,14 +82,10 @@ def claim_run(run_dir: Path) -> None:
 
 
 def run_events(config: RunConfig, run_dir: Path, should_stop) -> Iterator[Event]:
-    """The run's events: continued from ``latest.pt`` in its folder where there is one (a
-    retry, or a resumed sweep or study: RunStarted says where it restarts), else fresh."""
-    from ddpg.checkpoints.files import LATEST
-    from ddpg.run.trainer import resume, train
+    """The run's events, continued from its checkpoint or fresh (``resume_or_train``)."""
+    from ddpg.run.trainer import resume_or_train
 
-    if (run_dir / LATEST).exists():
-        return resume(run_dir / LATEST, should_stop=should_stop, checkpoint_dir=run_dir)
-    return train(config, should_stop=should_stop, checkpoint_dir=run_dir)
+    return resume_or_train(config, run_dir, should_stop=should_stop)
 
 
 def train_trial(params: dict, *, channel, trials: dict[int, tuple[str, str]]) -> None:

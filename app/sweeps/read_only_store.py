@@ -1,4 +1,4 @@
-"""Read-only access to the sweeps of a run store, for watchers (the dashboard, ``ddpg-tui sweeps``).
+"""Read-only access to a run store, for watchers (the dashboard, ``ddpg-tui sweeps``, ``studies``, completion).
 
 The connection is opened with ``mode=ro``, so a watcher can never write the store that a
 headless sweep driver, its only writer, is filling; and it does not create the sweep tables
@@ -56,7 +56,7 @@ class Budget:
         return min(1.0, episodes / max(self.episodes or 1, 1))
 
 
-class SweepReader:
+class ReadOnlyStore:
     def __init__(self, runs_dir: Path | str):
         path = Path(runs_dir) / DB_NAME
         if not path.exists():
@@ -73,7 +73,7 @@ class SweepReader:
     def close(self) -> None:
         self.db.close()
 
-    def __enter__(self) -> "SweepReader":
+    def __enter__(self) -> "ReadOnlyStore":
         return self
 
     def __exit__(self, *exc) -> None:

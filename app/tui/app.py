@@ -15,7 +15,7 @@ from textual.binding import Binding
 
 from ddpg.configuration.models import RunConfig
 from ddpg.run.events import Finished
-from app.runner import RecordedRun
+from app.training_process import RecordedRun
 from app.training_child import child_main
 from app.store import RunStore, StoreError
 from app.tui.history import RunHistory

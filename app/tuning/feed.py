@@ -2,7 +2,7 @@
 trial's progress through its runs' budgets, and the best value so far against the trial
 number, re-read only where the store changed.
 
-It reads through a ``SweepReader``'s read-only connection, so a watcher never writes the store
+It reads through a ``ReadOnlyStore``'s read-only connection, so a watcher never writes the store
 the driver fills. A poll costs one ``PRAGMA data_version`` while nothing was written;
 otherwise, in one read transaction, the study's row, its trials and its runs' counters: a few
 small rows a trial, so a study of hundreds of trials stays cheap to follow every second.
@@ -13,7 +13,7 @@ from __future__ import annotations
 import sqlite3
 from dataclasses import dataclass, field
 
-from app.sweeps.reader import Budget, SweepReader
+from app.sweeps.read_only_store import Budget, ReadOnlyStore
 from app.tuning.records import ENDED, StudyRow, StudyTrial, find_study, read_study_trials
 from ddpg.configuration.spaces import space_from_json
 
@@ -41,7 +41,7 @@ def best_so_far(trials: list[StudyTrial]) -> list[tuple[int, float]]:
 
 
 class StudyFeed:
-    def __init__(self, reader: SweepReader, study_id: str):
+    def __init__(self, reader: ReadOnlyStore, study_id: str):
         """Raises StoreError for a bad or unknown study id."""
         self.reader, self.study_id = reader, study_id
         self.study: StudyRow = find_study(reader.db, study_id, reader.path)

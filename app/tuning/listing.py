@@ -1,6 +1,6 @@
 """``ddpg-tui studies``: the studies of a store, or one study's trials and best value so far, as
 Rich tables or JSON lines; and the words both these tables and the dashboard use. Reads only,
-through the store's read-only connection (``app.sweeps.reader.SweepReader``), so it never
+through the store's read-only connection (``app.sweeps.read_only_store.ReadOnlyStore``), so it never
 writes a store a study driver is filling."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from rich.console import Console
 from rich.table import Table
 
 from app.sweeps.listing import fmt_progress, grid_name, print_feed
-from app.sweeps.reader import SweepReader
+from app.sweeps.read_only_store import ReadOnlyStore
 from app.tuning.feed import StudyFeed
 from app.tuning.records import ENDED, StudyRow, StudyTrial, has_study_tables, read_study_trials, study_row
 from app.tuning.report import best_trial, fmt_param, fmt_value, json_float
@@ -51,7 +51,7 @@ def study_summaries(db: sqlite3.Connection) -> list[StudySummary]:
 
 def read_studies(runs_dir: Path) -> list[StudySummary]:
     """``study_summaries`` of the store in ``runs_dir``; StoreError where there is no store."""
-    with SweepReader(runs_dir) as reader:
+    with ReadOnlyStore(runs_dir) as reader:
         return study_summaries(reader.db)
 
 
@@ -144,5 +144,5 @@ def print_study(runs_dir: Path, study_id: str, *, json_out: bool) -> None:
 
 def check_study(runs_dir: Path, study_id: str) -> None:
     """StoreError unless the store holds the study."""
-    with SweepReader(runs_dir) as reader:
+    with ReadOnlyStore(runs_dir) as reader:
         StudyFeed(reader, study_id)

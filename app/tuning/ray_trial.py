@@ -34,7 +34,7 @@ TRIAL, SEEDS, REPORTED = "trial", "seeds", "reported"  # Optuna's number; the se
 def train_study_trial(config: dict, *, channel, study: dict) -> None:
     """``config``: the trial's parameters and number, the seeds to train and the episode its
     curve was reported up to; ``study``: its id, runs folder, space, base and overrides."""
-    from ddpg.checkpoints.files import LATEST
+    from ddpg.checkpoints.names import has_checkpoint
     from ddpg.run.population import train_population
     from ddpg.run.population_rules import population_key
     from ddpg.run.process import prepare_training_process
@@ -56,7 +56,7 @@ def train_study_trial(config: dict, *, channel, study: dict) -> None:
     follow = _Follower(link, number, SeedMeanCurve(len(runs), config[REPORTED]))
     should_stop = lambda: link.stopping  # noqa: E731
     configs = [runs[seed].config for seed in todo]
-    fresh = not any((dirs[seed] / LATEST).exists() for seed in todo)
+    fresh = not any(has_checkpoint(dirs[seed]) for seed in todo)
     if len(todo) > 1 and fresh and population_key(configs[0]) is not None:
         for seed in todo[1:]:
             hold_run_lock(dirs[seed])

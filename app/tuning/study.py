@@ -26,7 +26,6 @@ from optuna.trial import FrozenTrial, TrialState
 from ddpg.configuration.spaces import Param, Space
 
 STORAGE_NAME = "optuna.sqlite"
-PRUNERS = ("median", "none")
 STATES = {"complete": TrialState.COMPLETE, "pruned": TrialState.PRUNED, "failed": TrialState.FAIL}
 
 optuna.logging.set_verbosity(logging.WARNING)  # not a line per trial among ours

@@ -1,7 +1,15 @@
 """What a checkpoint is called and the errors its reading and writing raise, without torch:
 the CLI checks a run's checkpoint and names its failures before it loads anything heavy."""
 
+from pathlib import Path
+
 LATEST = "latest.pt"
+
+
+def has_checkpoint(run_dir: Path) -> bool:
+    """Whether a run's folder holds a checkpoint to continue from: what decides, everywhere,
+    whether a run resumes or starts fresh."""
+    return (Path(run_dir) / LATEST).exists()
 
 
 class CheckpointError(Exception):

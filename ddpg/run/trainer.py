@@ -17,9 +17,10 @@ import numpy as np
 import torch
 
 from ddpg.run import rng
-from ddpg.algorithm.agent import make_agent
+from ddpg.algorithm.build import make_agent
 from ddpg.strategies.make_buffer import make_buffer
 from ddpg.checkpoints.files import BUFFER_FILES, LATEST, CheckpointError, load_checkpoint, save_checkpoint
+from ddpg.checkpoints.names import has_checkpoint
 from ddpg.configuration.models import RunConfig
 from ddpg.envs.make import EpisodeProgress, make_env
 from ddpg.run.events import Checkpoint, Episode, Eval, Event, Finished, RunStarted, Update
@@ -397,6 +398,16 @@ def train(
     """Train DDPG as configured, yielding RunStarted, Episode, Update, Eval, Checkpoint
     (only with a ``checkpoint_dir``) and, last, Finished."""
     return Trainer(config, checkpoint_dir).run(should_stop)
+
+
+def resume_or_train(
+    config: RunConfig, checkpoint_dir: Path, *, should_stop: Callable[[], bool] | None = None
+) -> Iterator[Event]:
+    """The run's events: continued from the checkpoint in ``checkpoint_dir`` where there is one
+    (a retry, or a resumed sweep or study: RunStarted says where it restarts), else fresh."""
+    if has_checkpoint(checkpoint_dir):
+        return resume(checkpoint_dir / LATEST, should_stop=should_stop, checkpoint_dir=checkpoint_dir)
+    return train(config, should_stop=should_stop, checkpoint_dir=checkpoint_dir)
 
 
 def resume(

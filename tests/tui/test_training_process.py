@@ -9,7 +9,7 @@ import time
 import pytest
 from tui_helpers import tiny_config
 
-from app.runner import RecordedRun, TrainingProcess
+from app.training_process import RecordedRun, TrainingProcess
 from app.store import RunStore
 from app.training_child import redirect_output
 from ddpg.run.events import Finished

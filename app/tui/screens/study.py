@@ -15,7 +15,7 @@ from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Static
 
 from app.store import StoreError
-from app.sweeps.reader import SweepReader
+from app.sweeps.read_only_store import ReadOnlyStore
 from app.tuning.feed import StudyChanges, StudyFeed
 from app.tuning.listing import study_line
 from app.tuning.report import trial_line
@@ -35,14 +35,14 @@ class StudyScreen(Screen):
         Binding("q", "app.quit", "Quit"),
     ]
 
-    def __init__(self, reader: SweepReader, feed: StudyFeed):
+    def __init__(self, reader: ReadOnlyStore, feed: StudyFeed):
         super().__init__()
         self.reader, self.feed = reader, feed
 
     @classmethod
     def open(cls, runs_dir: Path, study_id: str) -> "StudyScreen":
         """Raises StoreError for an unknown study."""
-        reader = SweepReader(runs_dir)
+        reader = ReadOnlyStore(runs_dir)
         try:
             return cls(reader, StudyFeed(reader, study_id))
         except StoreError:

@@ -17,7 +17,7 @@ from textual.widgets import DataTable, Footer, Static
 from app.store import StoreError
 from app.sweeps.feed import Changes, SweepFeed
 from app.sweeps.listing import sweep_line
-from app.sweeps.reader import SweepReader
+from app.sweeps.read_only_store import ReadOnlyStore
 from app.tui.widgets.sweep_chart import SweepChart
 from app.tui.widgets.sweep_legend import SweepLegend
 from app.tui.widgets.trials_table import TrialsTable
@@ -36,14 +36,14 @@ class SweepScreen(Screen):
         Binding("q", "app.quit", "Quit"),
     ]
 
-    def __init__(self, reader: SweepReader, feed: SweepFeed):
+    def __init__(self, reader: ReadOnlyStore, feed: SweepFeed):
         super().__init__()
         self.reader, self.feed = reader, feed
 
     @classmethod
     def open(cls, runs_dir: Path, sweep_id: str) -> "SweepScreen":
         """Raises StoreError for an unknown sweep."""
-        reader = SweepReader(runs_dir)
+        reader = ReadOnlyStore(runs_dir)
         try:
             return cls(reader, SweepFeed(reader, sweep_id))
         except StoreError:

@@ -12,7 +12,7 @@ from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Static
 
 from app.sweeps.listing import grid_name
-from app.sweeps.reader import SweepReader
+from app.sweeps.read_only_store import ReadOnlyStore
 from app.tuning.listing import study_summaries
 from app.tuning.report import fmt_value
 from app.tui.tables import cursor_key
@@ -33,7 +33,7 @@ class SweepsScreen(Screen):
 
     def __init__(self):
         super().__init__()
-        self.reader: SweepReader | None = None
+        self.reader: ReadOnlyStore | None = None
 
     def compose(self) -> ComposeResult:
         yield Static(id="sweeps-title")
@@ -44,7 +44,7 @@ class SweepsScreen(Screen):
         yield Footer(show_command_palette=False)
 
     def on_mount(self) -> None:
-        self.reader = SweepReader(self.app.store.runs_dir)
+        self.reader = ReadOnlyStore(self.app.store.runs_dir)
         for table, columns in ((self.sweeps_table, COLUMNS), (self.studies_table, STUDY_COLUMNS)):
             for name in columns:
                 table.add_column(name, key=name)
@@ -101,12 +101,6 @@ class SweepsScreen(Screen):
             table.add_row(*row, key=row[0])
         if cursor is not None and cursor in table.rows:
             table.move_cursor(row=table.get_row_index(cursor))
-
-    def current_sweep_id(self) -> str | None:
-        return cursor_key(self.sweeps_table)
-
-    def current_study_id(self) -> str | None:
-        return cursor_key(self.studies_table)
 
     def on_data_table_row_selected(self, event: DataTable.RowSelected) -> None:
         event.stop()
