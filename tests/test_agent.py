@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from ddpg.algorithm.agent import DDPGAgent, make_agent
+from ddpg.algorithm.agent import DDPGAgent
+from ddpg.algorithm.build import make_agent
 from ddpg.buffers import Batch
 from ddpg.configuration.models import AgentConfig, NoiseConfig
 from ddpg.algorithm.networks import Critic

@@ -22,6 +22,7 @@ import torch
 from ddpg.algorithm.agent import DDPGAgent
 from ddpg.configuration.models import AgentConfig
 from ddpg.algorithm.device import bf16_products_available
+from ddpg.algorithm.build import make_fused
 from ddpg.algorithm.fused import FusedAgent
 from test_agent import random_batch
 
@@ -94,7 +95,7 @@ def test_the_bound_holds_for_bfloat16_rounding():
 
 @pytest.mark.skipif(not bf16_products_available(), reason="no native bfloat16 matrix products on this CPU")
 def test_fused_bfloat16_products_stay_within_the_bound_of_the_float32_autograd_reference():
-    reference, fast = _agents(lambda: FusedAgent(3, 1, AgentConfig(hidden=[256, 256], matmul="bfloat16")))
+    reference, fast = _agents(lambda: FusedAgent(make_fused(3, 1, [AgentConfig(hidden=[256, 256], matmul="bfloat16")])))
     assert fast.fused.actor.bf16_hidden
     worst = _assert_within_the_bound(reference, fast)
     assert worst > 1e-5  # the bfloat16 products did run

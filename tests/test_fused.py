@@ -8,7 +8,8 @@ import torch
 
 from ddpg.algorithm.agent import DDPGAgent
 from ddpg.configuration.models import AgentConfig
-from ddpg.algorithm.fused import FusedAgent, FusedDDPG
+from ddpg.algorithm.build import make_fused
+from ddpg.algorithm.fused import FusedAgent
 from ddpg.algorithm.device import bf16_products_available
 from test_agent import random_batch
 
@@ -17,7 +18,7 @@ def twins(config: AgentConfig, obs_dim=3, act_dim=1):
     torch.manual_seed(0)
     reference = DDPGAgent(obs_dim, act_dim, config)
     torch.manual_seed(0)
-    fused = FusedAgent(obs_dim, act_dim, config)
+    fused = FusedAgent(make_fused(obs_dim, act_dim, [config]))
     return reference, fused
 
 
@@ -75,7 +76,7 @@ def test_population_members_are_independent_agents(action_layer):
                            critic_action_layer=action_layer, matmul="float32")
                for lr, g, t, wd in ((1e-3, 0.99, 0.005, 0.0), (3e-3, 0.9, 0.05, 1e-2), (5e-4, 0.95, 0.01, 0.1))]
     torch.manual_seed(0)
-    population = FusedDDPG(3, 1, configs)
+    population = make_fused(3, 1, configs)
     singles = []
     torch.manual_seed(0)
     for config in configs:  # the population initialises its members in this order
@@ -100,12 +101,12 @@ def test_fused_state_round_trips(config):
     for step in range(3):
         fused.update(random_batch(seed=step))
     torch.manual_seed(5)
-    other = FusedAgent(3, 1, config)
+    other = FusedAgent(make_fused(3, 1, [config]))
     other.load_state_dict(fused.state_dict())
     batch = random_batch(seed=9)
     torch.testing.assert_close(other.update(batch).critic_loss, fused.update(batch).critic_loss, atol=0, rtol=0)
     with pytest.raises(ValueError):
-        FusedAgent(3, 1, AgentConfig(hidden=[8])).load_state_dict(fused.state_dict())
+        FusedAgent(make_fused(3, 1, [AgentConfig(hidden=[8])])).load_state_dict(fused.state_dict())
 
 
 @pytest.mark.skipif(not bf16_products_available(), reason="no native bfloat16 matrix products on this CPU")
@@ -131,8 +132,8 @@ def test_bfloat16_without_hardware_support_is_refused(monkeypatch):
 
     monkeypatch.setattr(ddpg.algorithm.device, "bf16_products_available", lambda: False)
     with pytest.raises(ValueError, match="agent.matmul 'bfloat16' needs a CPU"):
-        FusedAgent(3, 1, AgentConfig(hidden=[16], matmul="bfloat16"))
-    assert not FusedAgent(3, 1, AgentConfig(hidden=[16, 16], matmul="auto")).fused.actor.bf16_hidden
+        FusedAgent(make_fused(3, 1, [AgentConfig(hidden=[16], matmul="bfloat16")]))
+    assert not FusedAgent(make_fused(3, 1, [AgentConfig(hidden=[16, 16], matmul="auto")])).fused.actor.bf16_hidden
 
 
 cuda = pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA GPU")
@@ -144,7 +145,7 @@ def test_a_cuda_population_updates_like_the_cpu_one():
     agents = []
     for device in ("cpu", "cuda"):
         torch.manual_seed(0)
-        agents.append(FusedDDPG(3, 1, [c.model_copy(update={"device": device}) for c in configs]))
+        agents.append(make_fused(3, 1, [c.model_copy(update={"device": device}) for c in configs]))
     for step in range(10):
         batches = [random_batch(n=64, seed=10 * k + step) for k in range(2)]
         stack = lambda f: torch.stack([getattr(b, f) for b in batches])  # noqa: E731
@@ -162,7 +163,7 @@ def test_cuda_without_a_gpu_is_refused():
     if torch.cuda.is_available():
         pytest.skip("a GPU is present")
     with pytest.raises(ValueError, match="no CUDA GPU"):
-        FusedAgent(3, 1, AgentConfig(hidden=[16], device="cuda"))
+        FusedAgent(make_fused(3, 1, [AgentConfig(hidden=[16], device="cuda")]))
 
 
 def test_the_machine_check_refuses_what_building_the_networks_would(monkeypatch):

@@ -16,13 +16,13 @@ pytestmark = pytest.mark.slow  # a training process of its own
 _FAULTS = """
 import resource, sys, torch
 from ddpg.configuration.models import AgentConfig
-from ddpg.algorithm.fused import FusedDDPG
+from ddpg.algorithm.build import make_fused
 from ddpg.run.process import keep_freed_memory
 k = int(sys.argv[2])
 if sys.argv[1] == "keep":
     assert keep_freed_memory(k)
 torch.set_num_threads(1)
-agent = FusedDDPG(3, 1, [AgentConfig(hidden=[256, 256], batch_size=256)] * k)
+agent = make_fused(3, 1, [AgentConfig(hidden=[256, 256], batch_size=256)] * k)
 batch = (torch.randn(k, 256, 3), torch.rand(k, 256, 1) * 2 - 1, torch.randn(k, 256), torch.randn(k, 256, 3),
          torch.zeros(k, 256))
 for _ in range(20):

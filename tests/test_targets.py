@@ -13,7 +13,8 @@ import dataclasses
 import pytest
 import torch
 
-from ddpg.algorithm.agent import DDPGAgent, make_agent
+from ddpg.algorithm.agent import DDPGAgent
+from ddpg.algorithm.build import make_agent
 from ddpg.configuration.models import AgentConfig
 from ddpg.algorithm.fused import FusedAgent
 from ddpg.algorithm.networks import Actor, Critic

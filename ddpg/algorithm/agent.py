@@ -11,7 +11,6 @@ import torch
 
 from ddpg.buffers import Batch
 from ddpg.configuration.models import AgentConfig
-from ddpg.algorithm.fused import FusedAgent
 from ddpg.algorithm.networks import Actor, Critic
 from ddpg.algorithm.update_stats import UpdateStats
 
@@ -33,13 +32,6 @@ def _decayed_groups(module: torch.nn.Module, weight_decay: float):
     chosen = {id(w) for w in weights}
     rest = [p for p in module.parameters() if id(p) not in chosen]
     return [{"params": weights, "weight_decay": weight_decay}, {"params": rest, "weight_decay": 0.0}]
-
-
-def make_agent(obs_dim: int, act_dim: int, config: AgentConfig):
-    """The fused path (``ddpg.algorithm.fused``) unless the config asks for autograd or batch norm."""
-    if config.resolved_implementation == "fused":
-        return FusedAgent(obs_dim, act_dim, config)
-    return DDPGAgent(obs_dim, act_dim, config)
 
 
 class DDPGAgent:

@@ -8,6 +8,7 @@ where an answer needs it, so checking a CPU run's config stays light.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -33,6 +34,19 @@ def check_machine(config: AgentConfig) -> None:
     _check_device(config.device)
     if config.resolved_implementation == "fused":  # agent.matmul means nothing to autograd
         _check_matmul(config.device, config.matmul)
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where agents' networks live, and whether their hidden layers multiply in bfloat16."""
+
+    device: torch.device
+    bf16_hidden: bool
+
+
+def placement(configs: list[AgentConfig]) -> Placement:
+    """The one device and product precision of all ``configs``' networks."""
+    return Placement(resolve_device(configs), resolve_bf16(configs))
 
 
 def resolve_device(configs: list[AgentConfig]) -> torch.device:

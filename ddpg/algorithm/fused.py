@@ -14,11 +14,18 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ddpg.configuration.models import AgentConfig
-from ddpg.algorithm.device import resolve_bf16, resolve_device
-from ddpg.algorithm.networks import Actor, Critic
+from ddpg.algorithm.device import resolve_bf16
 from ddpg.algorithm.stacked import StackedAdam, StackedMLP
 from ddpg.algorithm.update_stats import UpdateStats
+from ddpg.configuration.models import AgentConfig
+
+
+def check_fusable(configs: list[AgentConfig]) -> None:
+    """ValueError unless ``configs`` can share one fused update: one network shape, no batch norm."""
+    hidden, action_layer = configs[0].hidden, configs[0].critic_action_layer
+    if (any(c.hidden != hidden or c.critic_action_layer != action_layer for c in configs)
+            or any(c.batch_norm for c in configs)):
+        raise ValueError("fused agents need one network shape and no batch normalization")
 
 
 class StackedPolicy:
@@ -49,26 +56,14 @@ class StackedPolicy:
 
 
 class FusedDDPG(StackedPolicy):
-    """K DDPG agents of one network shape, updated together. Build with ``configs`` of
-    equal ``hidden`` and ``critic_action_layer``; learning rates, the critic's weight decay,
-    gamma and tau may differ per member."""
+    """K DDPG agents of one network shape (``check_fusable``), updated together: built by
+    ``ddpg.algorithm.build.make_fused``. Learning rates, the critic's weight decay, gamma and
+    tau may differ per member."""
 
-    def __init__(self, obs_dim: int, act_dim: int, configs: list[AgentConfig], *,
-                 actor: StackedMLP | None = None, critic: StackedMLP | None = None):
-        hidden, action_layer = configs[0].hidden, configs[0].critic_action_layer
-        if (any(c.hidden != hidden or c.critic_action_layer != action_layer for c in configs)
-                or any(c.batch_norm for c in configs)):
-            raise ValueError("fused agents need one network shape and no batch normalization")
-        if actor is None or critic is None:
-            # Initialise through the nn.Modules so a fused run starts from the same weights
-            # (and consumes the same random numbers) as the autograd reference.
-            modules = [(Actor(obs_dim, act_dim, hidden), Critic(obs_dim, act_dim, hidden, action_layer=action_layer))
-                       for _ in configs]
-            device = resolve_device(configs)
-            actor = StackedMLP.from_modules([a for a, _ in modules], tanh=True, device=device)
-            critic = StackedMLP.from_modules([c for _, c in modules], tanh=False, device=device,
-                                             side_layer=action_layer - 1, side_width=act_dim)
-        actor.bf16_hidden = critic.bf16_hidden = resolve_bf16(configs)
+    def __init__(self, obs_dim: int, act_dim: int, configs: list[AgentConfig], actor: StackedMLP,
+                 critic: StackedMLP, bf16_hidden: bool):
+        check_fusable(configs)
+        actor.bf16_hidden = critic.bf16_hidden = bf16_hidden
         super().__init__(obs_dim, act_dim, actor, critic)
         self.configs = configs
         self.target_networks = all(c.target_networks for c in configs)
@@ -90,9 +85,8 @@ class FusedDDPG(StackedPolicy):
     def concat(cls, parts: list["FusedDDPG"]) -> "FusedDDPG":
         """One population of the given (fresh, never updated) agents, in order."""
         configs = [c for p in parts for c in p.configs]
-        return cls(parts[0].obs_dim, parts[0].act_dim, configs,
-                   actor=StackedMLP.concat([p.actor for p in parts]),
-                   critic=StackedMLP.concat([p.critic for p in parts]))
+        return cls(parts[0].obs_dim, parts[0].act_dim, configs, StackedMLP.concat([p.actor for p in parts]),
+                   StackedMLP.concat([p.critic for p in parts]), resolve_bf16(configs))
 
     def member(self, k: int) -> StackedPolicy:
         return StackedPolicy(self.obs_dim, self.act_dim, self.actor.member(k), self.critic.member(k))
@@ -181,9 +175,9 @@ class FusedAgent(MemberAgent):
     """One agent on the fused path, with ``ddpg.algorithm.agent.DDPGAgent``'s interface: the only
     member of its own ``FusedDDPG``, which it updates itself."""
 
-    def __init__(self, obs_dim: int, act_dim: int, config: AgentConfig):
-        super().__init__(FusedDDPG(obs_dim, act_dim, [config]))
-        self.config = config
+    def __init__(self, fused: FusedDDPG):
+        super().__init__(fused)
+        (self.config,) = fused.configs
 
     def td_target(self, batch) -> torch.Tensor:
         return self.fused.td_target(batch.next_obs[None], batch.reward[None], batch.terminated[None])[0]

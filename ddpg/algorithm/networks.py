@@ -5,6 +5,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from ddpg.algorithm.stacked import StackedMLP
+
 # The paper initialises the last layers in [-3e-3, 3e-3] so early outputs are near zero.
 _FINAL_INIT = 3e-3
 
@@ -62,3 +64,16 @@ class Critic(nn.Module):
                 x = torch.cat([x, action], dim=-1)
             x = layer(x)
         return x.squeeze(-1)
+
+
+def stacked_networks(obs_dim: int, act_dim: int, configs, device) -> tuple[StackedMLP, StackedMLP]:
+    """K actors and critics of ``configs[0]``'s shape as stacks, for the fused update. They are
+    initialised through the nn.Modules above, so a fused run starts from the same weights (and
+    consumes the same random numbers) as the autograd reference."""
+    hidden, action_layer = configs[0].hidden, configs[0].critic_action_layer
+    modules = [(Actor(obs_dim, act_dim, hidden), Critic(obs_dim, act_dim, hidden, action_layer=action_layer))
+               for _ in configs]
+    actor = StackedMLP.from_modules([a for a, _ in modules], tanh=True, device=device)
+    critic = StackedMLP.from_modules([c for _, c in modules], tanh=False, device=device,
+                                     side_layer=action_layer - 1, side_width=act_dim)
+    return actor, critic
