@@ -26,8 +26,8 @@ from app import stats
 from app.store import RunStore, StoreError, check_run_id
 from app.verdicts import Estimate, Options, VersusBaseline, estimate, judge
 from ddpg import strategies
-from ddpg.configuration.models import RunConfig, stored_config
 from ddpg.configuration.grids import METRICS, Analysis, parse_margin
+from ddpg.configuration.models import RunConfig, stored_config
 from ddpg.configuration.presets import flat_fields
 
 FINAL_EPISODES = 10  # the final return is the mean of the last 10 episode returns

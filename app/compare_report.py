@@ -289,9 +289,9 @@ def png_bytes(
     runs. With ``intervals`` (name -> (mean, low, high) of ``metric``), a second panel draws
     those, each labelled with its verdict against the baseline (``verdicts``: name -> text)."""
     require_matplotlib()
+    import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    import matplotlib
 
     names = list(curves_by_config)
     colors = matplotlib.colormaps["tab10" if len(names) <= 10 else "tab20"]

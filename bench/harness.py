@@ -161,9 +161,9 @@ def measure_memory(mode: Mode, strategies: list[str], threads: int, log) -> list
 def measure_populations(mode: Mode, threads: int, log) -> list[dict]:
     """Population rows: one process of K members (threads: the machine's cores) against K
     single-threaded processes at once; plus a GPU population where torch sees a GPU."""
-    from bench.population import batching_updates, measure_separate, population_case
-
     import torch
+
+    from bench.population import batching_updates, measure_separate, population_case
 
     cores = os.cpu_count() or 1
     plans = [(k, "cpu") for k in mode.populations if k > 0]

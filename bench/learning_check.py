@@ -74,8 +74,8 @@ def sb3_run(seed: int, steps: int) -> Result:
     from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.noise import NormalActionNoise
 
-    from ddpg.envs.make import create_env
     from ddpg.configuration.builder import build_config
+    from ddpg.envs.make import create_env
     from ddpg.run.process import prepare_training_process
 
     config = build_config(PRESET)

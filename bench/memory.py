@@ -60,8 +60,8 @@ def rss() -> int:
 
 def measure(env_id: str, capacity: int, strategy: str, seed: int = 0) -> dict:
     """One strategy's buffer; run each in a fresh process, so freed memory cannot be reused."""
-    from ddpg.strategies.make_buffer import make_buffer
     from ddpg.run.resources import env_dims
+    from ddpg.strategies.make_buffer import make_buffer
 
     obs_dim, act_dim = env_dims(env_id)
     gc.collect()

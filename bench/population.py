@@ -56,8 +56,8 @@ def measure_batching(env: str, members: int, rounds: int = 10, updates: int = 40
 
     import torch
 
-    from ddpg.configuration.models import AgentConfig
     from ddpg.algorithm.build import make_fused
+    from ddpg.configuration.models import AgentConfig
     from ddpg.run.resources import env_dims
 
     s, (obs_dim, act_dim) = Settings(), env_dims(env)

@@ -12,7 +12,6 @@ rest. Every row is written through ``RunStore`` (``SweepRecords.create``, ``reco
 from __future__ import annotations
 
 import argparse
-import math
 import resource
 import shutil
 import statistics
@@ -28,11 +27,11 @@ import numpy as np
 from app.store import DB_NAME, RunStore
 from app.sweeps.records import SweepRecords
 from bench.cli_process import CLI, cli_env
-from ddpg.configuration.models import RunConfig
-from ddpg.run.events import Episode, Eval, Finished, Update
-from ddpg.configuration.grids import grid_to_json, load_grid, trials
 from ddpg.configuration.builder import build_config
+from ddpg.configuration.grids import grid_to_json, load_grid, trials
+from ddpg.configuration.models import RunConfig
 from ddpg.configuration.presets import preset_names
+from ddpg.run.events import Episode, Eval, Finished, Update
 
 GRID = "seed-figure1"  # 12 configurations; at SEEDS seeds, a 360-run comparison
 SEEDS = 30

@@ -9,6 +9,8 @@ import pytest
 import torch
 from hypothesis import settings
 
+from bench.faults import wait_until  # noqa: F401  (the tests' poll for an event, with a generous timeout)
+
 # No time limit on a single example: the suite shares 2 cores with its own subprocesses, and a
 # slow example is no failure (Hypothesis's default deadline is 200 ms).
 settings.register_profile("ddpg-tui", deadline=None)
@@ -36,7 +38,6 @@ def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
 
 
 ROOT = Path(__file__).resolve().parents[1]
-from bench.faults import wait_until  # noqa: E402,F401  (polls for an event with a generous timeout)
 CLI = shutil.which("ddpg-tui", path=str(Path(sys.executable).parent)) or "ddpg-tui"
 
 # A run small enough for CI: tiny networks, short warm-up, frequent evaluation.

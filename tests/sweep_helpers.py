@@ -10,8 +10,8 @@ from unittest import mock
 
 from app.store import RunStore
 from app.sweeps.records import SweepRecords
-from ddpg.run.events import Episode, Eval, Finished
 from ddpg.configuration.grids import grid_to_json, parse_grid, trials
+from ddpg.run.events import Episode, Eval, Finished
 
 SWEEP_ID = "sweep-20260101-000000-test"
 LENGTH = 200  # steps per episode, as Pendulum's

@@ -6,10 +6,10 @@ import torch
 
 from ddpg.algorithm.agent import DDPGAgent
 from ddpg.algorithm.build import make_agent
-from ddpg.buffers import Batch
-from ddpg.configuration.models import AgentConfig, NoiseConfig
 from ddpg.algorithm.networks import Critic
 from ddpg.algorithm.noise import make_noise
+from ddpg.buffers import Batch
+from ddpg.configuration.models import AgentConfig, NoiseConfig
 
 
 def random_batch(n=64, obs_dim=3, act_dim=1, terminated=0.0, seed=0) -> Batch:

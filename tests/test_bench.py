@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import ROOT, run_cli
 
 from bench.harness import FULL, Row, plan
 from bench.impls import Case
@@ -16,7 +17,6 @@ from bench.memory import array_bytes, raw_bytes
 from bench.report import Report
 from bench.settings import Settings
 from bench.store_scale import Result, Store, Timing
-from conftest import ROOT, run_cli
 
 KEYS = {"env", "strategy", "buffer", "impl", "sps", "peak_mb"}  # every row has these; it may have more
 WINDOW = 50  # timed steps

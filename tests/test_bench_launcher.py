@@ -11,8 +11,8 @@ import pytest
 from typer.testing import CliRunner
 
 from app import bench_launcher
-from app.cli import app
 from app.bench_launcher import launch
+from app.cli import app
 
 
 def fake_checkout(root: Path, main: str) -> Path:

@@ -18,13 +18,13 @@ AVX512-BF16) against the plain reference; it needs such a CPU.
 
 import pytest
 import torch
+from test_agent import random_batch
 
 from ddpg.algorithm.agent import DDPGAgent
-from ddpg.configuration.models import AgentConfig
-from ddpg.algorithm.device import bf16_products_available
 from ddpg.algorithm.build import make_fused
+from ddpg.algorithm.device import bf16_products_available
 from ddpg.algorithm.fused import FusedAgent
-from test_agent import random_batch
+from ddpg.configuration.models import AgentConfig
 
 REL = 5 * 2.0**-8
 UPDATES = 30

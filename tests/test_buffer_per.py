@@ -10,16 +10,15 @@ import pydantic
 import pytest
 import torch
 from pydantic import ValidationError
-
 from test_buffer_sampling import P_MIN, P_WRONG, chi_square_pvalue
 from test_buffer_state import _set, assert_refused_unchanged, check_continuation, roundtrip
 
 from ddpg.buffers import Batch, ReplayBuffer
-from ddpg.strategies.make_buffer import make_buffer
-from ddpg.configuration.models import RunConfig
-from ddpg.strategies.per import DEFAULT_BETA_STEPS, PerStrategy
 from ddpg.configuration.builder import build_config
+from ddpg.configuration.models import RunConfig
 from ddpg.configuration.presets import describe_errors
+from ddpg.strategies.make_buffer import make_buffer
+from ddpg.strategies.per import DEFAULT_BETA_STEPS, PerStrategy
 
 OBS, ACT = 3, 2
 

@@ -15,9 +15,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ddpg.strategies.make_buffer import make_buffer
 from ddpg.buffers.level_tree import TOP_NODES
 from ddpg.buffers.sumtree import SumTree
+from ddpg.strategies.make_buffer import make_buffer
 
 P_MIN = 1e-3  # a correct sampler's p-value stays above this
 P_WRONG = 1e-8  # a wrong formula's p-value falls below this

@@ -12,14 +12,14 @@ import time
 import numpy as np
 import pytest
 import torch
-
 from conftest import ROOT
-from ddpg.checkpoints import buffer_chunks
-from ddpg.buffers.storage import COLUMNS, RingStorage
-from ddpg.checkpoints.files import INLINE_FORMAT, LATEST, CheckpointError, load_checkpoint
-from ddpg.checkpoints.buffer_chunks import ChunkWriter, read
-from ddpg.run.trainer import resume, train
 from test_resume import config, in_three_pieces, outcome, stop_after
+
+from ddpg.buffers.storage import COLUMNS, RingStorage
+from ddpg.checkpoints import buffer_chunks
+from ddpg.checkpoints.buffer_chunks import ChunkWriter, read
+from ddpg.checkpoints.files import INLINE_FORMAT, LATEST, CheckpointError, load_checkpoint
+from ddpg.run.trainer import resume, train
 
 CAPACITY, OBS, ACT, K = 50, 3, 2, 8
 

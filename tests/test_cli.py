@@ -7,9 +7,9 @@ import subprocess
 import sys
 
 import pytest
+from conftest import CLI, ROOT, TINY, run_cli
 
 from app.store import RunStore
-from conftest import CLI, ROOT, TINY, run_cli
 
 pytestmark = pytest.mark.slow  # the CLI through its entry point
 

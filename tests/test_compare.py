@@ -9,6 +9,7 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import CLI, ROOT, run_cli
 from PIL import Image
 from scipy import stats as scipy_stats
 
@@ -16,7 +17,6 @@ from app.compare import compare_groups, groups_from_runs
 from app.store import RunStore
 from ddpg.configuration.models import RunConfig
 from ddpg.run.events import Episode, Finished
-from conftest import CLI, ROOT, run_cli
 
 UNIFORM, SOFTMAX = "uniform · buffer 1M", "softmax beta=1 · buffer 1M"
 

@@ -7,17 +7,17 @@ import json
 
 import numpy as np
 import pytest
+from conftest import TINY, run_cli
 from scipy import stats as scipy_stats
+from sweep_helpers import PLAN, SWEEP_ID, make_sweep
+from test_sweep import SMALL_GRID  # seeds 0 and 1 of uniform and softmax
 
 from app import stats
 from app.compare import compare_groups, groups_from_runs
-from app.verdicts import seed_partners
 from app.store import RunStore
+from app.verdicts import seed_partners
 from ddpg.configuration.models import RunConfig
 from ddpg.run.events import Episode, Eval, Finished
-from conftest import TINY, run_cli
-from sweep_helpers import PLAN, SWEEP_ID, make_sweep
-from test_sweep import SMALL_GRID  # seeds 0 and 1 of uniform and softmax
 
 UNIFORM, SOFTMAX = "uniform · buffer 1M", "softmax beta=1 · buffer 1M"
 STRATIFIED = "stratified x=-0.5 ratio=0.5 · buffer 1M"

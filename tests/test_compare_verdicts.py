@@ -14,16 +14,16 @@ from unittest import mock
 
 import numpy as np
 import pytest
+from conftest import CLI, run_cli
 from scipy import stats as scipy_stats
 from statsmodels.stats.multitest import multipletests
 from statsmodels.stats.power import TTestPower
+from test_compare_paired import _record
 
 from app.store import RunStore
 from app.sweeps.records import SweepRecords
-from conftest import CLI, run_cli
-from ddpg.run.events import Episode, Finished
 from ddpg.configuration.grids import grid_to_json, parse_grid, trials
-from test_compare_paired import _record
+from ddpg.run.events import Episode, Finished
 
 BASELINE = "uniform · buffer 1M"
 BETTER, WORSE = "softmax beta=1 · buffer 1M", "softmax beta=2 · buffer 1M"

@@ -3,12 +3,12 @@ import math
 import pytest
 from pydantic import ValidationError
 
+from ddpg.configuration.builder import build_config
 from ddpg.configuration.models import RunConfig
+from ddpg.configuration.presets import PresetError, describe_errors, load_preset, parse_set, preset_names
 from ddpg.strategies.softmax import SoftmaxStrategy
 from ddpg.strategies.stratified import StratifiedStrategy
 from ddpg.strategies.uniform import UniformStrategy
-from ddpg.configuration.builder import build_config
-from ddpg.configuration.presets import PresetError, describe_errors, load_preset, parse_set, preset_names
 
 REQUIRED = {"pendulum-uniform", "pendulum-softmax", "pendulum-stratified",
             "bipedal-uniform", "bipedal-softmax", "bipedal-stratified"}

@@ -8,8 +8,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
-from ddpg.configuration.models import RunConfig
 from ddpg.configuration.builder import build_config
+from ddpg.configuration.models import RunConfig
 from ddpg.configuration.presets import config_to_toml, describe_errors
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=32)

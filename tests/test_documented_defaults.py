@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import pytest
 
-from ddpg.configuration.models import RunConfig
-from ddpg.strategies.per import DEFAULT_BETA_STEPS
 from ddpg.configuration.builder import build_config
+from ddpg.configuration.models import RunConfig
 from ddpg.configuration.presets import preset_names
+from ddpg.strategies.per import DEFAULT_BETA_STEPS
 
 # docs/configuration.md, table by table. Literal values: not read back from the code.
 DEFAULTS = {

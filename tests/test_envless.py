@@ -9,8 +9,8 @@ import sqlite3
 from pathlib import Path
 
 import pytest
-
 from conftest import TINY, run_cli
+
 from ddpg.checkpoints.files import LATEST, load_checkpoint, save_checkpoint
 from ddpg.configuration.models import RunConfig, stored_config
 from ddpg.run.preflight import PreflightError, check_env

@@ -10,12 +10,11 @@ import json
 import gymnasium as gym
 import numpy as np
 import pytest
-
+from conftest import TINY, run_cli
 from scipy import stats as scipy_stats
 
 from app.store import RunStore, export_csv
 from app.tui.history import RunHistory
-from conftest import TINY, run_cli
 from ddpg.configuration.models import RunConfig
 from ddpg.envs.make import make_env
 from ddpg.run.events import Episode, Finished

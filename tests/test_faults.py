@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import CLI, TINY, checkpoint_growth, run_cli
 
 from app.store import RunStore
-from conftest import CLI, TINY, checkpoint_growth, run_cli
 from ddpg.checkpoints.files import load_checkpoint
 
 pytestmark = pytest.mark.slow  # real processes signalled, killed and starved of disk

@@ -5,13 +5,13 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from test_agent import random_batch
 
 from ddpg.algorithm.agent import DDPGAgent
-from ddpg.configuration.models import AgentConfig
 from ddpg.algorithm.build import make_fused
-from ddpg.algorithm.fused import FusedAgent
 from ddpg.algorithm.device import bf16_products_available
-from test_agent import random_batch
+from ddpg.algorithm.fused import FusedAgent
+from ddpg.configuration.models import AgentConfig
 
 
 def twins(config: AgentConfig, obs_dim=3, act_dim=1):

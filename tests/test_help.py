@@ -7,14 +7,14 @@ from types import SimpleNamespace
 
 import pytest
 import typer
+from conftest import CLI, run_cli
+from sweep_helpers import SWEEP_ID, make_sweep
 
 from app.cli import app
 from app.cli.completion import complete_compare_targets, complete_run_ids, complete_sweep_ids
 from app.sweeps.read_only_store import ReadOnlyStore
-from conftest import CLI, run_cli
 from ddpg.configuration.grids import grid_names
 from ddpg.configuration.presets import preset_names
-from sweep_helpers import SWEEP_ID, make_sweep
 
 pytestmark = pytest.mark.slow  # help and completion through the entry point
 

@@ -8,11 +8,11 @@ import tomllib
 
 import pytest
 import torch
-
 from conftest import run_cli
+
 from ddpg.algorithm.agent import DDPGAgent
-from ddpg.configuration.grids import load_grid, trials
 from ddpg.configuration.builder import build_config
+from ddpg.configuration.grids import load_grid, trials
 
 PRESETS = {"lillicrap2015-pendulum": "Pendulum-v1", "lillicrap2015-halfcheetah": "HalfCheetah-v5",
            "lillicrap2015-hopper": "Hopper-v5"}

@@ -14,17 +14,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from PIL import Image
-
 from conftest import CLI, TINY, needs_mujoco, require_renderer, run_cli
-from ddpg.envs.make import MujocoDeprecationWarning, create_env
-from ddpg.run.events import Episode
-from ddpg.envs.gl_platform import choose_platform, why_not
-from ddpg.run.trainer import Trainer
+from PIL import Image
 from test_faults import episode_rows, only_run, resume_and_check, wait_for_event
 from test_sweep import _episode_numbers, _trials
 from test_trainer import config
 from test_tune import _lines, check_complete_trials
+
+from ddpg.envs.gl_platform import choose_platform, why_not
+from ddpg.envs.make import MujocoDeprecationWarning, create_env
+from ddpg.run.events import Episode
+from ddpg.run.trainer import Trainer
 
 pytestmark = needs_mujoco
 

@@ -5,11 +5,11 @@ presets side by side. Configs only: this runs where MuJoCo is missing too."""
 import re
 
 import pytest
-
-from ddpg.configuration.grids import configurations, load_grid
-from ddpg.configuration.builder import build_config
-from ddpg.configuration.presets import load_preset, presets_dir
 from test_lillicrap2015 import field
+
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.grids import configurations, load_grid
+from ddpg.configuration.presets import load_preset, presets_dir
 
 ENVS = {"halfcheetah": "HalfCheetah-v5", "hopper": "Hopper-v5", "walker2d": "Walker2d-v5"}
 STRATEGIES = ("uniform", "softmax", "stratified")

@@ -26,8 +26,8 @@ import math
 import numpy as np
 import pytest
 
-from ddpg.configuration.models import NoiseConfig
 from ddpg.algorithm.noise import OrnsteinUhlenbeckNoise, make_noise
+from ddpg.configuration.models import NoiseConfig
 
 SE_TOLERANCE = 5.0
 

@@ -9,16 +9,16 @@ import json
 import numpy as np
 import pytest
 import torch
-
 from conftest import TINY, run_cli
 from test_buffer_per import LEAF_RTOL, leaves
-from test_resume import config as resume_config, outcome, stop_after
+from test_resume import config as resume_config
+from test_resume import outcome, stop_after
 
+from ddpg.algorithm.fused import FusedDDPG
 from ddpg.buffers import ReplayBuffer
 from ddpg.checkpoints.files import LATEST, load_checkpoint
 from ddpg.configuration.models import RunConfig
 from ddpg.run.events import Finished
-from ddpg.algorithm.fused import FusedDDPG
 from ddpg.run.population import Population
 from ddpg.run.trainer import Trainer, resume, train
 

@@ -8,9 +8,9 @@ from typing import Any
 import pytest
 from pydantic import BaseModel
 
-from ddpg.configuration.models import RunConfig
-from ddpg.configuration.grids import grid_names, load_grid, trials
 from ddpg.configuration.builder import build_config
+from ddpg.configuration.grids import grid_names, load_grid, trials
+from ddpg.configuration.models import RunConfig
 from ddpg.configuration.presets import load_preset, preset_names
 
 # Fields that cannot change a run's numbers: how often it logs and checkpoints.

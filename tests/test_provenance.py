@@ -13,17 +13,17 @@ from importlib import metadata
 import gymnasium
 import pytest
 import torch
+from conftest import ROOT, TINY, run_cli
 
 from app.compare import CompareError, compare_groups
-from app.verdicts import Options
 from app.store import RunStore
-from conftest import ROOT, TINY, run_cli
-from ddpg.run.checkout import checkout_state
-from ddpg.configuration.models import RunConfig
+from app.verdicts import Options
 from ddpg.algorithm.device import bf16_products_available
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.models import RunConfig
+from ddpg.run.checkout import checkout_state
 from ddpg.run.events import Episode, Finished
 from ddpg.run.machine import machine
-from ddpg.configuration.builder import build_config
 from ddpg.run.provenance import config_file_text, reproducing_config, resolved_precision
 
 # What a run records beside its precision, by key, with the distribution it names.

@@ -7,7 +7,6 @@ import shutil
 import sys
 from pathlib import Path
 
-import pytest
 
 RESULTS = Path(__file__).resolve().parents[1] / "docs" / "results"
 FROZEN = ("analysis.toml", "runs.csv", "constraints.txt", "provenance.toml")

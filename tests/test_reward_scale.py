@@ -5,11 +5,11 @@ divides by, and its command prints the beta the rule gives."""
 import re
 
 import pytest
+from conftest import needs_mujoco
+from test_mujoco_presets import ENVS, PENDULUM_SIGMA, TUNED_BETA
 
 from bench import reward_scale
-from conftest import needs_mujoco
 from ddpg.configuration.presets import presets_dir
-from test_mujoco_presets import ENVS, PENDULUM_SIGMA, TUNED_BETA
 
 
 def test_pendulums_spread_is_the_one_the_rule_divides_by():

@@ -11,7 +11,6 @@ import subprocess
 import time
 
 import pytest
-
 from conftest import CLI, TINY, run_cli
 from test_faults import episode_rows
 

@@ -8,10 +8,10 @@ import subprocess
 import sys
 
 import pytest
+from conftest import ROOT
 
 from bench.soak import SHORT
 from bench.soak_checks import EPISODE_LENGTH
-from conftest import ROOT
 
 
 @pytest.mark.slow

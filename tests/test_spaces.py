@@ -6,15 +6,23 @@ import math
 import numpy as np
 import pytest
 from scipy.stats import bootstrap, trim_mean
+from sweep_helpers import record_episodes
 
 from app.store import RunStore
 from app.tuning.objective import SeedMeanCurve, trial_value
 from app.tuning.study import OptunaStudy
 from ddpg.configuration.builder import build_config
 from ddpg.configuration.presets import parse_set
-from ddpg.configuration.spaces import (SpaceError, base_values, check_space, load_space, parse_space, space_base, space_names,
-                         trial_configs)
-from sweep_helpers import record_episodes
+from ddpg.configuration.spaces import (
+    SpaceError,
+    base_values,
+    check_space,
+    load_space,
+    parse_space,
+    space_base,
+    space_names,
+    trial_configs,
+)
 
 BETA = {"field": "buffer.strategy.beta", "low": 0.1, "high": 100.0, "log": True}
 

@@ -12,15 +12,15 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import ROOT, TINY, run_cli
 from pydantic import ValidationError
 from toy_strategy import ToyStrategy
 
-from conftest import ROOT, TINY, run_cli
 from ddpg import strategies
-from ddpg.strategies.make_buffer import make_buffer
-from ddpg.configuration.models import RunConfig
 from ddpg.configuration.builder import build_config
+from ddpg.configuration.models import RunConfig
 from ddpg.configuration.presets import describe_errors
+from ddpg.strategies.make_buffer import make_buffer
 
 TESTS = Path(__file__).resolve().parent
 

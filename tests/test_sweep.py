@@ -9,10 +9,10 @@ import tomllib
 from pathlib import Path
 
 import pytest
-
 from conftest import CLI, TINY, run_cli, wait_until
-from ddpg.configuration.grids import GridError, configurations, load_grid, parse_grid, trials
+
 from ddpg.configuration.builder import build_config
+from ddpg.configuration.grids import GridError, configurations, load_grid, parse_grid, trials
 
 SMALL_GRID = """
 description = "two strategies, for tests"

@@ -8,14 +8,14 @@ import statistics
 import numpy as np
 import pytest
 from scipy.stats import t as student_t
-
 from sweep_helpers import SWEEP_ID, make_sweep, record_episodes, run_id_of, trial_return
+
 from app.store import RunStore, StoreError
 from app.sweeps.curves import seed_band
 from app.sweeps.feed import SweepFeed
 from app.sweeps.read_only_store import ReadOnlyStore
-from ddpg.run.events import Episode
 from ddpg.configuration.builder import build_config
+from ddpg.run.events import Episode
 
 
 def test_band_averages_the_trials_that_reached_each_episode():

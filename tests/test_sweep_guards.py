@@ -11,7 +11,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from conftest import CLI, TINY, run_cli
 from test_sweep import _episode_numbers, _store, _trials, _trials_so_far
 

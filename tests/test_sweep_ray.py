@@ -13,11 +13,11 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from conftest import CLI, TINY, run_cli
+from test_sweep import SMALL_GRID, _episode_numbers
 
 from bench.faults import kill9, store_rows, trainer_pids, trial_rows, wait_until
-from conftest import CLI, TINY, run_cli
 from ddpg.checkpoints.files import LATEST
-from test_sweep import SMALL_GRID, _episode_numbers
 
 STEPS = 2000  # 10 episodes per trial
 RAY_START_S = 400  # for a trial's first episodes: Ray starts slowly on a busy machine

@@ -8,7 +8,6 @@ import time
 import uuid
 
 import pytest
-
 from conftest import CLI, run_cli
 from sweep_helpers import PLAN, SWEEP_ID, make_sweep
 

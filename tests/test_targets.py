@@ -12,13 +12,13 @@ import dataclasses
 
 import pytest
 import torch
+from test_agent import random_batch
 
 from ddpg.algorithm.agent import DDPGAgent
 from ddpg.algorithm.build import make_agent
-from ddpg.configuration.models import AgentConfig
 from ddpg.algorithm.fused import FusedAgent
 from ddpg.algorithm.networks import Actor, Critic
-from test_agent import random_batch
+from ddpg.configuration.models import AgentConfig
 
 OBS, ACT, GAMMA = 4, 2, 0.9
 

@@ -4,7 +4,6 @@ TensorBoard's plugins parse them; runs, sweeps, populations, the dashboard's rec
 bad paths and resumed runs."""
 
 import json
-
 import resource
 import sqlite3
 import struct
@@ -13,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import CLI, TINY, checkpoint_growth, run_cli
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
@@ -26,9 +26,17 @@ from tensorboard.util import tensor_util
 
 from app.store import RunStore
 from app.tensorboard import NAME_TAG, RunAbout, TensorBoardWriter, check_log_dir, dotted_fields, scalars
-from app.tfevents import (HPARAMS_SUCCESS, crc32c, event, masked_crc32c, new_event_file_path, session_end_value,
-                          session_start_value, text_value, tfrecord)
-from conftest import CLI, TINY, checkpoint_growth, run_cli
+from app.tfevents import (
+    HPARAMS_SUCCESS,
+    crc32c,
+    event,
+    masked_crc32c,
+    new_event_file_path,
+    session_end_value,
+    session_start_value,
+    text_value,
+    tfrecord,
+)
 from ddpg.configuration.models import RunConfig
 from ddpg.run.events import Checkpoint, Episode, Eval, Finished, RunStarted, Update
 

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import optuna
 import pytest
-
 from conftest import CLI, ROOT, TINY, run_cli, wait_until
 
 pytestmark = pytest.mark.slow  # the CLI, its training processes

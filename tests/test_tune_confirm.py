@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import run_cli
 from test_tune import SHORT, STEPS, _db, _lines, _returns, _trials
 

@@ -13,7 +13,6 @@ import zipfile
 from pathlib import Path
 
 import pytest
-
 from conftest import ROOT, TINY
 
 pytestmark = pytest.mark.slow  # builds a wheel into a fresh venv

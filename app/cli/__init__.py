@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import inspect
 
+# isort: off
 from app.cli.root import app
-from app.cli import training, records, sweeps, tuning, bench, policy  # noqa: E402,F401,I001  (this order is --help's)
+from app.cli import training, records, sweeps, tuning, bench, policy  # noqa: F401  (each registers; this order is --help's)
+# isort: on
 
 for _command in app.registered_commands:  # listed whole in `ddpg-tui --help`, not cut at 45 characters
     _command.short_help = inspect.getdoc(_command.callback).split("\n\n")[0]

@@ -5,8 +5,8 @@ from __future__ import annotations
 from pydantic import ValidationError
 
 from app.cli.exits import fail
-from ddpg.configuration.models import RunConfig
 from ddpg.configuration.builder import build_config
+from ddpg.configuration.models import RunConfig
 from ddpg.configuration.presets import PresetError, describe_errors, field_overrides, parse_set
 
 

@@ -15,8 +15,8 @@ from app.cli.completion import complete_run_ids
 from app.cli.exits import err, fail
 from app.cli.options import JSON, RUNS_DIR, open_store, runs_dir_option
 from app.cli.root import app
-from ddpg.configuration.models import RunConfig
 from ddpg.configuration.builder import list_presets
+from ddpg.configuration.models import RunConfig
 
 
 def _key_parameters(config: RunConfig) -> str:

@@ -15,7 +15,6 @@ from app.sweeps.feed import SweepFeed
 from app.sweeps.read_only_store import ReadOnlyStore, SweepSummary
 from app.sweeps.records import SweepRow
 
-
 STATUS_ORDER = ("running", "pending", "interrupted", "failed")  # of the title's counts
 
 

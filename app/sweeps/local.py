@@ -13,10 +13,10 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterator
 
-from app.training_process import PopulationProcess, TrainingProcess
 from app.store import RunStore
 from app.sweeps.records import TrialRow
 from app.training_child import LOG_NAME, child_resume_main
+from app.training_process import PopulationProcess, TrainingProcess
 from ddpg.checkpoints.names import has_checkpoint
 from ddpg.configuration.models import RunConfig
 from ddpg.run.events import Event

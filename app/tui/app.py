@@ -13,11 +13,9 @@ from pathlib import Path
 from textual.app import App
 from textual.binding import Binding
 
-from ddpg.configuration.models import RunConfig
-from ddpg.run.events import Finished
-from app.training_process import RecordedRun
-from app.training_child import child_main
 from app.store import RunStore, StoreError
+from app.training_child import child_main
+from app.training_process import RecordedRun
 from app.tui.history import RunHistory
 from app.tui.messages import RunEnded, RunUpdated
 from app.tui.screens.configure import ConfigureScreen
@@ -27,6 +25,8 @@ from app.tui.screens.live import LiveScreen
 from app.tui.screens.overlay import OverlayScreen
 from app.tui.screens.runs import RunsScreen
 from app.tui.screens.sweeps import SweepsScreen
+from ddpg.configuration.models import RunConfig
+from ddpg.run.events import Finished
 
 POLL_S = 0.2  # how often the children's queues are drained
 QUIT_MESSAGE = "stopped when the dashboard quit"
@@ -155,9 +155,8 @@ class DashboardApp(App, inherit_bindings=False):
 
     def watch_agent(self, run_id: str) -> None:
         """The run's policy from its latest checkpoint, played in the terminal."""
-        from ddpg.checkpoints.files import LATEST
-
         from app.tui.screens.agent import AgentScreen
+        from ddpg.checkpoints.files import LATEST
 
         checkpoint = self.store.run_dir(run_id) / LATEST
         if not checkpoint.exists():

@@ -18,9 +18,16 @@ from pydantic import ValidationError
 
 from ddpg import strategies
 from ddpg.checkpoints.atomic import atomic_write
-from ddpg.configuration.models import RunConfig
 from ddpg.configuration.builder import build_config
-from ddpg.configuration.presets import PresetError, config_to_toml, describe_errors, field_overrides, parse_set, parse_value
+from ddpg.configuration.models import RunConfig
+from ddpg.configuration.presets import (
+    PresetError,
+    config_to_toml,
+    describe_errors,
+    field_overrides,
+    parse_set,
+    parse_value,
+)
 
 BUDGET_KINDS = ("steps", "episodes")
 

@@ -30,9 +30,9 @@ from app.sweeps.records import TrialRow
 from app.tuning.objective import SeedMeanCurve, trial_value
 from app.tuning.records import ENDED, StudyRecords, StudyRow, StudyTrial
 from app.tuning.study import OptunaStudy
-from ddpg.run.events import Episode, Event, Finished, RunStarted
 from ddpg.configuration.presets import describe_errors
 from ddpg.configuration.spaces import Space, space_from_json, trial_configs
+from ddpg.run.events import Episode, Event, Finished, RunStarted
 
 PRUNED_STATUS = "pruned"  # the status of a pruned trial's runs that had not finished
 

@@ -20,12 +20,11 @@ from pydantic import ValidationError
 from ray import tune
 
 from app.run_lock import hold_run_lock
-from app.sweeps.ray_trial import (DriverLink, check_retry_sees_its_checkpoint, claim_run, report_checkpoint,
-                                  run_events)
+from app.sweeps.ray_trial import DriverLink, check_retry_sees_its_checkpoint, claim_run, report_checkpoint, run_events
 from app.tuning.objective import SeedMeanCurve
 from app.tuning.records import run_id_of
-from ddpg.run.events import Checkpoint, Episode, Event, Finished, RunStarted
 from ddpg.configuration.spaces import space_from_json, trial_configs
+from ddpg.run.events import Checkpoint, Episode, Event, Finished, RunStarted
 
 # The keys of a Tune trial's config beside its parameters (dotted fields, never these).
 TRIAL, SEEDS, REPORTED = "trial", "seeds", "reported"  # Optuna's number; the seeds to train; the last episode reported

@@ -9,10 +9,10 @@ from contextlib import contextmanager
 import numpy as np
 import torch
 
-from ddpg.buffers import Batch
-from ddpg.configuration.models import AgentConfig
 from ddpg.algorithm.networks import Actor, Critic
 from ddpg.algorithm.update_stats import UpdateStats
+from ddpg.buffers import Batch
+from ddpg.configuration.models import AgentConfig
 
 
 def _adam(params, lr: float) -> torch.optim.Adam:

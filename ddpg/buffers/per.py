@@ -27,8 +27,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ddpg.buffers.state_checks import array, check, check_keys, integer, number, same_params
 from ddpg.buffers.level_tree import LevelTree
+from ddpg.buffers.state_checks import array, check, check_keys, integer, number, same_params
 from ddpg.buffers.sumtree import SumTree
 
 _INF = float("inf")

@@ -29,7 +29,7 @@ import operator
 
 import numpy as np
 
-from ddpg.buffers.level_tree import SCALAR_UPDATE_LIMIT, LevelTree, Leaf, Leaves
+from ddpg.buffers.level_tree import SCALAR_UPDATE_LIMIT, Leaf, Leaves, LevelTree
 
 _INF = float("inf")
 _RESUM_EVERY = 1024

@@ -28,9 +28,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ddpg.checkpoints.atomic import atomic_write
 from ddpg.buffers.state_checks import check, check_keys, integer
 from ddpg.buffers.storage import COLUMNS, RingStorage
+from ddpg.checkpoints.atomic import atomic_write
 
 FOLDER = "buffer"
 CHUNK_SLOTS = 65_536  # 14 MB of BipedalWalker rows: the most a checkpoint rewrites beyond new rows, per end of the range

@@ -17,12 +17,12 @@ from typing import Any
 
 import torch
 
+from ddpg.algorithm.networks import Actor
+from ddpg.buffers.storage import RingStorage
 from ddpg.checkpoints import buffer_chunks
 from ddpg.checkpoints.atomic import atomic_write
-from ddpg.buffers.storage import RingStorage
-from ddpg.checkpoints.names import LATEST, CheckpointError, CheckpointWriteError
+from ddpg.checkpoints.names import LATEST, CheckpointError, CheckpointWriteError  # noqa: F401  (LATEST: with the functions)
 from ddpg.configuration.models import RunConfig, stored_config
-from ddpg.algorithm.networks import Actor
 
 FORMAT = "ddpg-tui-checkpoint/2"  # the buffer's storage in chunk files
 INLINE_FORMAT = "ddpg-tui-checkpoint/1"  # the buffer's storage inside the file; still read

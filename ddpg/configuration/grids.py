@@ -30,8 +30,8 @@ from typing import Any, Literal, get_args
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from ddpg.configuration.models import RunConfig
 from ddpg.configuration.builder import assign, build_config
+from ddpg.configuration.models import RunConfig
 from ddpg.configuration.presets import PresetError, describe_errors, load_preset, presets_dir, read_toml
 
 MAX_TRIALS = 100_000

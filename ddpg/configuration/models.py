@@ -11,8 +11,8 @@ from typing import Annotated, Literal
 from pydantic import Field, GetCoreSchemaHandler, ValidationInfo, field_validator, model_validator
 
 from ddpg import strategies
-from ddpg.strict_model import ConfigModel as _Model
 from ddpg.strategies.base import StrategyModel
+from ddpg.strict_model import ConfigModel as _Model
 
 __all__ = [
     "AgentConfig", "BufferConfig", "EnvConfig", "NoiseConfig", "RunConfig", "Strategy", "TrainConfig", "stored_config",
@@ -43,7 +43,10 @@ class EnvConfig(_Model):
         and lists where MuJoCo is missing. A stored config (``stored_config``) skips the
         check, so runs of an env not registered here still list, export and compare."""
         if not (info.context or {}).get("stored"):
-            from ddpg.envs.make import EnvNotCreatable, check_continuous_env  # gymnasium: not for commands that only read
+            from ddpg.envs.make import (  # gymnasium: not for commands that only read
+                EnvNotCreatable,
+                check_continuous_env,
+            )
 
             try:
                 check_continuous_env(env_id)

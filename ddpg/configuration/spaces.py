@@ -41,7 +41,6 @@ from ddpg.configuration.models import RunConfig
 from ddpg.configuration.presets import describe_errors, flat_fields, presets_dir
 
 
-
 class SpaceError(ValueError):
     """A search space that cannot be found, read or used; ``lines`` name the parameter or
     field and the rule."""

@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ddpg.algorithm.fused import FusedDDPG, MemberAgent
 from ddpg.configuration.models import RunConfig
 from ddpg.run.events import Event
-from ddpg.algorithm.fused import FusedDDPG, MemberAgent
 from ddpg.run.population_rules import check_population
 from ddpg.run.trainer import Trainer, run_loop
 

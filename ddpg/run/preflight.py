@@ -3,8 +3,8 @@ is allocated or spawned. The CLI and the dashboard both call it on the config th
 
 from __future__ import annotations
 
-from ddpg.configuration.models import RunConfig
 from ddpg.algorithm.device import check_machine
+from ddpg.configuration.models import RunConfig
 from ddpg.envs.make import check_continuous_env
 from ddpg.run.resources import InsufficientMemory, check_buffer_fits
 

@@ -15,9 +15,9 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from ddpg.run.checkout import checkout_state
-from ddpg.configuration.models import AgentConfig, RunConfig
 from ddpg.algorithm.device import bf16_products_available, resolve_bf16
+from ddpg.configuration.models import AgentConfig, RunConfig
+from ddpg.run.checkout import checkout_state
 from ddpg.run.machine import machine
 
 PRECISIONS = ("float32", "bfloat16")

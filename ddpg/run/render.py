@@ -11,8 +11,8 @@ import numpy as np
 import torch
 
 from ddpg.checkpoints.files import load_policy
-from ddpg.envs.make import make_env, uses_mujoco
 from ddpg.envs.gl_platform import choose_platform
+from ddpg.envs.make import make_env, uses_mujoco
 
 # Envs draw with pygame; without these it looks for a display and prints to stderr, which
 # would scribble over a terminal dashboard.

@@ -16,18 +16,18 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from ddpg.run import rng
 from ddpg.algorithm.build import make_agent
-from ddpg.strategies.make_buffer import make_buffer
+from ddpg.algorithm.noise import make_noise
+from ddpg.algorithm.update_stats import UpdateStats
+from ddpg.checkpoints.buffer_chunks import FOLDER, ChunkWriter
 from ddpg.checkpoints.files import BUFFER_FILES, LATEST, CheckpointError, load_checkpoint, save_checkpoint
 from ddpg.checkpoints.names import has_checkpoint
 from ddpg.configuration.models import RunConfig
 from ddpg.envs.make import EpisodeProgress, make_env
+from ddpg.run import rng
 from ddpg.run.events import Checkpoint, Episode, Eval, Event, Finished, RunStarted, Update
-from ddpg.algorithm.noise import make_noise
 from ddpg.run.provenance import provenance
-from ddpg.checkpoints.buffer_chunks import FOLDER, ChunkWriter
-from ddpg.algorithm.update_stats import UpdateStats
+from ddpg.strategies.make_buffer import make_buffer
 
 # Offsets keep the env, the evaluation env and the buffer on independent random streams.
 _EVAL_SEED_OFFSET = 1_000_003

@@ -13,11 +13,13 @@ import subprocess
 import uuid
 
 import pytest
+from conftest import CLI, run_cli
 from sweep_helpers import SWEEP_ID, make_sweep, record_episodes
+from test_tui_terminal import SOCKET, TMUX, keys, tmux, wait_screen
+from test_tune import SHORT, STEPS, _runs, _trials
 from textual.widgets import DataTable
 from tui_helpers import open_sweeps_list, run_async, wait_for
 
-from conftest import CLI, run_cli
 from app.store import RunStore
 from app.tui.app import help_sections, make_app
 from app.tui.screens.help import help_text
@@ -29,8 +31,6 @@ from app.tui.widgets.study_chart import StudyChart
 from app.tui.widgets.study_table import StudyTable
 from app.tuning.records import StudyRecords
 from ddpg.configuration.spaces import space_from_json, trial_configs
-from test_tui_terminal import SOCKET, TMUX, keys, tmux, wait_screen
-from test_tune import SHORT, STEPS, _runs, _trials
 
 pytestmark = pytest.mark.slow  # the study is trained through the CLI
 BETA = "buffer.strategy.beta"

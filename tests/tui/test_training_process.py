@@ -9,9 +9,9 @@ import time
 import pytest
 from tui_helpers import tiny_config
 
-from app.training_process import RecordedRun, TrainingProcess
 from app.store import RunStore
 from app.training_child import redirect_output
+from app.training_process import RecordedRun, TrainingProcess
 from ddpg.run.events import Finished
 
 pytestmark = pytest.mark.slow  # training children

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import needs_mujoco, require_renderer, run_cli
 from PIL import Image
 from tui_helpers import run_async, store_run, tiny_config, wait_for
 
 from app.tui.app import make_app
 from app.tui.screens.agent import AgentScreen
 from app.tui.widgets.agent_view import HALF_BLOCK, AgentView, fit_pixels
-from conftest import needs_mujoco, require_renderer, run_cli
 from ddpg.run.render import policy_frames
 from ddpg.run.trainer import train
 

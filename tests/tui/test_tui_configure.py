@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
+from textual.widgets import Button, Input, Select
 from tui_helpers import run_async
 
 from app.tui.app import make_app
 from app.tui.screens.configure import ConfigureScreen
 from app.tui.screens.live import LiveScreen
 from ddpg.configuration.builder import build_config
-from textual.widgets import Button, Input, Select
 
 
 def field_error(screen, name: str) -> str:

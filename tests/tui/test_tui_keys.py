@@ -9,16 +9,16 @@ import subprocess
 import uuid
 
 import pytest
+from conftest import CLI, TINY
+from test_tui_terminal import SOCKET, TMUX, episodes, keys, tmux, wait_screen
 from tui_helpers import run_async, tiny_config, wait_for
 
-from conftest import CLI, TINY
 from app.store import RunStore
 from app.tui.app import QUIT_MESSAGE, make_app
 from app.tui.screens.configure import ConfigureScreen
 from app.tui.screens.confirm import ConfirmScreen
 from app.tui.screens.live import LiveScreen
 from ddpg.checkpoints.files import LATEST
-from test_tui_terminal import SOCKET, TMUX, episodes, keys, tmux, wait_screen
 
 pytestmark = pytest.mark.slow  # a real training child under the dashboard, a terminal
 

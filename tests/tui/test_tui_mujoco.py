@@ -4,13 +4,13 @@ an episode end (its watched policy: test_tui_agent.py)."""
 from __future__ import annotations
 
 import pytest
+from conftest import needs_mujoco
 from tui_helpers import run_async, tiny_config, wait_for
 
 from app.store import RunStore
 from app.tui.app import make_app
 from app.tui.screens.live import LiveScreen
 from app.tui.widgets.return_chart import ReturnChart
-from conftest import needs_mujoco
 
 pytestmark = [pytest.mark.slow, needs_mujoco]  # a real training child under the dashboard
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from textual.widgets import DataTable
 from tui_helpers import run_async, store_many_runs, store_run, wait_for
 
 from app.store import RunStore
@@ -11,9 +12,8 @@ from app.tui.screens.overlay import OverlayScreen
 from app.tui.screens.runs import RunsScreen
 from app.tui.widgets.overlay_chart import OverlayChart
 from app.tui.widgets.return_chart import ReturnChart
-from ddpg.run.events import Episode
 from ddpg.configuration.builder import build_config
-from textual.widgets import DataTable
+from ddpg.run.events import Episode
 
 
 def test_runs_are_listed_opened_and_overlaid(runs_dir):

@@ -10,8 +10,8 @@ import time
 import uuid
 
 import pytest
-
 from conftest import CLI  # tests/conftest.py: the installed console script
+
 from app.store import RunStore
 
 TMUX = shutil.which("tmux")

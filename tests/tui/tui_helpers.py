@@ -8,9 +8,9 @@ import time
 from pathlib import Path
 
 from app.store import RunStore
+from ddpg.configuration.builder import build_config
 from ddpg.configuration.models import RunConfig
 from ddpg.run.events import Episode, Eval, Finished, RunStarted, Update
-from ddpg.configuration.builder import build_config
 
 # The real trainer, small enough for a test: tiny networks, short warm-up, frequent reports.
 TINY = {

@@ -14,12 +14,6 @@ from textual.screen import Screen
 from textual.suggester import SuggestFromList
 from textual.widgets import Button, Footer, Input, Label, Select, Static
 
-from ddpg import strategies
-from ddpg.configuration.models import RunConfig
-from ddpg.envs.make import continuous_env_ids
-from ddpg.run.preflight import PreflightError, preflight
-from ddpg.configuration.builder import build_config
-from ddpg.configuration.presets import PresetError, describe_errors, load_preset, preset_names
 from app.tui.form import (
     BUDGET_KINDS,
     FormResult,
@@ -29,6 +23,12 @@ from app.tui.form import (
     validate,
     values_from_config,
 )
+from ddpg import strategies
+from ddpg.configuration.builder import build_config
+from ddpg.configuration.models import RunConfig
+from ddpg.configuration.presets import PresetError, describe_errors, load_preset, preset_names
+from ddpg.envs.make import continuous_env_ids
+from ddpg.run.preflight import PreflightError, preflight
 
 # form field -> (label, placeholder); a strategy's parameter fields come from its model
 TEXT_FIELDS = {

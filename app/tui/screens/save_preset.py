@@ -12,8 +12,8 @@ from textual.containers import Horizontal, Vertical
 from textual.screen import ModalScreen
 from textual.widgets import Button, Input, Label, Static
 
-from ddpg.configuration.models import RunConfig
 from app.tui.form import save_preset
+from ddpg.configuration.models import RunConfig
 
 
 class SavePresetScreen(ModalScreen[Path | None]):

@@ -16,11 +16,11 @@ from textual.widgets import DataTable, Footer, Static
 
 from app.store import StoreError
 from app.sweeps.read_only_store import ReadOnlyStore
+from app.tui.widgets.study_chart import StudyChart
+from app.tui.widgets.study_table import StudyTable
 from app.tuning.feed import StudyChanges, StudyFeed
 from app.tuning.listing import study_line
 from app.tuning.report import trial_line
-from app.tui.widgets.study_chart import StudyChart
-from app.tui.widgets.study_table import StudyTable
 
 POLL_S = 1.0
 

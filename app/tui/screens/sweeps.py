@@ -13,9 +13,9 @@ from textual.widgets import DataTable, Footer, Static
 
 from app.sweeps.listing import grid_name
 from app.sweeps.read_only_store import ReadOnlyStore
+from app.tui.tables import cursor_key
 from app.tuning.listing import study_summaries
 from app.tuning.report import fmt_value
-from app.tui.tables import cursor_key
 
 REFRESH_S = 2.0
 COLUMNS = ("sweep", "grid", "status", "finished")

@@ -3,9 +3,9 @@ changes only where a trial beats the best), and each complete trial's value as a
 
 from __future__ import annotations
 
-from app.tuning.feed import StudyFeed
 from app.tui.downsample import envelope
 from app.tui.widgets.chart import Chart
+from app.tuning.feed import StudyFeed
 
 VALUE_MARKER = "•"
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 from rich.text import Text
 from textual.widgets import DataTable
 
+from app.tui.tables import cursor_key
 from app.tuning.feed import StudyFeed
 from app.tuning.listing import LEFT, trial_cells, trial_columns
-from app.tui.tables import cursor_key
 
 STYLES = {"running": "bold", "complete": "", "pruned": "italic", "failed": "bold reverse"}
 
