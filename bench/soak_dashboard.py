@@ -21,14 +21,8 @@ from pathlib import Path
 
 from bench.cli_process import CLI, cli_env, run_cli
 from bench.faults import kill9, store_rows, trainer_pids, wait_until
-from bench.soak_checks import (
-    EPISODE_LENGTH,
-    SoakFailure,
-    check_finished,
-    check_integrity,
-    check_returns,
-    exported_returns,
-)
+from bench.soak_checks import (EPISODE_LENGTH, SoakFailure, check_finished, check_integrity, check_returns,
+                               exported_returns)
 from bench.soak_sweep import GRACE_S, SETTINGS, started_from
 
 VICTIMS = ("dashboard", "training child")

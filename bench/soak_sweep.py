@@ -19,14 +19,8 @@ from pathlib import Path
 
 from bench.cli_process import run_cli, spawn_cli, tail
 from bench.faults import kill9, parent_pid, store_rows, trainer_pids, trial_rows, wait_until
-from bench.soak_checks import (
-    EPISODE_LENGTH,
-    SoakFailure,
-    check_finished,
-    check_integrity,
-    check_returns,
-    exported_returns,
-)
+from bench.soak_checks import (EPISODE_LENGTH, SoakFailure, check_finished, check_integrity, check_returns,
+                               exported_returns)
 
 # The trials' settings: tiny networks, a checkpoint every second episode. The dashboard's
 # run uses them too, so that it trains exactly as the sweep's (uniform, seed 0) trial.

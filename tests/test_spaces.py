@@ -13,16 +13,8 @@ from app.tuning.objective import SeedMeanCurve, trial_value
 from app.tuning.study import OptunaStudy
 from ddpg.configuration.builder import build_config
 from ddpg.configuration.presets import parse_set
-from ddpg.configuration.spaces import (
-    SpaceError,
-    base_values,
-    check_space,
-    load_space,
-    parse_space,
-    space_base,
-    space_names,
-    trial_configs,
-)
+from ddpg.configuration.spaces import (SpaceError, base_values, check_space, load_space, parse_space, space_base,
+                                       space_names, trial_configs)
 
 BETA = {"field": "buffer.strategy.beta", "low": 0.1, "high": 100.0, "log": True}
 

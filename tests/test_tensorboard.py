@@ -26,17 +26,8 @@ from tensorboard.util import tensor_util
 
 from app.store import RunStore
 from app.tensorboard import NAME_TAG, RunAbout, TensorBoardWriter, check_log_dir, dotted_fields, scalars
-from app.tfevents import (
-    HPARAMS_SUCCESS,
-    crc32c,
-    event,
-    masked_crc32c,
-    new_event_file_path,
-    session_end_value,
-    session_start_value,
-    text_value,
-    tfrecord,
-)
+from app.tfevents import (HPARAMS_SUCCESS, crc32c, event, masked_crc32c, new_event_file_path, session_end_value,
+                          session_start_value, text_value, tfrecord)
 from ddpg.configuration.models import RunConfig
 from ddpg.run.events import Checkpoint, Episode, Eval, Finished, RunStarted, Update
 

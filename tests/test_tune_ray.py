@@ -12,25 +12,9 @@ from types import SimpleNamespace
 
 import pytest
 from conftest import CLI, ROOT, run_cli, wait_until
-from test_tune import (
-    PRUNING_SPACE,
-    SHORT,
-    STEPS,
-    _db,
-    _episode_numbers,
-    _lines,
-    _optuna_trials,
-    _returns,
-    _runs,
-    _trial_running,
-    _trials,
-    check_complete_trials,
-    check_finished_line,
-    check_pruned_and_failed,
-    check_the_best_preset_trains_the_best_run,
-    kept_mark,
-    mark_episode_1,
-)
+from test_tune import (PRUNING_SPACE, SHORT, STEPS, _db, _episode_numbers, _lines, _optuna_trials, _returns, _runs,
+                       _trial_running, _trials, check_complete_trials, check_finished_line, check_pruned_and_failed,
+                       check_the_best_preset_trains_the_best_run, kept_mark, mark_episode_1)
 
 from app import stats
 

@@ -12,20 +12,8 @@ from rich.console import Console
 from app.cli.completion import complete_compare_targets, complete_sweep_ids
 from app.cli.configs import check_preflight, flag_overrides
 from app.cli.exits import EXIT_FAILED, EXIT_INTERRUPTED, err, fail
-from app.cli.options import (
-    JSON,
-    NO_TENSORBOARD,
-    RUNS_DIR,
-    TENSORBOARD,
-    CompareMetric,
-    HolmFamily,
-    PrimaryTest,
-    SweepBackend,
-    choices,
-    open_store,
-    runs_dir_option,
-    tensorboard_option,
-)
+from app.cli.options import (JSON, NO_TENSORBOARD, RUNS_DIR, TENSORBOARD, CompareMetric, HolmFamily, PrimaryTest,
+                             SweepBackend, choices, open_store, runs_dir_option, tensorboard_option)
 from app.cli.root import app
 from app.cli.watching import list_or_watch
 from ddpg.configuration.grids import grid_names
@@ -66,14 +54,8 @@ def compare(
     json_out: bool = JSON,
 ) -> None:
     """Compare configurations against a baseline: one primary test per comparison (paired t by default) with its own interval, Holm over a named family, equivalence within a margin, the minimum detectable effect, a verdict."""
-    from app.compare import (
-        CompareError,
-        check_outputs,
-        compare_groups,
-        declared_analysis,
-        resolve_options,
-        resolve_targets,
-    )
+    from app.compare import (CompareError, check_outputs, compare_groups, declared_analysis, resolve_options,
+                             resolve_targets)
     from app.compare_report import json_lines, render_table, write_outputs
 
     with open_store(runs_dir) as store:

@@ -11,19 +11,8 @@ from pydantic import ValidationError
 from app.cli.completion import complete_run_ids
 from app.cli.configs import check_preflight, flag_overrides, resolve_config
 from app.cli.exits import EXIT_FAILED, exit_for, fail
-from app.cli.options import (
-    FAIL_BELOW,
-    JSON,
-    NO_TENSORBOARD,
-    RUNS_DIR,
-    TENSORBOARD,
-    Device,
-    StrategyKind,
-    choices,
-    interactive,
-    runs_dir_option,
-    tensorboard_option,
-)
+from app.cli.options import (FAIL_BELOW, JSON, NO_TENSORBOARD, RUNS_DIR, TENSORBOARD, Device, StrategyKind, choices,
+                             interactive, runs_dir_option, tensorboard_option)
 from app.cli.root import app, open_dashboard
 from app.cli.strategy_flags import given_parameters, with_strategy_flags
 from ddpg.configuration.models import RunConfig

@@ -12,18 +12,8 @@ from rich.console import Console
 from app.cli.completion import complete_study_ids
 from app.cli.configs import check_preflight, flag_overrides
 from app.cli.exits import EXIT_FAILED, EXIT_INTERRUPTED, err, fail
-from app.cli.options import (
-    JSON,
-    NO_TENSORBOARD,
-    RUNS_DIR,
-    TENSORBOARD,
-    CompareMetric,
-    Pruner,
-    SweepBackend,
-    choices,
-    runs_dir_option,
-    tensorboard_option,
-)
+from app.cli.options import (JSON, NO_TENSORBOARD, RUNS_DIR, TENSORBOARD, CompareMetric, Pruner, SweepBackend, choices,
+                             runs_dir_option, tensorboard_option)
 from app.cli.root import app
 from app.cli.watching import list_or_watch
 from ddpg.configuration.presets import PresetError, parse_set, preset_names

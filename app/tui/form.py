@@ -20,14 +20,8 @@ from ddpg import strategies
 from ddpg.checkpoints.atomic import atomic_write
 from ddpg.configuration.builder import build_config
 from ddpg.configuration.models import RunConfig
-from ddpg.configuration.presets import (
-    PresetError,
-    config_to_toml,
-    describe_errors,
-    field_overrides,
-    parse_set,
-    parse_value,
-)
+from ddpg.configuration.presets import (PresetError, config_to_toml, describe_errors, field_overrides, parse_set,
+                                        parse_value)
 
 BUDGET_KINDS = ("steps", "episodes")
 

@@ -22,15 +22,8 @@ from app.tuning.records import StudyRecords, new_study_id
 from app.tuning.report import TrialPrinter, best_trial, finished_record, print_result, write_best_preset
 from app.tuning.study import OptunaStudy, storage_path
 from ddpg.configuration.models import RunConfig
-from ddpg.configuration.spaces import (
-    Space,
-    base_values,
-    check_space,
-    load_space,
-    space_base,
-    space_from_json,
-    space_to_json,
-)
+from ddpg.configuration.spaces import (Space, base_values, check_space, load_space, space_base, space_from_json,
+                                       space_to_json)
 
 
 @dataclass(frozen=True)

@@ -14,15 +14,8 @@ from textual.screen import Screen
 from textual.suggester import SuggestFromList
 from textual.widgets import Button, Footer, Input, Label, Select, Static
 
-from app.tui.form import (
-    BUDGET_KINDS,
-    FormResult,
-    FormValues,
-    param_names,
-    strategy_fields,
-    validate,
-    values_from_config,
-)
+from app.tui.form import (BUDGET_KINDS, FormResult, FormValues, param_names, strategy_fields, validate,
+                          values_from_config)
 from ddpg import strategies
 from ddpg.configuration.builder import build_config
 from ddpg.configuration.models import RunConfig
