@@ -55,6 +55,25 @@ TENSORBOARD = typer.Option(None, "--tensorboard", metavar="DIR",
 NO_TENSORBOARD = typer.Option(False, "--no-tensorboard", help="Write no TensorBoard event files.")
 
 
+RAY_ADDRESS = typer.Option(None, "--address", metavar="ADDRESS",
+                           help="Ray cluster to join: auto or HOST:PORT [a local Ray].")
+
+
+def episodes_option(of: str = ""):
+    """``--episodes``: the budget of the run, or ``of`` every trial or run of a sweep or study."""
+    return typer.Option(None, "--episodes", metavar="N", help=f"Budget of {of}, in episodes." if of else "Budget in episodes.")
+
+
+def steps_option(of: str = ""):
+    return typer.Option(None, "--steps", metavar="N", help=f"Budget of {of}, in env steps." if of else "Budget in env steps.")
+
+
+def set_option(of: str = ""):
+    """``--set``, repeatable: any field of the run, or ``of`` every trial or run."""
+    target = f"a field of {of}" if of else "any field"
+    return typer.Option([], "--set", metavar="FIELD=VALUE", help=f"Override {target}: dotted.field=value (repeatable).")
+
+
 def tensorboard_option(value: Optional[Path], off: bool) -> Path | bool:
     """Where runs write for TensorBoard: True (their folder in the store), DIR, or False.
     Checked before anything is written: exits 2 naming --tensorboard."""

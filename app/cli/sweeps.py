@@ -12,8 +12,9 @@ from rich.console import Console
 from app.cli.completion import complete_compare_targets, complete_sweep_ids
 from app.cli.configs import check_preflight, flag_overrides
 from app.cli.exits import EXIT_FAILED, EXIT_INTERRUPTED, err, fail
-from app.cli.options import (JSON, NO_TENSORBOARD, RUNS_DIR, TENSORBOARD, CompareMetric, HolmFamily, PrimaryTest,
-                             SweepBackend, choices, open_store, runs_dir_option, tensorboard_option)
+from app.cli.options import (JSON, NO_TENSORBOARD, RAY_ADDRESS, RUNS_DIR, TENSORBOARD, CompareMetric, HolmFamily,
+                             PrimaryTest, SweepBackend, choices, episodes_option, open_store, runs_dir_option,
+                             set_option, steps_option, tensorboard_option)
 from app.cli.root import app
 from app.cli.watching import list_or_watch
 from ddpg.configuration.grids import grid_names
@@ -111,18 +112,16 @@ def sweep(
     seed_start: Optional[int] = typer.Option(None, "--seed-start", min=0, max=2**31 - 10_001, metavar="K",
                                              help="First seed: seeds K..K+N-1, a fresh block to replicate a result "
                                                   "[the grid's seed_start, else 0]."),
-    episodes: Optional[int] = typer.Option(None, "--episodes", metavar="N", help="Budget of every trial, in episodes."),
-    steps: Optional[int] = typer.Option(None, "--steps", metavar="N", help="Budget of every trial, in env steps."),
-    set_: list[str] = typer.Option([], "--set", metavar="FIELD=VALUE",
-                                   help="Override a field of every trial: dotted.field=value (repeatable)."),
+    episodes: Optional[int] = episodes_option("every trial"),
+    steps: Optional[int] = steps_option("every trial"),
+    set_: list[str] = set_option("every trial"),
     backend: SweepBackend = typer.Option(SweepBackend.local, "--backend", metavar=choices(SweepBackend),
                                          help="local: a process pool; ray: Ray Tune."),
     workers: Optional[int] = typer.Option(None, "--workers", metavar="N", help="Processes at once [one per core]."),
     population: int = typer.Option(1, "--population", min=1, max=256, metavar="K",
                                    help="Train up to K fresh trials of one env, network shape and steps budget "
                                         "per process, as one population with batched networks (local backend)."),
-    address: Optional[str] = typer.Option(None, "--address", metavar="ADDRESS",
-                                          help="Ray cluster to join: auto or HOST:PORT [a local Ray]."),
+    address: Optional[str] = RAY_ADDRESS,
     runs_dir: Optional[Path] = RUNS_DIR,
     no_ui: bool = typer.Option(False, "--no-ui", help="Headless, as every sweep driver runs: one progress bar for the "
                                "sweep; watch it in the dashboard with `ddpg-tui sweeps --watch SWEEP_ID`."),

@@ -12,7 +12,8 @@ from app.cli.completion import complete_run_ids
 from app.cli.configs import check_preflight, flag_overrides, resolve_config
 from app.cli.exits import EXIT_FAILED, exit_for, fail
 from app.cli.options import (FAIL_BELOW, JSON, NO_TENSORBOARD, RUNS_DIR, TENSORBOARD, Device, StrategyKind, choices,
-                             interactive, runs_dir_option, tensorboard_option)
+                             episodes_option, interactive, runs_dir_option, set_option, steps_option,
+                             tensorboard_option)
 from app.cli.root import app, open_dashboard
 from app.cli.strategy_flags import given_parameters, with_strategy_flags
 from ddpg.configuration.models import RunConfig
@@ -28,12 +29,11 @@ def run(
     strategy: Optional[StrategyKind] = typer.Option(None, "--strategy", metavar=choices(StrategyKind),
                                                     help="Buffer sampling strategy."),
     buffer_size: Optional[int] = typer.Option(None, "--buffer-size", metavar="N", help="Replay capacity (transitions)."),
-    episodes: Optional[int] = typer.Option(None, "--episodes", metavar="N", help="Budget in episodes."),
-    steps: Optional[int] = typer.Option(None, "--steps", metavar="N", help="Budget in env steps."),
+    episodes: Optional[int] = episodes_option(),
+    steps: Optional[int] = steps_option(),
     seed: Optional[int] = typer.Option(None, "--seed", metavar="N",
                                        help="Seeds networks, noise, env and buffer (train.seed) [the preset's, or 0]."),
-    set_: list[str] = typer.Option([], "--set", metavar="FIELD=VALUE",
-                                   help="Override any field: dotted.field=value (repeatable)."),
+    set_: list[str] = set_option(),
     runs_dir: Optional[Path] = RUNS_DIR,
     no_ui: bool = typer.Option(
         False, "--no-ui",

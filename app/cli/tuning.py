@@ -12,8 +12,9 @@ from rich.console import Console
 from app.cli.completion import complete_study_ids
 from app.cli.configs import check_preflight, flag_overrides
 from app.cli.exits import EXIT_FAILED, EXIT_INTERRUPTED, err, fail
-from app.cli.options import (JSON, NO_TENSORBOARD, RUNS_DIR, TENSORBOARD, CompareMetric, Pruner, SweepBackend, choices,
-                             runs_dir_option, tensorboard_option)
+from app.cli.options import (JSON, NO_TENSORBOARD, RAY_ADDRESS, RUNS_DIR, TENSORBOARD, CompareMetric, Pruner,
+                             SweepBackend, choices, episodes_option, runs_dir_option, set_option, steps_option,
+                             tensorboard_option)
 from app.cli.root import app
 from app.cli.watching import list_or_watch
 from ddpg.configuration.presets import PresetError, parse_set, preset_names
@@ -43,10 +44,9 @@ def tune(
     seeds: Optional[int] = typer.Option(None, "--seeds", min=1, max=1_000, metavar="K",
                                         help="Runs per trial, seeds 0..K-1 [the space's]; with --confirm, the fresh "
                                              "seeds [10]."),
-    episodes: Optional[int] = typer.Option(None, "--episodes", metavar="N", help="Budget of every run, in episodes."),
-    steps: Optional[int] = typer.Option(None, "--steps", metavar="N", help="Budget of every run, in env steps."),
-    set_: list[str] = typer.Option([], "--set", metavar="FIELD=VALUE",
-                                   help="Override a field of every run: dotted.field=value (repeatable)."),
+    episodes: Optional[int] = episodes_option("every run"),
+    steps: Optional[int] = steps_option("every run"),
+    set_: list[str] = set_option("every run"),
     metric: Optional[CompareMetric] = typer.Option(None, "--metric",
                                                    help="A trial's value: the IQM over its seeds of the final or AUC "
                                                         "training return, of the last evaluation, or of the final "
@@ -68,8 +68,7 @@ def tune(
                                    help="Train a trial's fresh runs K to a process, as one population with batched "
                                         "networks (local backend; on Ray a trial's seeds train as one where they "
                                         "can)."),
-    address: Optional[str] = typer.Option(None, "--address", metavar="ADDRESS",
-                                          help="Ray cluster to join: auto or HOST:PORT [a local Ray]."),
+    address: Optional[str] = RAY_ADDRESS,
     best_preset: Optional[Path] = typer.Option(None, "--best-preset", metavar="FILE",
                                                help="Write the best configuration as a preset "
                                                     "[RUNS_DIR/STUDY_ID-best.toml]."),
