@@ -69,6 +69,11 @@ def test_ctrl_c_stops_the_harness_and_exits_130(tmp_path, monkeypatch):
             threading.Event().wait(0.05)
         os.kill(os.getpid(), signal.SIGINT)
 
-    threading.Thread(target=interrupt_once_started, daemon=True).start()
-    assert launch([], root=root) == 130
+    # Python's own Ctrl-C handler, as the CLI has it (a pytest-xdist worker ignores SIGINT).
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        threading.Thread(target=interrupt_once_started, daemon=True).start()
+        assert launch([], root=root) == 130
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
