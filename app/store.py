@@ -20,11 +20,11 @@ from typing import IO, Any, Iterable
 
 from ddpg import strategies
 from ddpg.configuration.models import RunConfig
-from ddpg.run.events import Checkpoint, Episode, Eval, Event, Finished, Update
+from ddpg.run.events import Checkpoint, Episode, Eval, Event, Finished, PolicySaved, Update
 
 DB_NAME = "runs.sqlite"
 RUN_ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
-STORED_EVENTS = (Episode, Eval, Update, Checkpoint, Finished)  # the events that write rows
+STORED_EVENTS = (Episode, Eval, Update, Checkpoint, PolicySaved, Finished)  # the events that write rows
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -43,7 +43,8 @@ CREATE TABLE IF NOT EXISTS runs (
     checkpoint_step INTEGER,
     message TEXT,
     precision TEXT,
-    provenance_json TEXT
+    provenance_json TEXT,
+    best_step INTEGER
 );
 CREATE TABLE IF NOT EXISTS episodes (
     run_id TEXT NOT NULL REFERENCES runs(run_id),
@@ -104,6 +105,7 @@ class RunRow:
     # another), and what else its machine resolved (ddpg.run.provenance); None: not recorded.
     precision: str | None = None
     provenance_json: str | None = None
+    best_step: int | None = None  # the step of the evaluation whose policy is best_policy.pt
 
     def to_dict(self) -> dict[str, Any]:
         out = {k: v for k, v in self.__dict__.items() if k not in ("config_json", "provenance_json")}
@@ -222,12 +224,13 @@ class RunStore:
             ).fetchone()
             evals = self.db.execute(
                 "SELECT max(mean_return), (SELECT mean_return FROM evals WHERE run_id = ?1"
-                " ORDER BY step DESC LIMIT 1) FROM evals WHERE run_id = ?1", (run_id,)
+                " ORDER BY step DESC LIMIT 1), (SELECT step FROM evals WHERE run_id = ?1"
+                " ORDER BY mean_return DESC, step LIMIT 1) FROM evals WHERE run_id = ?1", (run_id,)
             ).fetchone()
             self.db.execute(
                 "UPDATE runs SET status = 'running', message = NULL, episodes = ?, steps = ?,"
-                " last_return = ?, best_eval = ?, final_eval = ?, updated_at = ? WHERE run_id = ?",
-                (episode, step, last[0] if last else None, evals[0], evals[1], time.time(), run_id),
+                " last_return = ?, best_eval = ?, final_eval = ?, best_step = ?, updated_at = ? WHERE run_id = ?",
+                (episode, step, last[0] if last else None, evals[0], evals[1], evals[2], time.time(), run_id),
             )
 
     def set_provenance(self, run_id: str, recorded: dict[str, Any]) -> None:
@@ -291,6 +294,10 @@ class RunStore:
                 "INSERT OR REPLACE INTO updates VALUES (?, ?, ?, ?, ?, ?)",
                 (run_id, event.step, event.updates, event.critic_loss, event.actor_loss, event.mean_q),
             )
+        elif isinstance(event, PolicySaved):
+            if event.kind == "best":
+                self.db.execute("UPDATE runs SET best_step = ?, updated_at = ? WHERE run_id = ?",
+                                (event.step, time.time(), run_id))
         elif isinstance(event, Checkpoint):
             self.db.execute(
                 "UPDATE runs SET checkpoint_step = ?, updated_at = ? WHERE run_id = ?",
@@ -377,7 +384,8 @@ class RunStore:
 # Columns added after a table first shipped: (table, column, declaration). A store made
 # before them gets them on open; their old rows read NULL.
 _ADDED_COLUMNS = [("evals", "value_states", "INTEGER"), ("runs", "precision", "TEXT"),
-                  ("runs", "provenance_json", "TEXT"), ("episodes", "distance", "REAL")]
+                  ("runs", "provenance_json", "TEXT"), ("episodes", "distance", "REAL"),
+                  ("runs", "best_step", "INTEGER")]
 
 
 # Indexes, created on open, so a store made before one gets it too. The primary keys already

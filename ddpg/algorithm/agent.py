@@ -120,6 +120,10 @@ class DDPGAgent:
     def is_finite(self) -> bool:
         return all(bool(torch.isfinite(p).all()) for p in (*self.actor.parameters(), *self.critic.parameters()))
 
+    def actor_state_dict(self) -> dict[str, torch.Tensor]:
+        """The actor alone, as ``ddpg.algorithm.networks.Actor`` loads it (a policy file)."""
+        return {k: v.detach().clone() for k, v in self.actor.state_dict().items()}
+
     def load_state_dict(self, state: dict) -> None:
         self.actor.load_state_dict(state["actor"])
         self.critic.load_state_dict(state["critic"])

@@ -167,6 +167,10 @@ class MemberAgent:
     def state_dict(self) -> dict:
         return self.fused.member_state_dict(self.k)
 
+    def actor_state_dict(self) -> dict[str, torch.Tensor]:
+        """The actor alone, in ``ddpg.algorithm.networks.Actor``'s layout (a policy file)."""
+        return self.fused.actor.member_state_dict(self.k)
+
     def load_state_dict(self, state: dict) -> None:
         self.fused.load_member_state_dict(self.k, state)
 

@@ -104,6 +104,19 @@ class Eval(Event):
 
 
 @dataclass(frozen=True, slots=True)
+class PolicySaved(Event):
+    """A policy file was written at ``path``: ``kind`` "best", after the periodic evaluation
+    that beat every earlier one (``score``: its mean return), or "final", at the run's end."""
+
+    name: ClassVar[str] = "policy_saved"
+    kind: str
+    step: int
+    episode: int
+    score: float | None
+    path: str
+
+
+@dataclass(frozen=True, slots=True)
 class Checkpoint(Event):
     """A checkpoint was written atomically at ``path`` (an episode boundary)."""
 

@@ -25,7 +25,9 @@ from ddpg.checkpoints.names import has_checkpoint
 from ddpg.configuration.models import RunConfig
 from ddpg.envs.make import EpisodeProgress, make_env
 from ddpg.run import rng
+from ddpg.checkpoints.policy_files import PolicyInfo
 from ddpg.run.events import Checkpoint, Episode, Eval, Event, Finished, RunStarted, Update
+from ddpg.run.policy_keeper import PolicyKeeper
 from ddpg.run.provenance import provenance
 from ddpg.strategies.make_buffer import make_buffer
 
@@ -161,6 +163,8 @@ class Trainer:
         self.episode_over = False
         self._progress = EpisodeProgress()
         self._stats: list[UpdateStats] = []
+        self.policies = PolicyKeeper(self.checkpoint_dir, self._policy_info)
+        self.stopped_early: str | None = None  # why the run ends before its budget (train.stop_at_return)
 
     def run(self, should_stop: Callable[[], bool] | None = None) -> Iterator[Event]:
         """This run alone: ``run_loop`` with K = 1, the trainer its own ``Learner``."""
@@ -178,6 +182,8 @@ class Trainer:
     def run_started(self) -> RunStarted:
         c, t = self.config, self.config.train
         runs_dir = self.checkpoint_dir.parent if self.checkpoint_dir is not None else None  # RUNS_DIR/RUN_ID
+        if self.step == 0:
+            self.policies.start_fresh()
         return RunStarted(c.env.id, c.strategy_summary(), self.obs_dim, self.act_dim, t.steps,
                           t.episodes, t.seed, self.step, self.episode, provenance(c, runs_dir=runs_dir))
 
@@ -189,6 +195,8 @@ class Trainer:
     @property
     def done(self) -> bool:
         t = self.config.train
+        if self.stopped_early is not None:
+            return True
         return self.step >= t.steps if t.steps is not None else self.episode >= t.episodes
 
     @property
@@ -228,7 +236,7 @@ class Trainer:
         if len(self._stats) >= t.log_every:
             yield self._update_event()
         if self.step % t.eval_every == 0:
-            yield self.evaluate()
+            yield from self._evaluate_and_keep()
         if not self.episode_over:
             return
         self.buffer.end_episode()
@@ -256,9 +264,12 @@ class Trainer:
         if self._stats:
             yield self._update_event()
         if self.last_eval_step != self.step:
-            yield self.evaluate()
+            yield from self._evaluate_and_keep()
+        final = self.policies.save_final(self.agent.actor_state_dict(), self.step, self.episode)
+        if final is not None:
+            yield final
         yield from self._checkpoint()
-        yield Finished("finished", self.step, self.episode)
+        yield Finished("finished", self.step, self.episode, self.stopped_early)
 
     # -- Learner, for a run that trains alone ------------------------------------------
     def policy(self) -> tuple[np.ndarray]:
@@ -294,7 +305,9 @@ class Trainer:
             "obs_dim": self.obs_dim, "act_dim": self.act_dim,
             "random": rng.capture(self._streams()), "noise": self.noise.state(),
         }
-        tensors = {**self.agent.state_dict(), "buffer": self.buffer.state_dict(), "torch_rng": rng.torch_state()}
+        meta["policies"], kept = self.policies.state()
+        tensors = {**self.agent.state_dict(), **kept, "buffer": self.buffer.state_dict(),
+                   "torch_rng": rng.torch_state()}
         return meta, tensors
 
     def load_state(self, meta: dict[str, Any], tensors: dict[str, Any]) -> None:
@@ -310,6 +323,7 @@ class Trainer:
         self.noise.load_state(meta["noise"])
         self.step, self.episode = int(meta["step"]), int(meta["episode"])
         self.last_eval_step = int(meta["last_eval_step"])
+        self.policies.load_state(meta.get("policies"), tensors)
 
     def _checkpoint(self) -> Iterator[Checkpoint]:
         if self.checkpoint_dir is None:
@@ -387,6 +401,24 @@ class Trainer:
         event = self._evaluate()
         self.last_eval_step = self.step
         return event
+
+    def _evaluate_and_keep(self) -> Iterator[Event]:
+        """A periodic evaluation, and the best policy file when it beats every earlier one."""
+        evaluation = self.evaluate()
+        yield evaluation
+        saved = self.policies.offer(evaluation, self.agent.actor_state_dict())
+        if saved is not None:
+            yield saved
+        target = self.config.train.stop_at_return
+        if target is not None and evaluation.mean_return >= target and self.stopped_early is None:
+            self.stopped_early = (f"stopped early: the evaluation at step {evaluation.step:,} reached "
+                                  f"{evaluation.mean_return:,.1f}, train.stop_at_return {target:g}")
+
+    def _policy_info(self, step: int, episode: int, score: float | None) -> PolicyInfo:
+        agent = self.config.agent
+        return PolicyInfo(self.config.env.id, self.obs_dim, self.act_dim, list(agent.hidden), agent.batch_norm,
+                          self.low.tolist(), self.high.tolist(), step, episode, score,
+                          self.checkpoint_dir.name if self.checkpoint_dir is not None else None)
 
 
 def train(
