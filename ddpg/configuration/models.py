@@ -146,6 +146,9 @@ class TrainConfig(_Model):
     eval_episodes: int = Field(5, ge=1, le=1_000, description="episodes per evaluation")
     log_every: int = Field(250, ge=1, description="env steps between loss reports")
     checkpoint_every: int = Field(10, ge=1, description="episodes between checkpoints (and one at the end)")
+    stop_at_return: float | None = Field(
+        None, description="end the run once a periodic evaluation's mean return reaches this (None: train the budget)"
+    )
     seed: int = Field(0, ge=0, le=2**31 - 1, description="seeds networks, noise, env and buffer")
     # One thread by default: processes that each spin torch's default of one thread per core
     # on a shared machine slow each other down far more than one thread costs a run alone.

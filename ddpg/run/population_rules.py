@@ -21,7 +21,8 @@ _SHARED = {
 
 def population_key(config: RunConfig) -> tuple | None:
     """Runs with equal keys can train as one population; None: this one cannot join any."""
-    if config.train.steps is None or config.agent.resolved_implementation != "fused":
+    train = config.train
+    if train.steps is None or train.stop_at_return is not None or config.agent.resolved_implementation != "fused":
         return None
     return tuple(get(config) for get in _SHARED.values())
 
@@ -35,3 +36,5 @@ def check_population(configs: list[RunConfig]) -> None:
         raise ValueError("a population needs a steps budget (train.steps), not episodes")
     if first.agent.resolved_implementation != "fused":
         raise ValueError("a population needs the fused update (no batch normalization)")
+    if any(c.train.stop_at_return is not None for c in configs):
+        raise ValueError("a population trains every member to its budget; train.stop_at_return stops runs alone")
