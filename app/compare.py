@@ -29,6 +29,7 @@ from ddpg import strategies
 from ddpg.configuration.grids import METRICS, Analysis, parse_margin
 from ddpg.configuration.models import RunConfig, stored_config
 from ddpg.configuration.presets import flat_fields
+from ddpg.run.events import STOPPED_EARLY
 
 FINAL_EPISODES = 10  # the final return is the mean of the last 10 episode returns
 TRAINING_METRICS = ("final", "auc")  # from the episode-return curves, always reported
@@ -279,6 +280,18 @@ def _last_eval(store: RunStore, run_id: str) -> float:
     return float(evals[-1])
 
 
+POLICY_METRICS = {"final-eval": "final", "best-eval": "best"}  # metric -> the policy its final evaluation scored
+
+
+def _final_evaluation(store: RunStore, run_id: str, metric: str) -> float:
+    """The mean return of the run's final evaluation of its final or its best policy."""
+    row = store.final_evals(run_id).get(POLICY_METRICS[metric])
+    if row is None or row["mean_return"] is None:
+        raise CompareError(f"RUN_ID {run_id}: no final evaluation of its {POLICY_METRICS[metric]} policy; --metric "
+                           f"{metric} needs runs that finished with train.final_eval_episodes > 0")
+    return float(row["mean_return"])
+
+
 def _final_distance(run_id: str, distances: list[float | None], episodes: int) -> float:
     """The mean of the run's ``distances`` over its last FINAL_EPISODES episodes, its curve cut to ``episodes``."""
     distances = distances[:episodes]
@@ -335,6 +348,8 @@ def compare_groups(
               "auc": {name: stats.auc_return(c) for name, c in curves.items()}}
     if metric == "eval":
         values["eval"] = {name: np.array([_last_eval(store, r) for r in groups[name]]) for name in names}
+    if metric in POLICY_METRICS:
+        values[metric] = {name: np.array([_final_evaluation(store, r, metric) for r in groups[name]]) for name in names}
     if metric == "distance":
         distances = store.episode_columns([r for name in names for r in groups[name]], "distance")
         values["distance"] = {name: np.array([_final_distance(r, distances[r], episodes) for r in groups[name]])
@@ -362,6 +377,10 @@ def _notes(store: RunStore, groups: dict[str, list[str]], raw: dict[str, list[np
     lengths = {len(c) for curves in raw.values() for c in curves}
     if len(lengths) > 1:
         yield f"curves cut to {episodes} episodes, the shortest run's length (runs have {min(lengths)}-{max(lengths)})"
+        stopped = [r for ids in groups.values() for r in ids if (store.get_run(r).message or "").startswith(STOPPED_EARLY)]
+        if stopped:
+            yield (f"{len(stopped)} runs stopped early (train.stop_at_return) and cut the curves: compare their "
+                   "policies with --metric final-eval or best-eval")
     unfinished = [r for ids in groups.values() for r in ids if store.get_run(r).status != "finished"]
     if unfinished:
         yield f"not finished: {', '.join(unfinished)}"

@@ -46,7 +46,8 @@ def _with_interval(centre: str, ci: tuple[float, float], fmt) -> str:
     return centre if math.isnan(ci[0]) else f"{centre} [{fmt(ci[0])}, {fmt(ci[1])}]"
 
 
-METRIC_LABELS = {"final": "final", "auc": "AUC", "eval": "eval", "distance": "distance"}
+METRIC_LABELS = {"final": "final", "auc": "AUC", "eval": "eval", "distance": "distance",
+                 "final-eval": "final policy", "best-eval": "best policy"}
 
 
 def design_summary(comparison: Comparison) -> str:
@@ -89,7 +90,9 @@ def _caption(c: Comparison) -> str:
     parts = [
         f"final: mean of the last {FINAL_EPISODES} episode returns; AUC: mean of all {c.episodes}"
         + ("; eval: the run's last noise-free evaluation" if "eval" in c.metrics else "")
-        + (f"; distance: mean x progress of the last {FINAL_EPISODES} episodes" if "distance" in c.metrics else ""),
+        + (f"; distance: mean x progress of the last {FINAL_EPISODES} episodes" if "distance" in c.metrics else "")
+        + "".join(f"; {m}: the run's final evaluation of its {m.split('-')[0]} policy, on fresh env seeds"
+                  for m in ("final-eval", "best-eval") if m in c.metrics),
         "mean [95% CI]: Student t interval over runs. IQM: interquartile mean over runs (its BCa bootstrap interval, "
         "from 10 runs on, is in --csv and --json)",
     ]
@@ -273,7 +276,8 @@ def write_csv(comparison: Comparison, path: Path) -> None:
 
 # -- the PNG ---------------------------------------------------------------------------------------
 PANEL_TITLES = {"final": f"final return (last {FINAL_EPISODES} episodes)", "auc": "AUC return (all episodes)",
-                "eval": "last evaluation return", "distance": f"final distance (last {FINAL_EPISODES} episodes)"}
+                "eval": "last evaluation return", "distance": f"final distance (last {FINAL_EPISODES} episodes)",
+                "final-eval": "final policy, final evaluation", "best-eval": "best policy, final evaluation"}
 
 
 def png_bytes(

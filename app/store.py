@@ -20,11 +20,11 @@ from typing import IO, Any, Iterable
 
 from ddpg import strategies
 from ddpg.configuration.models import RunConfig
-from ddpg.run.events import Checkpoint, Episode, Eval, Event, Finished, PolicySaved, Update
+from ddpg.run.events import Checkpoint, Episode, Eval, Event, FinalEval, Finished, PolicySaved, Update
 
 DB_NAME = "runs.sqlite"
 RUN_ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
-STORED_EVENTS = (Episode, Eval, Update, Checkpoint, PolicySaved, Finished)  # the events that write rows
+STORED_EVENTS = (Episode, Eval, Update, Checkpoint, PolicySaved, FinalEval, Finished)  # the events that write rows
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -69,6 +69,19 @@ CREATE TABLE IF NOT EXISTS evals (
     returns_json TEXT NOT NULL,
     value_states INTEGER,
     PRIMARY KEY (run_id, step)
+);
+CREATE TABLE IF NOT EXISTS final_evals (
+    run_id TEXT NOT NULL REFERENCES runs(run_id),
+    policy TEXT NOT NULL,
+    step INTEGER NOT NULL,
+    episodes INTEGER NOT NULL,
+    mean_return REAL,
+    std_return REAL,
+    low REAL,
+    high REAL,
+    returns_json TEXT NOT NULL,
+    first_seed INTEGER NOT NULL,
+    PRIMARY KEY (run_id, policy)
 );
 CREATE TABLE IF NOT EXISTS updates (
     run_id TEXT NOT NULL REFERENCES runs(run_id),
@@ -219,6 +232,7 @@ class RunStore:
             self.db.execute("DELETE FROM episodes WHERE run_id = ? AND episode > ?", (run_id, episode))
             self.db.execute("DELETE FROM evals WHERE run_id = ? AND step > ?", (run_id, step))
             self.db.execute("DELETE FROM updates WHERE run_id = ? AND step > ?", (run_id, step))
+            self.db.execute("DELETE FROM final_evals WHERE run_id = ?", (run_id,))  # the run is not over
             last = self.db.execute(
                 "SELECT return FROM episodes WHERE run_id = ? ORDER BY episode DESC LIMIT 1", (run_id,)
             ).fetchone()
@@ -294,6 +308,12 @@ class RunStore:
                 "INSERT OR REPLACE INTO updates VALUES (?, ?, ?, ?, ?, ?)",
                 (run_id, event.step, event.updates, event.critic_loss, event.actor_loss, event.mean_q),
             )
+        elif isinstance(event, FinalEval):
+            self.db.execute(
+                "INSERT OR REPLACE INTO final_evals VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (run_id, event.policy, event.step, event.episodes, event.mean_return, _finite(event.std_return),
+                 _finite(event.low), _finite(event.high), json.dumps(list(event.returns)), event.first_seed),
+            )
         elif isinstance(event, PolicySaved):
             if event.kind == "best":
                 self.db.execute("UPDATE runs SET best_step = ?, updated_at = ? WHERE run_id = ?",
@@ -367,6 +387,11 @@ class RunStore:
 
     def evals(self, run_id: str) -> list[sqlite3.Row]:
         return self.db.execute("SELECT * FROM evals WHERE run_id = ? ORDER BY step", (run_id,)).fetchall()
+
+    def final_evals(self, run_id: str) -> dict[str, sqlite3.Row]:
+        """The run's final evaluations by policy ("final", "best"); none before it finished."""
+        rows = self.db.execute("SELECT * FROM final_evals WHERE run_id = ?", (run_id,)).fetchall()
+        return {row["policy"]: row for row in rows}
 
     def updates(self, run_id: str) -> list[sqlite3.Row]:
         return self.db.execute("SELECT * FROM updates WHERE run_id = ? ORDER BY step", (run_id,)).fetchall()

@@ -48,6 +48,7 @@ TINY = [
     "--set", "train.eval_every=200",
     "--set", "train.eval_episodes=1",
     "--set", "train.log_every=50",
+    "--set", "train.final_eval_episodes=2",
 ]
 
 

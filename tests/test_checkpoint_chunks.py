@@ -139,6 +139,8 @@ def chunk_save(f, array, **kw):
     real_np_save(f, array, **kw)
 
 def header_save(obj, f, *args, **kw):
+    if "meta_json" not in obj:  # a policy file beside the checkpoint, not its header
+        return real_torch_save(obj, f, *args, **kw)
     if where == "header" and committed:
         hang_halfway(lambda data: real_torch_save(obj, data, *args, **kw), f)
     real_torch_save(obj, f, *args, **kw)

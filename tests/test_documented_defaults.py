@@ -33,7 +33,8 @@ DEFAULTS = {
     "buffer": {"size": 1_000_000, "strategy": {"kind": "uniform"}},
     "train": {
         "steps": 20_000, "episodes": None, "warmup_steps": 1000, "eval_every": 2000, "eval_episodes": 5,
-        "log_every": 250, "checkpoint_every": 10, "seed": 0, "threads": 1,
+        "log_every": 250, "checkpoint_every": 10, "final_eval_episodes": 10, "stop_at_return": None, "seed": 0,
+        "threads": 1,
     },
 }
 
@@ -70,12 +71,13 @@ EVERYDAY_AGENT = {
     "noise": {"kind": "gaussian", "sigma": 0.1, "theta": 0.15, "dt": 1e-2},
     "implementation": None, "device": "cpu", "matmul": "auto",
 }
+FINAL_EVAL = {"final_eval_episodes": 10, "stop_at_return": None}
 PENDULUM_TRAIN = {"steps": 20_000, "episodes": None, "warmup_steps": 1000, "eval_every": 2000, "eval_episodes": 5,
-                  "seed": 0, "threads": 1}
+                  "seed": 0, "threads": 1, **FINAL_EVAL}
 BIPEDAL_TRAIN = {"steps": 1_000_000, "episodes": None, "warmup_steps": 10_000, "eval_every": 20_000,
-                 "eval_episodes": 5, "seed": 0, "threads": 1}
+                 "eval_episodes": 5, "seed": 0, "threads": 1, **FINAL_EVAL}
 FIG1_TRAIN = {"steps": None, "episodes": 100, "warmup_steps": 1000, "eval_every": 2000, "eval_episodes": 5,
-              "seed": 0, "threads": 1}
+              "seed": 0, "threads": 1, **FINAL_EVAL}
 
 # The everyday presets' strategies (x = -0.5, ratio 0.5, window 50: the report's stratified).
 EVERYDAY_STRATEGIES = {

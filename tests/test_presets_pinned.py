@@ -21,6 +21,9 @@ NOT_TRAINING = {"description", "train.log_every", "train.checkpoint_every"}
 # follows agent.batch_norm, PER's beta anneals over the run's budget. Pinning their resolved
 # value would break the rule when a flag changes those fields (--set agent.batch_norm=true).
 NONE_BY_RULE = {"agent.implementation", "buffer.strategy.beta_steps"}
+# Fields whose None turns a behaviour off, which TOML (it has no null) cannot write: a preset
+# that sets them is pinned, one that leaves them is off.
+NONE_MEANS_OFF = {"train.stop_at_return"}
 
 
 def unpinned(data: dict[str, Any]) -> list[str]:
@@ -30,7 +33,7 @@ def unpinned(data: dict[str, Any]) -> list[str]:
     NONE_BY_RULE fields while they are None."""
     config = build_config(data)
     by_rule = {"train.steps"} if config.train.steps is None else {"train.episodes"}
-    by_rule |= {path for path in NONE_BY_RULE if _value(config, path.split(".")) is None}
+    by_rule |= {path for path in NONE_BY_RULE | NONE_MEANS_OFF if _value(config, path.split(".")) is None}
     return [path for path in _leaves(config) if path not in NOT_TRAINING | by_rule
             and not _names(data, path.split("."))]
 

@@ -42,8 +42,11 @@ def test_the_cli_records_why_a_run_stopped_and_a_population_refuses_it(tmp_path)
     out = run_cli("run", "--no-ui", "--json", "--preset", "pendulum-uniform", *TINY, "--steps", "4000",
                   "--set", "train.stop_at_return=-1e9", runs_dir=runs)
     assert out.returncode == 0, out.stderr
-    finished = json.loads(out.stdout.splitlines()[-1])
+    events = [json.loads(line) for line in out.stdout.splitlines()]
+    finished = events[-1]
     assert finished["step"] == 200 and finished["message"].startswith("stopped early")  # the first evaluation
+    scored = [e for e in events if e["event"] == "final_eval"]  # a run stopped early is finished: both are scored
+    assert [(e["policy"], e["episodes"]) for e in scored] == [("final", 2), ("best", 2)]
     (row,) = [json.loads(line) for line in run_cli("runs", "--json", runs_dir=runs).stdout.splitlines()]
     assert row["status"] == "finished" and row["message"] == finished["message"]
     refused = run_cli("run", "--no-ui", "--population", "2", "--preset", "pendulum-uniform", *TINY, "--steps", "400",

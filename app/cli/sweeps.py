@@ -34,8 +34,10 @@ def compare(
     seed: int = typer.Option(0, "--seed", min=0, metavar="N", help="Seed of the IQM's BCa bootstrap (10 runs or more)."),
     metric: Optional[CompareMetric] = typer.Option(None, "--metric", metavar=choices(CompareMetric),
                                                    help="The metric reported first: final or AUC training return, eval "
-                                                        "(the run's last noise-free evaluation), or distance (the body's "
-                                                        "x progress over the last 10 episodes) [the grid's, else final]."),
+                                                        "(the run's last noise-free evaluation), distance (the body's "
+                                                        "x progress over the last 10 episodes), or final-eval and "
+                                                        "best-eval (the final evaluation of the final or the best "
+                                                        "policy, on fresh env seeds) [the grid's, else final]."),
     test: Optional[PrimaryTest] = typer.Option(None, "--test", metavar=choices(PrimaryTest),
                                                help="The primary test of paired differences, with its own interval: "
                                                     "the paired t test (mean, t interval) or the Wilcoxon signed-rank "

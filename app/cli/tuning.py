@@ -49,8 +49,9 @@ def tune(
     set_: list[str] = set_option("every run"),
     metric: Optional[CompareMetric] = typer.Option(None, "--metric",
                                                    help="A trial's value: the IQM over its seeds of the final or AUC "
-                                                        "training return, of the last evaluation, or of the final "
-                                                        "distance, as in compare [final]."),
+                                                        "training return, of the last evaluation, of the final "
+                                                        "distance, or of the final evaluation of the final or best "
+                                                        "policy, as in compare [final]."),
     pruner: Optional[Pruner] = typer.Option(None, "--pruner",
                                             help="median: stop a trial whose curve falls below the median of the "
                                                  "complete trials at the same episode (the space's [pruner] sets its "

@@ -71,9 +71,14 @@ def read_policy(path: Path) -> tuple[dict[str, torch.Tensor], PolicyInfo]:
 def policy_actor(path: Path) -> tuple[Actor, PolicyInfo]:
     """The actor of a policy file, in eval mode, with its info."""
     state, info = read_policy(path)
-    actor = Actor(info.obs_dim, info.act_dim, info.hidden, info.batch_norm)
     try:
-        actor.load_state_dict(state)
+        return actor_from(state, info), info
     except RuntimeError as exc:
         raise CheckpointError(f"{path}: the weights do not fit the recorded shape: {exc}".splitlines()[0]) from None
-    return actor.eval(), info
+
+
+def actor_from(state: dict[str, torch.Tensor], info: PolicyInfo) -> Actor:
+    """An actor of ``info``'s shape holding ``state``, in eval mode."""
+    actor = Actor(info.obs_dim, info.act_dim, info.hidden, info.batch_norm)
+    actor.load_state_dict(state)
+    return actor.eval()

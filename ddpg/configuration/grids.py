@@ -65,7 +65,7 @@ class Axis(BaseModel):
 
 
 # The analysis a grid can declare, written once: compare, tune and the CLI's choices read these.
-Metric = Literal["final", "auc", "eval", "distance"]
+Metric = Literal["final", "auc", "eval", "distance", "final-eval", "best-eval"]
 PrimaryTest = Literal["paired-t", "wilcoxon"]
 Family = Literal["metric", "all"]
 METRICS: tuple[str, ...] = get_args(Metric)

@@ -146,6 +146,10 @@ class TrainConfig(_Model):
     eval_episodes: int = Field(5, ge=1, le=1_000, description="episodes per evaluation")
     log_every: int = Field(250, ge=1, description="env steps between loss reports")
     checkpoint_every: int = Field(10, ge=1, description="episodes between checkpoints (and one at the end)")
+    final_eval_episodes: int = Field(
+        10, ge=0, le=10_000, description="noise-free episodes on fresh env seeds that score the final and the best "
+        "policy at the run's end (0: none)"
+    )
     stop_at_return: float | None = Field(
         None, description="end the run once a periodic evaluation's mean return reaches this (None: train the budget)"
     )

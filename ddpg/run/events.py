@@ -117,6 +117,25 @@ class PolicySaved(Event):
 
 
 @dataclass(frozen=True, slots=True)
+class FinalEval(Event):
+    """A finished run's ``policy`` ("final" or "best", the one saved at ``step``) scored on
+    ``episodes`` noise-free episodes, episode i on env seed ``first_seed + i``, seeds neither
+    training nor the periodic evaluations use: the mean, the sample standard deviation, the
+    mean's 95% t interval (``low``, ``high``) and each episode's return."""
+
+    name: ClassVar[str] = "final_eval"
+    policy: str
+    step: int
+    episodes: int
+    mean_return: float
+    std_return: float
+    low: float
+    high: float
+    returns: tuple[float, ...]
+    first_seed: int
+
+
+@dataclass(frozen=True, slots=True)
 class Checkpoint(Event):
     """A checkpoint was written atomically at ``path`` (an episode boundary)."""
 
@@ -124,6 +143,9 @@ class Checkpoint(Event):
     step: int
     episode: int
     path: str
+
+
+STOPPED_EARLY = "stopped early"  # how the message of a run that train.stop_at_return ended begins
 
 
 @dataclass(frozen=True, slots=True)

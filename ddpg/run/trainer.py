@@ -25,8 +25,10 @@ from ddpg.checkpoints.names import has_checkpoint
 from ddpg.configuration.models import RunConfig
 from ddpg.envs.make import EpisodeProgress, make_env
 from ddpg.run import rng
-from ddpg.checkpoints.policy_files import PolicyInfo
-from ddpg.run.events import Checkpoint, Episode, Eval, Event, Finished, RunStarted, Update
+from ddpg.checkpoints.policy_files import PolicyInfo, actor_from
+from ddpg.run.events import (STOPPED_EARLY, Checkpoint, Episode, Eval, Event, FinalEval, Finished, RunStarted,
+                              Update)
+from ddpg.run.policy_evaluation import evaluate_policy, final_eval_seed
 from ddpg.run.policy_keeper import PolicyKeeper
 from ddpg.run.provenance import provenance
 from ddpg.strategies.make_buffer import make_buffer
@@ -265,9 +267,11 @@ class Trainer:
             yield self._update_event()
         if self.last_eval_step != self.step:
             yield from self._evaluate_and_keep()
-        final = self.policies.save_final(self.agent.actor_state_dict(), self.step, self.episode)
+        final_actor = self.agent.actor_state_dict()
+        final = self.policies.save_final(final_actor, self.step, self.episode)
         if final is not None:
             yield final
+        yield from self._final_evaluations(final_actor)
         yield from self._checkpoint()
         yield Finished("finished", self.step, self.episode, self.stopped_early)
 
@@ -411,8 +415,22 @@ class Trainer:
             yield saved
         target = self.config.train.stop_at_return
         if target is not None and evaluation.mean_return >= target and self.stopped_early is None:
-            self.stopped_early = (f"stopped early: the evaluation at step {evaluation.step:,} reached "
+            self.stopped_early = (f"{STOPPED_EARLY}: the evaluation at step {evaluation.step:,} reached "
                                   f"{evaluation.mean_return:,.1f}, train.stop_at_return {target:g}")
+
+    def _final_evaluations(self, final_actor) -> Iterator[FinalEval]:
+        """The final and the best policy, scored as ``ddpg-tui eval`` scores their files."""
+        episodes = self.config.train.final_eval_episodes
+        if episodes == 0:
+            return
+        kept = [("final", final_actor, self.step, self.episode)]
+        if self.policies.best_actor is not None:
+            kept.append(("best", self.policies.best_actor, self.policies.best_step, self.policies.best_episode))
+        first_seed = final_eval_seed(self.config.train.seed)
+        for policy, state, step, episode in kept:
+            info = self._policy_info(step, episode, None)
+            s = evaluate_policy(actor_from(state, info), info, episodes, first_seed)
+            yield FinalEval(policy, step, episodes, s.mean, s.sd, s.low, s.high, s.returns, s.first_seed)
 
     def _policy_info(self, step: int, episode: int, score: float | None) -> PolicyInfo:
         agent = self.config.agent
