@@ -9,7 +9,6 @@ import os
 import signal
 import subprocess
 import sqlite3
-from pathlib import Path
 
 import pytest
 import torch

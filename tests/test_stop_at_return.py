@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from conftest import TINY, run_cli
 from ddpg.configuration.builder import build_config
 from ddpg.run.events import Eval, Finished
@@ -37,6 +39,7 @@ def test_an_unreached_return_trains_the_whole_budget():
     assert events[-1].step == 6000 and events[-1].message is None
 
 
+@pytest.mark.slow
 def test_the_cli_records_why_a_run_stopped_and_a_population_refuses_it(tmp_path):
     runs = tmp_path / "runs"
     out = run_cli("run", "--no-ui", "--json", "--preset", "pendulum-uniform", *TINY, "--steps", "4000",

@@ -1,7 +1,9 @@
-"""``view``: a run's trained policy, watched in the terminal or written as a GIF."""
+"""``view`` and ``eval``: a run's trained policy, watched in the terminal or as a GIF, and scored."""
 
 from __future__ import annotations
 
+import json
+import math
 from pathlib import Path
 from typing import Optional
 
@@ -9,9 +11,10 @@ import typer
 from pydantic import ValidationError
 
 from app.cli.completion import complete_run_ids
-from app.cli.exits import EXIT_FAILED, err, fail
-from app.cli.options import RUNS_DIR, interactive, open_store, runs_dir_option
+from app.cli.exits import EXIT_BELOW, EXIT_FAILED, err, fail
+from app.cli.options import RUNS_DIR, choice_enum, choices, interactive, open_store, runs_dir_option
 from app.cli.root import app
+from ddpg.checkpoints.names import POLICIES
 from ddpg.configuration.presets import describe_errors
 
 
@@ -69,3 +72,150 @@ def view(
     except OSError as exc:
         fail("cannot write the GIF", [str(exc)], code=EXIT_FAILED)
     err.print(f"wrote {count} frames to {gif}" + (f", rendered with {renderer}" if renderer else ""))
+
+
+PolicyChoice = choice_enum("PolicyChoice", tuple(POLICIES))
+EVAL_MAY_SET = ("env.id",)  # an env of the same spaces, say a harder variant; the rest is the policy's
+
+
+@app.command("eval")
+def evaluate(
+    run_id: str = typer.Argument(..., metavar="RUN_ID", autocompletion=complete_run_ids,
+                                 help="The run whose policy to score (see `ddpg-tui runs`)."),
+    policy: PolicyChoice = typer.Option("best", "--policy", metavar=choices(PolicyChoice),
+                                        help="best_policy.pt (the best periodic evaluation's actor) or "
+                                             "final_policy.pt (the actor at the run's end)."),
+    episodes: Optional[int] = typer.Option(None, "--episodes", min=1, max=10_000, metavar="N",
+                                           help="Noise-free episodes [the run's train.final_eval_episodes, else 10]."),
+    env_seed: Optional[int] = typer.Option(None, "--env-seed", min=0, metavar="S",
+                                           help="Episode i resets with env seed S + i [the run's final evaluation's "
+                                                "seeds, so its returns come again]."),
+    set_: list[str] = typer.Option([], "--set", metavar="FIELD=VALUE",
+                                   help="env.id=ENV_ID: score on another env with the same spaces."),
+    gif: Optional[Path] = typer.Option(None, "--gif", metavar="FILE", help="Also write the first episode as a GIF."),
+    fail_below: Optional[float] = typer.Option(None, "--fail-below", metavar="RETURN",
+                                               help="Exit 3 if the mean return is below."),
+    runs_dir: Optional[Path] = RUNS_DIR,
+    json_out: bool = typer.Option(False, "--json", help="One JSON object on stdout: mean, sd, interval, returns."),
+) -> None:
+    """Score a stored run's best or final policy on noise-free episodes; the store is only read."""
+    from ddpg.checkpoints.names import CheckpointError
+    from ddpg.run.preflight import PreflightError, check_env
+
+    path, config_json = _policy_file(runs_dir, run_id, policy.value)
+    config = _stored_or_fail(config_json)
+    env_id = _eval_env(set_, config.env.id)
+    try:
+        check_env(env_id)
+    except PreflightError as exc:
+        fail("cannot evaluate", exc.lines)
+    from ddpg.checkpoints.policy_files import policy_actor  # torch: only once the input is valid
+    from ddpg.run.policy_evaluation import evaluate_policy, final_eval_seed
+
+    try:
+        actor, info = policy_actor(path)
+    except CheckpointError as exc:
+        fail("cannot evaluate: damaged policy file", [str(exc)], code=EXIT_FAILED)
+    info = _on_env(info, env_id)
+    first_seed = final_eval_seed(config.train.seed) if env_seed is None else env_seed
+    scored = evaluate_policy(actor, info, episodes or config.train.final_eval_episodes or 10, first_seed)
+    record = {"run_id": run_id, "policy": policy.value, "step": info.step, "env_id": env_id,
+              "episodes": len(scored.returns), "first_seed": first_seed, "mean_return": scored.mean,
+              "std_return": _finite(scored.sd), "low": _finite(scored.low), "high": _finite(scored.high),
+              "returns": list(scored.returns)}
+    if json_out:
+        typer.echo(json.dumps(record))
+    else:
+        interval = "" if record["low"] is None else f" [{scored.low:,.1f}, {scored.high:,.1f}] (95% t)"
+        typer.echo(f"{run_id} {policy.value} policy (step {info.step:,}) on {env_id}: mean {scored.mean:,.1f}"
+                   f"{interval}, sd {scored.sd:,.1f}, {len(scored.returns)} episodes from env seed {first_seed}")
+    if gif is not None:
+        _write_gif(actor, env_id, first_seed, gif)
+    if fail_below is not None and scored.mean < fail_below:
+        err.print(f"mean return {scored.mean:,.1f} is below --fail-below {fail_below:g}", markup=False)
+        raise typer.Exit(EXIT_BELOW)
+
+
+def _policy_file(runs_dir: Optional[Path], run_id: str, policy: str) -> tuple[Path, str]:
+    """The policy file and the stored config of the run, read without writing the store."""
+    from app.store import StoreError, check_run_id
+    from app.sweeps.read_only_store import ReadOnlyStore
+
+    root = runs_dir_option(runs_dir)
+    try:
+        with ReadOnlyStore(root) as reader:
+            row = reader.db.execute("SELECT config_json FROM runs WHERE run_id = ?", (check_run_id(run_id),)).fetchone()
+            latest = [r[0] for r in reader.db.execute("SELECT run_id FROM runs ORDER BY created_at DESC LIMIT 3")]
+    except StoreError as exc:
+        fail("cannot evaluate", [str(exc)])
+    if row is None:
+        fail("cannot evaluate", [f"no run {run_id!r} in {root}" + (f" (latest: {', '.join(latest)})" if latest
+                                                                   else " (it has no runs)")])
+    folder = root / run_id
+    path = folder / POLICIES[policy]
+    if not path.is_file():
+        kept = [name for name in POLICIES.values() if (folder / name).is_file()]
+        fail("cannot evaluate", [f"run {run_id} has no {POLICIES[policy]}; it has "
+                                 + (", ".join(kept) + f" (--policy {'final' if policy == 'best' else 'best'})" if kept
+                                    else "no policy file yet (best_policy.pt comes with its first periodic "
+                                         "evaluation, final_policy.pt when it finishes)")])
+    return path, row[0]
+
+
+def _stored_or_fail(config_json: str):
+    from ddpg.configuration.models import stored_config
+
+    try:
+        return stored_config(config_json)
+    except ValidationError as exc:
+        fail("cannot evaluate: its stored config does not validate here", describe_errors(exc))
+
+
+def _eval_env(sets: list[str], env_id: str) -> str:
+    from ddpg.configuration.presets import PresetError, flat_fields, parse_set
+
+    for assignment in sets:
+        try:
+            fields = flat_fields(parse_set(assignment))
+        except PresetError as exc:
+            fail("invalid options", [str(exc)])
+        for field, value in fields.items():
+            if field not in EVAL_MAY_SET:
+                fail("invalid options", [f"--set {field}: evaluation may set only {', '.join(EVAL_MAY_SET)}; the rest "
+                                         "is the policy's"])
+            env_id = str(value)
+    return env_id
+
+
+def _on_env(info, env_id: str):
+    """The policy's info on ``env_id``, which must have the spaces the policy was trained on."""
+    import dataclasses
+
+    import numpy as np
+
+    from ddpg.envs.make import create_env
+
+    if env_id == info.env_id:
+        return info
+    env = create_env(env_id)
+    obs_dim, act_dim = int(np.prod(env.observation_space.shape)), int(np.prod(env.action_space.shape))
+    env.close()
+    if (obs_dim, act_dim) != (info.obs_dim, info.act_dim):
+        fail("invalid options", [f"--set env.id={env_id}: observations of {obs_dim} and actions of {act_dim}; the "
+                                 f"policy takes {info.obs_dim} and gives {info.act_dim} ({info.env_id})"])
+    return dataclasses.replace(info, env_id=env_id)
+
+
+def _write_gif(actor, env_id: str, seed: int, gif: Path) -> None:
+    from app.gif import write_gif
+    from ddpg.run.render import actor_frames
+
+    try:
+        count = write_gif((f.rgb for f in actor_frames(actor, env_id, seed=seed)), gif)
+    except OSError as exc:
+        fail("cannot write the GIF", [str(exc)], code=EXIT_FAILED)
+    err.print(f"wrote {count} frames to {gif}", markup=False)
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None

@@ -4,6 +4,8 @@ the CLI checks a run's checkpoint and names its failures before it loads anythin
 from pathlib import Path
 
 LATEST = "latest.pt"
+BEST, FINAL = "best_policy.pt", "final_policy.pt"  # a run's policies beside its checkpoint
+POLICIES = {"best": BEST, "final": FINAL}
 
 
 def has_checkpoint(run_dir: Path) -> bool:

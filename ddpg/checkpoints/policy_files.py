@@ -18,10 +18,8 @@ import torch
 
 from ddpg.algorithm.networks import Actor
 from ddpg.checkpoints.atomic import atomic_write
-from ddpg.checkpoints.names import CheckpointError
+from ddpg.checkpoints.names import BEST, FINAL, POLICIES, CheckpointError  # noqa: F401  (with the functions)
 
-BEST, FINAL = "best_policy.pt", "final_policy.pt"
-POLICIES = {"best": BEST, "final": FINAL}
 FORMAT = "ddpg-tui-policy/1"
 
 

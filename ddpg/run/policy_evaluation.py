@@ -8,6 +8,7 @@ policy file's actor (``ddpg.checkpoints.policy_files``), episode ``i`` on env se
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,23 +52,27 @@ def score(returns: list[float], first_seed: int) -> PolicyScore:
     return PolicyScore(tuple(returns), first_seed, mean, sd, mean - half, mean + half)
 
 
+def episode(actor: Actor, env, seed: int) -> Iterator[float | None]:
+    """One noise-free episode of ``actor`` from ``env.reset(seed=seed)``: None once reset, then
+    each step's reward, after the step (the actor's [-1, 1] scaled onto the env's bounds)."""
+    low, high = env.action_space.low.astype(np.float64), env.action_space.high.astype(np.float64)
+    obs, _ = env.reset(seed=seed)
+    yield None
+    over = False
+    while not over:
+        with torch.no_grad():
+            action = actor(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
+        obs, reward, terminated, truncated, _ = env.step(low + (action + 1.0) * 0.5 * (high - low))
+        over = terminated or truncated
+        yield float(reward)
+
+
 def evaluate_policy(actor: Actor, info: PolicyInfo, episodes: int, first_seed: int) -> PolicyScore:
-    """``episodes`` noise-free episodes of ``actor``, episode ``i`` reset with env seed
-    ``first_seed + i``."""
+    """``episodes`` noise-free episodes of ``actor`` on ``info``'s env, episode ``i`` reset
+    with env seed ``first_seed + i``."""
     env = make_env(info.env_id, first_seed)
-    low, high = np.asarray(info.action_low, dtype=np.float64), np.asarray(info.action_high, dtype=np.float64)
-    returns = []
     try:
-        for i in range(episodes):
-            obs, _ = env.reset(seed=first_seed + i)
-            total, over = 0.0, False
-            while not over:
-                with torch.no_grad():
-                    action = actor(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
-                obs, reward, terminated, truncated, _ = env.step(low + (action + 1.0) * 0.5 * (high - low))
-                total += float(reward)
-                over = terminated or truncated
-            returns.append(total)
+        returns = [sum(r for r in episode(actor, env, first_seed + i) if r is not None) for i in range(episodes)]
     finally:
         env.close()
     return score(returns, first_seed)

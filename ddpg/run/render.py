@@ -13,6 +13,7 @@ import torch
 from ddpg.checkpoints.files import load_policy
 from ddpg.envs.gl_platform import choose_platform
 from ddpg.envs.make import make_env, uses_mujoco
+from ddpg.run.policy_evaluation import episode
 
 # Envs draw with pygame; without these it looks for a display and prints to stderr, which
 # would scribble over a terminal dashboard.
@@ -41,20 +42,21 @@ def policy_frames(checkpoint: Path, *, episodes: int = 1, seed: int = 0,
     evaluation protocol), the first before any action. Raises CheckpointError, and
     NoRenderer for a MuJoCo env where no OpenGL platform starts."""
     actor, config = load_policy(checkpoint)
-    env = make_env(config.env.id, seed, render_mode="rgb_array")
-    low, high = env.action_space.low.astype(np.float64), env.action_space.high.astype(np.float64)
+    return actor_frames(actor, config.env.id, episodes=episodes, seed=seed, max_steps=max_steps)
+
+
+def actor_frames(actor: torch.nn.Module, env_id: str, *, episodes: int = 1, seed: int = 0,
+                 max_steps: int | None = None) -> Iterator[Frame]:
+    """Frames of ``actor``'s noise-free episodes on ``env_id``, episode i on env seed ``seed + i``."""
+    env = make_env(env_id, seed, render_mode="rgb_array")
     try:
-        for episode in range(1, episodes + 1):
-            obs, _ = env.reset(seed=seed + episode - 1)
-            total, step, done = 0.0, 0, False
-            yield Frame(env.render(), episode, step, total)
-            while not done and (max_steps is None or step < max_steps):
-                with torch.no_grad():
-                    action = actor(torch.as_tensor(obs, dtype=torch.float32)[None])[0].numpy()
-                obs, reward, terminated, truncated, _ = env.step(low + (action + 1.0) * 0.5 * (high - low))
-                total += float(reward)
-                step += 1
-                done = terminated or truncated
-                yield Frame(env.render(), episode, step, total)
+        for number in range(1, episodes + 1):
+            total, step = 0.0, 0
+            for reward in episode(actor, env, seed + number - 1):
+                if reward is not None:
+                    total, step = total + reward, step + 1
+                yield Frame(env.render(), number, step, total)
+                if max_steps is not None and step >= max_steps:
+                    break
     finally:
         env.close()
