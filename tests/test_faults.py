@@ -156,8 +156,10 @@ def test_a_run_killed_before_its_first_checkpoint_starts_over(tmp_path, referenc
 def test_disk_full_at_a_checkpoint_write_fails_the_run_and_keeps_the_previous_one(tmp_path):
     # Stratified: each episode adds its 200 slots' labels and pool entries to the header,
     # which grows by the same amount each checkpoint (the rows go to far smaller chunk files).
+    # An evaluation ends each episode, so every checkpoint holds a best policy, as the probes' do.
     args = ["run", "--no-ui", "--strategy", "stratified", "--set", "train.warmup_steps=100",
-            "--set", "train.checkpoint_every=1"]
+            "--set", "train.checkpoint_every=1", "--set", "train.eval_every=200", "--set", "train.eval_episodes=1",
+            "--set", "train.final_eval_episodes=1"]
     first, growth = checkpoint_growth(args, tmp_path)
     limit = int(first + 4.5 * growth)  # the header of episode 5 fits, episode 6's does not
 
@@ -176,7 +178,7 @@ def test_disk_full_at_a_checkpoint_write_fails_the_run_and_keeps_the_previous_on
             and not p.name.startswith("events.out.tfevents.") and p.name != "config.toml"}  # the run's own files
     _, meta, state = load_checkpoint(run_dir / "latest.pt")
     named = {f"buffer/{name}" for name in state["buffer_files"]["manifest"]["chunks"]}
-    assert kept == {"latest.pt"} | named  # no partial, temp or unnamed chunk file beside it
+    assert kept == {"latest.pt", "best_policy.pt"} | named  # no partial, temp or unnamed chunk file beside it
     assert run["checkpoint_step"] == meta["step"] == 1000
     assert len(episode_rows(runs)) == 6
     out = run_cli("resume", run["run_id"], "--no-ui", runs_dir=runs)  # room again
