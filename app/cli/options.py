@@ -74,6 +74,11 @@ def set_option(of: str = ""):
     return typer.Option([], "--set", metavar="FIELD=VALUE", help=f"Override {target}: dotted.field=value (repeatable).")
 
 
+def given_options(**options) -> list[str]:
+    """The names of the options given (not None, not empty), as ``--seeds, --set``."""
+    return [f"--{name.replace('_', '-')}" for name, value in options.items() if value not in (None, [])]
+
+
 def tensorboard_option(value: Optional[Path], off: bool) -> Path | bool:
     """Where runs write for TensorBoard: True (their folder in the store), DIR, or False.
     Checked before anything is written: exits 2 naming --tensorboard."""

@@ -16,6 +16,7 @@ from app.cli.options import RUNS_DIR, choice_enum, choices, interactive, open_st
 from app.cli.root import app
 from ddpg.checkpoints.names import POLICIES
 from ddpg.configuration.presets import describe_errors
+from ddpg.run.events import FinalEval
 
 
 @app.command()
@@ -119,14 +120,12 @@ def evaluate(
     info = _on_env(info, env_id)
     first_seed = final_eval_seed(config.train.seed) if env_seed is None else env_seed
     scored = evaluate_policy(actor, info, episodes or config.train.final_eval_episodes or 10, first_seed)
-    record = {"run_id": run_id, "policy": policy.value, "step": info.step, "env_id": env_id,
-              "episodes": len(scored.returns), "first_seed": first_seed, "mean_return": scored.mean,
-              "std_return": _finite(scored.sd), "low": _finite(scored.low), "high": _finite(scored.high),
-              "returns": list(scored.returns)}
-    if json_out:
-        typer.echo(json.dumps(record))
+    if json_out:  # the fields of the run's own final_eval event, JSON as it writes them
+        event = FinalEval(policy.value, info.step, len(scored.returns), scored.mean, scored.sd, scored.low,
+                          scored.high, scored.returns, first_seed)
+        typer.echo(json.dumps({"run_id": run_id, "env_id": env_id, **event.to_dict()}))
     else:
-        interval = "" if record["low"] is None else f" [{scored.low:,.1f}, {scored.high:,.1f}] (95% t)"
+        interval = f" [{scored.low:,.1f}, {scored.high:,.1f}] (95% t)" if math.isfinite(scored.low) else ""
         typer.echo(f"{run_id} {policy.value} policy (step {info.step:,}) on {env_id}: mean {scored.mean:,.1f}"
                    f"{interval}, sd {scored.sd:,.1f}, {len(scored.returns)} episodes from env seed {first_seed}")
     if gif is not None:
@@ -215,7 +214,3 @@ def _write_gif(actor, env_id: str, seed: int, gif: Path) -> None:
     except OSError as exc:
         fail("cannot write the GIF", [str(exc)], code=EXIT_FAILED)
     err.print(f"wrote {count} frames to {gif}", markup=False)
-
-
-def _finite(value: float) -> float | None:
-    return value if math.isfinite(value) else None

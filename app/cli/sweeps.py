@@ -13,7 +13,7 @@ from app.cli.completion import complete_compare_targets, complete_sweep_ids
 from app.cli.configs import check_preflight, flag_overrides
 from app.cli.exits import EXIT_FAILED, EXIT_INTERRUPTED, err, fail
 from app.cli.options import (JSON, NO_TENSORBOARD, RAY_ADDRESS, RUNS_DIR, TENSORBOARD, CompareMetric, HolmFamily,
-                             PrimaryTest, SweepBackend, choices, episodes_option, open_store, runs_dir_option,
+                             PrimaryTest, SweepBackend, choices, episodes_option, given_options, open_store, runs_dir_option,
                              set_option, steps_option, tensorboard_option)
 from app.cli.root import app
 from app.cli.watching import list_or_watch
@@ -141,10 +141,9 @@ def sweep(
     tensorboard = tensorboard_option(tensorboard, no_tensorboard)
     try:
         if resume_id is not None:
-            given = [n for n, v in (("--seeds", seeds), ("--seed-start", seed_start), ("--episodes", episodes),
-                                    ("--steps", steps)) if v is not None]
-            if given or set_:
-                raise SweepError(f"{', '.join(given + ['--set'] * bool(set_))}: a resumed sweep keeps its trials' configs")
+            given = given_options(seeds=seeds, seed_start=seed_start, episodes=episodes, steps=steps, set=set_)
+            if given:
+                raise SweepError(f"{', '.join(given)}: a resumed sweep keeps its trials' configs")
             runner = make_backend(backend.value, workers, address, population)
             counts = resume_sweep(runs_dir_option(runs_dir), resume_id, runner, json_out=json_out,
                                   tensorboard=tensorboard)

@@ -13,17 +13,12 @@ from app.cli.completion import complete_study_ids
 from app.cli.configs import check_preflight, flag_overrides
 from app.cli.exits import EXIT_FAILED, EXIT_INTERRUPTED, err, fail
 from app.cli.options import (JSON, NO_TENSORBOARD, RAY_ADDRESS, RUNS_DIR, TENSORBOARD, CompareMetric, Pruner,
-                             SweepBackend, choices, episodes_option, runs_dir_option, set_option, steps_option,
-                             tensorboard_option)
+                             SweepBackend, choices, episodes_option, given_options, runs_dir_option, set_option,
+                             steps_option, tensorboard_option)
 from app.cli.root import app
 from app.cli.watching import list_or_watch
 from ddpg.configuration.presets import PresetError, parse_set, preset_names
 from ddpg.configuration.spaces import space_names
-
-
-def _given(**options) -> list[str]:
-    """The names of the options given (not None, not empty), as ``--seeds, --set``."""
-    return [f"--{name.replace('_', '-')}" for name, value in options.items() if value not in (None, [])]
 
 
 @app.command()
@@ -95,7 +90,7 @@ def tune(
     tensorboard = tensorboard_option(tensorboard, no_tensorboard)
     root = runs_dir_option(runs_dir)
     if confirm_id is not None:
-        given = _given(trials=trials, episodes=episodes, steps=steps, set=set_, metric=metric, pruner=pruner,
+        given = given_options(trials=trials, episodes=episodes, steps=steps, set=set_, metric=metric, pruner=pruner,
                        seed=seed, best_preset=best_preset)
         if given:
             fail("invalid study", [f"{', '.join(given)}: a confirmation trains on the study's budget and settings"])
@@ -109,7 +104,7 @@ def tune(
         if best_preset is not None:
             check_output_path(best_preset, "--best-preset")
         if resume_id is not None:
-            given = _given(seeds=seeds, episodes=episodes, steps=steps, set=set_, metric=metric, pruner=pruner,
+            given = given_options(seeds=seeds, episodes=episodes, steps=steps, set=set_, metric=metric, pruner=pruner,
                            seed=seed)
             if given:
                 raise SweepError(f"{', '.join(given)}: a resumed study keeps its space, budget and settings")

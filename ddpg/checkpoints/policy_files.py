@@ -44,7 +44,7 @@ class PolicyInfo:
 def save_policy(path: Path, actor_state: dict[str, torch.Tensor], info: PolicyInfo) -> None:
     """Write the actor's weights and ``info`` atomically to ``path``."""
     payload = {"format": FORMAT, "info_json": json.dumps(asdict(info)),
-               "actor": {k: v.detach().cpu().clone() for k, v in actor_state.items()}}
+               "actor": {k: v.detach().cpu() for k, v in actor_state.items()}}
     with atomic_write(Path(path)) as f:
         torch.save(payload, f)
 

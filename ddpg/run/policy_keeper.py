@@ -37,13 +37,14 @@ class PolicyKeeper:
             if self.run_dir is not None:
                 (self.run_dir / name).unlink(missing_ok=True)
 
-    def offer(self, evaluation: Eval, actor_state: dict[str, torch.Tensor]) -> PolicySaved | None:
-        """Keep the evaluated actor if it beats the best so far; the event when a file was written."""
+    def offer(self, evaluation: Eval, actor_state: Callable[[], dict[str, torch.Tensor]]) -> PolicySaved | None:
+        """Keep the evaluated actor (a copy of its weights, asked for only when it beats the
+        best so far); the event when a file was written."""
         score = evaluation.mean_return
         if not math.isfinite(score) or (self.best_score is not None and score <= self.best_score):
             return None
         self.best_score, self.best_step, self.best_episode = score, evaluation.step, evaluation.episode
-        self.best_actor = {k: v.detach().cpu().clone() for k, v in actor_state.items()}
+        self.best_actor = actor_state()
         return self._write(BEST, "best", self.best_actor, evaluation.step, evaluation.episode, score)
 
     def save_final(self, actor_state: dict[str, torch.Tensor], step: int, episode: int) -> PolicySaved | None:

@@ -22,10 +22,10 @@ from ddpg.algorithm.update_stats import UpdateStats
 from ddpg.checkpoints.buffer_chunks import FOLDER, ChunkWriter
 from ddpg.checkpoints.files import BUFFER_FILES, LATEST, CheckpointError, load_checkpoint, save_checkpoint
 from ddpg.checkpoints.names import has_checkpoint
+from ddpg.checkpoints.policy_files import PolicyInfo, actor_from
 from ddpg.configuration.models import RunConfig
 from ddpg.envs.make import EpisodeProgress, make_env
 from ddpg.run import rng
-from ddpg.checkpoints.policy_files import PolicyInfo, actor_from
 from ddpg.run.events import (STOPPED_EARLY, Checkpoint, Episode, Eval, Event, FinalEval, Finished, RunStarted,
                               Update)
 from ddpg.run.policy_evaluation import evaluate_policy, final_eval_seed
@@ -410,7 +410,7 @@ class Trainer:
         """A periodic evaluation, and the best policy file when it beats every earlier one."""
         evaluation = self.evaluate()
         yield evaluation
-        saved = self.policies.offer(evaluation, self.agent.actor_state_dict())
+        saved = self.policies.offer(evaluation, self.agent.actor_state_dict)
         if saved is not None:
             yield saved
         target = self.config.train.stop_at_return
