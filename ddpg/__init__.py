@@ -18,6 +18,7 @@ _PUBLIC = {
     "make_buffer": "ddpg.strategies.make_buffer",
     "train": "ddpg.run.trainer",
     "preflight": "ddpg.run.preflight",
+    "load_policy": "ddpg.checkpoints.loading",
 }
 __all__ = ["__version__", *_PUBLIC]
 

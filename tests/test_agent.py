@@ -150,14 +150,14 @@ def test_ou_noise_is_correlated_and_gaussian_is_not():
 def test_checkpoint_round_trips_the_policy_and_refuses_pickles(tmp_path):
     import pickle
 
-    from ddpg.checkpoints.files import CheckpointError, load_policy, save_checkpoint
+    from ddpg.checkpoints.files import CheckpointError, checkpoint_actor, save_checkpoint
     from ddpg.configuration.models import RunConfig
 
     config = RunConfig.model_validate({"agent": {"hidden": [16]}})
     agent = DDPGAgent(3, 1, config.agent)
     path = tmp_path / "latest.pt"
     save_checkpoint(path, config, {"obs_dim": 3, "act_dim": 1}, agent.state_dict())
-    actor, loaded = load_policy(path)
+    actor, loaded = checkpoint_actor(path)
     obs = torch.randn(5, 3)
     assert torch.equal(actor(obs), agent.actor(obs)) and loaded == config
 
@@ -168,8 +168,8 @@ def test_checkpoint_round_trips_the_policy_and_refuses_pickles(tmp_path):
     evil = tmp_path / "evil.pt"
     torch.save({"format": "ddpg-tui-checkpoint/1", "x": Evil()}, evil, pickle_module=pickle)
     with pytest.raises(CheckpointError, match="damaged or not a ddpg-tui checkpoint"):
-        load_policy(evil)
+        checkpoint_actor(evil)
     truncated = tmp_path / "truncated.pt"
     truncated.write_bytes(path.read_bytes()[:200])
     with pytest.raises(CheckpointError):
-        load_policy(truncated)
+        checkpoint_actor(truncated)

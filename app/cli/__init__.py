@@ -1,8 +1,8 @@
 """The ``ddpg-tui`` command line: one module per command group, registered on one Typer app.
 
-``root`` holds the app; ``training`` (run, resume), ``records`` (presets, runs, export),
-``sweeps`` (compare, sweep, sweeps), ``tuning`` (tune, studies), ``bench`` and ``policy``
-(view) add their commands as they are imported, in the order ``--help`` lists them.
+``root`` holds the app; ``training`` (run, resume), ``records`` (presets, runs), ``exports``
+(export), ``sweeps`` (compare, sweep, sweeps), ``tuning`` (tune, studies), ``bench`` and
+``policy`` (view, eval) add their commands as they are imported, in the order ``--help`` lists them.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import inspect
 
 # isort: off
 from app.cli.root import app
-from app.cli import training, records, sweeps, tuning, bench, policy  # noqa: F401  (each registers; this order is --help's)
+from app.cli import training, records, exports, sweeps, tuning, bench, policy  # noqa: F401  (each registers; this order is --help's)
 # isort: on
 
 for _command in app.registered_commands:  # listed whole in `ddpg-tui --help`, not cut at 45 characters

@@ -12,9 +12,9 @@ from pydantic import ValidationError
 
 from app.cli.completion import complete_run_ids
 from app.cli.exits import EXIT_BELOW, EXIT_FAILED, err, fail
-from app.cli.options import RUNS_DIR, choice_enum, choices, interactive, open_store, runs_dir_option
+from app.cli.options import RUNS_DIR, choices, interactive, open_store, runs_dir_option
 from app.cli.root import app
-from ddpg.checkpoints.names import POLICIES
+from app.cli.run_policies import POLICY_HELP, PolicyChoice, policy_file, stored_config_or_fail
 from ddpg.configuration.presets import describe_errors
 from ddpg.run.events import FinalEval
 
@@ -75,7 +75,6 @@ def view(
     err.print(f"wrote {count} frames to {gif}" + (f", rendered with {renderer}" if renderer else ""))
 
 
-PolicyChoice = choice_enum("PolicyChoice", tuple(POLICIES))
 EVAL_MAY_SET = ("env.id",)  # an env of the same spaces, say a harder variant; the rest is the policy's
 
 
@@ -83,9 +82,7 @@ EVAL_MAY_SET = ("env.id",)  # an env of the same spaces, say a harder variant; t
 def evaluate(
     run_id: str = typer.Argument(..., metavar="RUN_ID", autocompletion=complete_run_ids,
                                  help="The run whose policy to score (see `ddpg-tui runs`)."),
-    policy: PolicyChoice = typer.Option("best", "--policy", metavar=choices(PolicyChoice),
-                                        help="best_policy.pt (the best periodic evaluation's actor) or "
-                                             "final_policy.pt (the actor at the run's end)."),
+    policy: PolicyChoice = typer.Option("best", "--policy", metavar=choices(PolicyChoice), help=POLICY_HELP),
     episodes: Optional[int] = typer.Option(None, "--episodes", min=1, max=10_000, metavar="N",
                                            help="Noise-free episodes [the run's train.final_eval_episodes, else 10]."),
     env_seed: Optional[int] = typer.Option(None, "--env-seed", min=0, metavar="S",
@@ -103,8 +100,8 @@ def evaluate(
     from ddpg.checkpoints.names import CheckpointError
     from ddpg.run.preflight import PreflightError, check_env
 
-    path, config_json = _policy_file(runs_dir, run_id, policy.value)
-    config = _stored_or_fail(config_json)
+    path, config_json, _ = policy_file(runs_dir, run_id, policy.value, "evaluate")
+    config = stored_config_or_fail(config_json, "evaluate")
     env_id = _eval_env(set_, config.env.id)
     try:
         check_env(env_id)
@@ -133,41 +130,6 @@ def evaluate(
     if fail_below is not None and scored.mean < fail_below:
         err.print(f"mean return {scored.mean:,.1f} is below --fail-below {fail_below:g}", markup=False)
         raise typer.Exit(EXIT_BELOW)
-
-
-def _policy_file(runs_dir: Optional[Path], run_id: str, policy: str) -> tuple[Path, str]:
-    """The policy file and the stored config of the run, read without writing the store."""
-    from app.store import StoreError, check_run_id
-    from app.sweeps.read_only_store import ReadOnlyStore
-
-    root = runs_dir_option(runs_dir)
-    try:
-        with ReadOnlyStore(root) as reader:
-            row = reader.db.execute("SELECT config_json FROM runs WHERE run_id = ?", (check_run_id(run_id),)).fetchone()
-            latest = [r[0] for r in reader.db.execute("SELECT run_id FROM runs ORDER BY created_at DESC LIMIT 3")]
-    except StoreError as exc:
-        fail("cannot evaluate", [str(exc)])
-    if row is None:
-        fail("cannot evaluate", [f"no run {run_id!r} in {root}" + (f" (latest: {', '.join(latest)})" if latest
-                                                                   else " (it has no runs)")])
-    folder = root / run_id
-    path = folder / POLICIES[policy]
-    if not path.is_file():
-        kept = [name for name in POLICIES.values() if (folder / name).is_file()]
-        fail("cannot evaluate", [f"run {run_id} has no {POLICIES[policy]}; it has "
-                                 + (", ".join(kept) + f" (--policy {'final' if policy == 'best' else 'best'})" if kept
-                                    else "no policy file yet (best_policy.pt comes with its first periodic "
-                                         "evaluation, final_policy.pt when it finishes)")])
-    return path, row[0]
-
-
-def _stored_or_fail(config_json: str):
-    from ddpg.configuration.models import stored_config
-
-    try:
-        return stored_config(config_json)
-    except ValidationError as exc:
-        fail("cannot evaluate: its stored config does not validate here", describe_errors(exc))
 
 
 def _eval_env(sets: list[str], env_id: str) -> str:

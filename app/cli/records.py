@@ -1,9 +1,8 @@
-"""``presets``, ``runs`` and ``export``: what the store and the shipped presets hold."""
+"""``presets`` and ``runs``: what the shipped presets and the store hold."""
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import Optional
 
@@ -11,8 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from app.cli.completion import complete_run_ids
-from app.cli.exits import err, fail
+from app.cli.exits import fail
 from app.cli.options import JSON, RUNS_DIR, open_store, runs_dir_option
 from app.cli.root import app
 from ddpg.configuration.builder import list_presets
@@ -83,27 +81,3 @@ def runs(
         table.add_row(r.run_id, r.status, r.env_id, r.strategy, r.precision or "", f"{r.episodes:,}", f"{r.steps:,}",
                       fmt(r.last_return), fmt(r.best_eval))
     Console().print(table)
-
-
-@app.command()
-def export(
-    run_ids: list[str] = typer.Argument(..., metavar="RUN_ID", autocompletion=complete_run_ids,
-                                        help="One or more run ids."),
-    csv_path: Path = typer.Option(..., "--csv", metavar="FILE", help="CSV file to write ('-' for stdout)."),
-    evals: bool = typer.Option(False, "--evals", help="Export the evaluation rows instead of episodes."),
-    runs_dir: Optional[Path] = RUNS_DIR,
-) -> None:
-    """Export runs' per-episode (or evaluation) rows as CSV."""
-    from app.store import StoreError, export_csv
-    from ddpg.checkpoints.atomic import atomic_write
-
-    with open_store(runs_dir) as store:
-        try:
-            if str(csv_path) == "-":
-                export_csv(store, run_ids, sys.stdout, evals=evals)
-                return
-            with atomic_write(csv_path, "w", newline="", encoding="utf-8") as out:
-                count = export_csv(store, run_ids, out, evals=evals)  # checks every id first
-        except StoreError as exc:
-            fail("cannot export", [str(exc)])
-    err.print(f"wrote {count:,} rows to {csv_path}")

@@ -126,8 +126,9 @@ def checkpoint_position(path: Path) -> tuple[int, int]:
         raise CheckpointError(f"{path} is damaged or not a ddpg-tui checkpoint: {exc}".splitlines()[0]) from None
 
 
-def load_policy(path: Path) -> tuple[Actor, RunConfig]:
-    """The trained actor (eval mode) and the run's config, e.g. to render the policy."""
+def checkpoint_actor(path: Path) -> tuple[Actor, RunConfig]:
+    """A checkpoint's actor (eval mode) and its run's config, to render it; to act with a
+    trained policy anywhere, ``ddpg.load_policy`` reads its policy or exported file."""
     config, meta, state = load_checkpoint(path, buffer=False)
     actor = Actor(meta["obs_dim"], meta["act_dim"], config.agent.hidden, config.agent.batch_norm)
     try:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ddpg.checkpoints.files import load_policy
+from ddpg.checkpoints.files import checkpoint_actor
 from ddpg.envs.gl_platform import choose_platform
 from ddpg.envs.make import make_env, uses_mujoco
 from ddpg.run.policy_evaluation import episode
@@ -41,7 +41,7 @@ def policy_frames(checkpoint: Path, *, episodes: int = 1, seed: int = 0,
     """Frames of ``episodes`` noise-free episodes of the checkpoint's policy (the paper's
     evaluation protocol), the first before any action. Raises CheckpointError, and
     NoRenderer for a MuJoCo env where no OpenGL platform starts."""
-    actor, config = load_policy(checkpoint)
+    actor, config = checkpoint_actor(checkpoint)
     return actor_frames(actor, config.env.id, episodes=episodes, seed=seed, max_steps=max_steps)
 
 
