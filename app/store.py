@@ -393,6 +393,16 @@ class RunStore:
         rows = self.db.execute("SELECT * FROM final_evals WHERE run_id = ?", (run_id,)).fetchall()
         return {row["policy"]: row for row in rows}
 
+    def final_eval_summaries(self, run_ids: list[str]) -> dict[str, dict[str, dict[str, Any]]]:
+        """The final evaluations of many runs at once, by run and policy, without the returns."""
+        out: dict[str, dict[str, dict[str, Any]]] = {}
+        for chunk in (run_ids[i:i + 500] for i in range(0, len(run_ids), 500)):
+            marks = ",".join("?" * len(chunk))
+            for row in self.db.execute(f"SELECT * FROM final_evals WHERE run_id IN ({marks})", chunk):
+                out.setdefault(row["run_id"], {})[row["policy"]] = {
+                    key: row[key] for key in row.keys() if key not in ("run_id", "policy", "returns_json")}
+        return out
+
     def updates(self, run_id: str) -> list[sqlite3.Row]:
         return self.db.execute("SELECT * FROM updates WHERE run_id = ? ORDER BY step", (run_id,)).fetchall()
 

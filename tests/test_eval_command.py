@@ -79,3 +79,18 @@ def test_a_run_without_its_policy_file_says_which_it_has(finished):
         best.write_bytes(kept)
     assert out.returncode == 2
     assert f"run {run_id} has no best_policy.pt; it has final_policy.pt (--policy final)" in out.stderr
+
+
+def test_runs_shows_and_runs_json_carries_the_best_and_the_last_evaluation(finished):
+    runs, run_id, recorded = finished
+    (row,) = [json.loads(line) for line in run_cli("runs", "--json", runs_dir=runs).stdout.splitlines()]
+    assert row["best_step"] == recorded["best"]["step"] and row["best_eval"] >= row["last_eval"]
+    assert row["last_eval"] == row["final_eval"]  # final_eval: the last periodic evaluation, by its older name
+    for policy, event in recorded.items():
+        summary = row["final_evals"][policy]
+        assert {k: summary[k] for k in ("step", "episodes", "mean_return", "low", "high", "first_seed")} == {
+            k: event[k] for k in ("step", "episodes", "mean_return", "low", "high", "first_seed")}
+    table = run_cli("runs", runs_dir=runs).stdout  # 120 columns: the best and last kept, two others left out
+    assert "best step" in table and "last eval" in table and "2 columns left out" in table
+    assert f"{row['best_step']:,}" in table.split(run_id)[1] and f"{row['last_eval']:,.1f}" in table
+    assert "…" not in table  # no cell cut

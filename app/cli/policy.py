@@ -29,7 +29,7 @@ def view(
     max_steps: Optional[int] = typer.Option(None, "--max-steps", min=1, metavar="N", help="Stop the episode early."),
     runs_dir: Optional[Path] = RUNS_DIR,
 ) -> None:
-    """Watch a run's policy (latest checkpoint, no noise) in the terminal, or export a GIF."""
+    """Watch a run's best policy in the terminal (p: its final or latest checkpoint's), or export a GIF of its checkpoint's."""
     from app.store import StoreError, check_run_id
     from ddpg.checkpoints.names import LATEST, CheckpointError
     from ddpg.configuration.models import stored_config

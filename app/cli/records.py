@@ -67,17 +67,47 @@ def runs(
     with open_store(runs_dir) as store:
         rows = store.newest_runs(limit)[::-1]
         total = store.count_runs() if limit is not None else len(rows)
-    if json_out:
+        scored = store.final_eval_summaries([row.run_id for row in rows]) if json_out else {}
+    if json_out:  # final_eval is last_eval's older name: the last periodic evaluation, not a final_eval event
         for row in rows:
-            typer.echo(json.dumps(row.to_dict()))
+            typer.echo(json.dumps({**row.to_dict(), "last_eval": row.final_eval,
+                                   "final_evals": scored.get(row.run_id, {})}))
         return
     title = f"runs in {runs_dir_option(runs_dir)}"
     if len(rows) < total:
         title += f" · the newest {len(rows):,} of {total:,} (--all lists every run, --limit N the newest N)"
-    table = Table("run id", "status", "env", "strategy", "products", "episodes", "steps", "last return",
-                  "best eval", title=title, title_justify="left")
-    for r in rows:
-        fmt = lambda v: "" if v is None else f"{v:,.1f}"  # noqa: E731
-        table.add_row(r.run_id, r.status, r.env_id, r.strategy, r.precision or "", f"{r.episodes:,}", f"{r.steps:,}",
-                      fmt(r.last_return), fmt(r.best_eval))
-    Console().print(table)
+    console = Console()
+    cells = [_run_cells(r) for r in rows]
+    shown = _columns_that_fit(cells, console.width)
+    if len(shown) < len(RUN_COLUMNS):
+        title += f" · {len(RUN_COLUMNS) - len(shown)} columns left out at this width (--json has every field)"
+    table = Table(*(RUN_COLUMNS[i] for i in shown), title=title, title_justify="left")
+    for row in cells:
+        table.add_row(*(row[i] for i in shown))
+    console.print(table)
+
+
+# The runs table's columns, and the order they give way in on a narrow terminal (last first).
+RUN_COLUMNS = ("run id", "status", "env", "strategy", "products", "episodes", "steps", "last return", "last eval",
+               "best eval", "best step")
+KEPT_FIRST = ("run id", "status", "best eval", "best step", "last eval", "env", "strategy", "steps", "episodes",
+              "last return", "products")
+
+
+def _run_cells(r) -> list[str]:
+    fmt = lambda v: "" if v is None else f"{v:,.1f}"  # noqa: E731
+    return [r.run_id, r.status, r.env_id, r.strategy, r.precision or "", f"{r.episodes:,}", f"{r.steps:,}",
+            fmt(r.last_return), fmt(r.final_eval), fmt(r.best_eval), "" if r.best_step is None else f"{r.best_step:,}"]
+
+
+def _columns_that_fit(cells: list[list[str]], width: int) -> list[int]:
+    """The indices of the columns to show, in table order: the longest start of KEPT_FIRST
+    that fits ``width`` whole, so that no cell is cut (a cut number misleads)."""
+    needed = [max([len(name), *(len(row[i]) for row in cells)]) + 3 for i, name in enumerate(RUN_COLUMNS)]
+    shown, used = [], 1
+    for i in (RUN_COLUMNS.index(name) for name in KEPT_FIRST):
+        if shown and used + needed[i] > width:
+            break
+        shown.append(i)
+        used += needed[i]
+    return sorted(shown)

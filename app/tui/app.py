@@ -154,15 +154,15 @@ class DashboardApp(App, inherit_bindings=False):
         self.push_screen(LiveScreen(history, run, external=run is None and history.active))
 
     def watch_agent(self, run_id: str) -> None:
-        """The run's policy from its latest checkpoint, played in the terminal."""
-        from app.tui.screens.agent import AgentScreen
-        from ddpg.checkpoints.files import LATEST
+        """The run's policy played in the terminal: its best, where it has one (``p`` turns to
+        its final policy and its latest checkpoint's)."""
+        from app.tui.screens.agent import AgentScreen, playable
 
-        checkpoint = self.store.run_dir(run_id) / LATEST
-        if not checkpoint.exists():
+        run_dir = self.store.run_dir(run_id)
+        if not playable(run_dir):
             self.notify(f"run {run_id} has no checkpoint yet", severity="warning", timeout=4)
             return
-        self.push_screen(AgentScreen(run_id, checkpoint))
+        self.push_screen(AgentScreen(run_id, run_dir))
 
     def overlay_runs(self, run_ids: list[str]) -> None:
         self.push_screen(OverlayScreen([self.history_of(r) for r in run_ids]))

@@ -169,9 +169,15 @@ class RunHistory:
         return self.status == "running"
 
     @property
+    def best_evaluation(self) -> Eval | None:
+        """The evaluation whose policy is best_policy.pt: the first of the highest mean returns."""
+        scored = [e for e in self.evals if e.mean_return is not None and math.isfinite(e.mean_return)]
+        return max(scored, key=lambda e: (e.mean_return, -e.step)) if scored else None
+
+    @property
     def best_eval(self) -> float | None:
-        values = [e.mean_return for e in self.evals if e.mean_return is not None and math.isfinite(e.mean_return)]
-        return max(values) if values else None
+        best = self.best_evaluation
+        return None if best is None else best.mean_return
 
     @property
     def total_steps(self) -> int | None:

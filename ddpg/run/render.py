@@ -1,4 +1,5 @@
-"""Roll out a checkpointed policy without exploration noise and yield the env's frames."""
+"""Roll out a checkpointed policy, or a run's best or final policy file, without exploration
+noise and yield the env's frames."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import numpy as np
 import torch
 
 from ddpg.checkpoints.files import checkpoint_actor
+from ddpg.checkpoints.policy_files import policy_actor
 from ddpg.envs.gl_platform import choose_platform
 from ddpg.envs.make import make_env, uses_mujoco
 from ddpg.run.policy_evaluation import episode
@@ -43,6 +45,14 @@ def policy_frames(checkpoint: Path, *, episodes: int = 1, seed: int = 0,
     NoRenderer for a MuJoCo env where no OpenGL platform starts."""
     actor, config = checkpoint_actor(checkpoint)
     return actor_frames(actor, config.env.id, episodes=episodes, seed=seed, max_steps=max_steps)
+
+
+def policy_file_frames(path: Path, *, episodes: int = 1, seed: int = 0,
+                       max_steps: int | None = None) -> Iterator[Frame]:
+    """Frames of a run's ``best_policy.pt`` or ``final_policy.pt``, played as ``policy_frames``
+    plays a checkpoint. Raises CheckpointError and NoRenderer as it does."""
+    actor, info = policy_actor(path)
+    return actor_frames(actor, info.env_id, episodes=episodes, seed=seed, max_steps=max_steps)
 
 
 def actor_frames(actor: torch.nn.Module, env_id: str, *, episodes: int = 1, seed: int = 0,

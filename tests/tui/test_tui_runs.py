@@ -9,7 +9,7 @@ from app.store import RunStore
 from app.tui.app import make_app
 from app.tui.screens.live import LiveScreen
 from app.tui.screens.overlay import OverlayScreen
-from app.tui.screens.runs import RunsScreen
+from app.tui.screens.runs import COLUMNS, RunsScreen
 from app.tui.widgets.overlay_chart import OverlayChart
 from app.tui.widgets.return_chart import ReturnChart
 from ddpg.configuration.builder import build_config
@@ -31,7 +31,8 @@ def test_runs_are_listed_opened_and_overlaid(runs_dir):
             assert table.row_count == 3
             rows = {table.get_row_at(i)[1]: table.get_row_at(i) for i in range(3)}
             assert str(rows["run-b"][2]) == "interrupted" and str(rows["run-b"][3]) == "25"
-            assert "softmax" in rows["run-b"][5] and rows["run-b"][6] == "Pendulum-v1"
+            strategy, env = COLUMNS.index("strategy"), COLUMNS.index("env")
+            assert "softmax" in rows["run-b"][strategy] and rows["run-b"][env] == "Pendulum-v1"
 
             table.move_cursor(row=table.get_row_index("run-a"))
             await pilot.press("enter")
@@ -121,7 +122,7 @@ def test_two_thousand_runs_open_a_page_at_a_time_and_end_reaches_the_oldest(runs
             with RunStore(runs_dir) as writer:  # another process writes; the row follows in place
                 writer.record(oldest, Episode(7, 1_400, -321.0, 200, {"all": 1_400}, None, 150.0))
             await wait_for(pilot, lambda: str(table.get_row(oldest)[3]) == "7", what="the oldest run's episodes")
-            assert str(table.get_row(oldest)[8]) == "-321.0" and table.row_count == 2_000
+            assert str(table.get_row(oldest)[COLUMNS.index("last return")]) == "-321.0" and table.row_count == 2_000
             store_run(runs_dir, "run-new", build_config("pendulum-softmax"), episodes=12)
             await wait_for(pilot, lambda: table.get_row_at(0)[1] == "run-new", what="the new run first")
             assert table.row_count == 2_001 and str(table.get_row_at(0)[3]) == "12"

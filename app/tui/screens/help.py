@@ -17,7 +17,7 @@ Sections = list[tuple[str, list]]
 
 CHARTS = f"""\
 return   every episode's return (dots), their rolling mean over {ROLLING_WINDOW} episodes (line) and the
-         noise-free evaluations (◆)
+         noise-free evaluations (◆), the best of them (★), whose policy best_policy.pt keeps
 buffer   the transitions stored in each buffer part its strategy declares, and
          its level, if it declares one (a threshold t), on the right axis
 losses   critic loss (left axis) and actor loss (right axis), means over each loss report

@@ -39,7 +39,7 @@ class LiveScreen(Screen):
         Binding("K", "kill", "Kill", tooltip="kill the training process now; the run is kept, marked interrupted"),
         Binding("n", "app.new_run", "New run", tooltip="configure another run (starts from this one's settings)"),
         Binding("r", "app.show_runs", "Runs", tooltip="the runs in the store"),
-        Binding("v", "view_agent", "Agent", tooltip="watch the policy of the latest checkpoint"),
+        Binding("v", "view_agent", "Agent", tooltip="watch the run's best policy (p there: its final one, its latest checkpoint's)"),
         Binding("escape", "app.back", "Back", show=False, tooltip="back to the previous screen"),
         Binding("q", "app.quit", "Quit", tooltip="quit (asks while training runs)"),
     ]

@@ -22,7 +22,8 @@ PAGE = 100  # runs read into the table at a time: the next page as the cursor ne
 # carries the time its writer took before the write, which another write may have overtaken.
 CHANGE_SLACK_S = 10.0
 # The most telling columns first: at 80 columns the table scrolls sideways after the strategy.
-COLUMNS = ("", "run", "status", "episodes", "best eval", "strategy", "env", "steps", "last return")
+COLUMNS = ("", "run", "status", "episodes", "best eval", "at step", "last eval", "strategy", "env", "steps",
+           "last return")
 
 
 def short_strategy(row: RunRow) -> str:
@@ -41,8 +42,9 @@ def _number(value: float | None) -> Text:
 
 def _cells(r: RunRow, marked: bool) -> tuple:
     return ("✓" if marked else " ", r.run_id, Text(r.status, style=STATUS_STYLES.get(r.status, "")),
-            Text(f"{r.episodes:,}", justify="right"), _number(r.best_eval), short_strategy(r), r.env_id,
-            Text(f"{r.steps:,}", justify="right"), _number(r.last_return))
+            Text(f"{r.episodes:,}", justify="right"), _number(r.best_eval),
+            Text("" if r.best_step is None else f"{r.best_step:,}", justify="right"), _number(r.final_eval),
+            short_strategy(r), r.env_id, Text(f"{r.steps:,}", justify="right"), _number(r.last_return))
 
 
 class RunsScreen(Screen):
@@ -54,7 +56,7 @@ class RunsScreen(Screen):
         Binding("enter", "open", "Open", tooltip="open the run under the cursor"),
         Binding("space", "mark", "Mark", tooltip="mark or unmark the run for the overlay"),
         Binding("o", "overlay", "Overlay", tooltip="overlay the marked runs' returns on one chart"),
-        Binding("v", "view_agent", "Agent", tooltip="watch the run's policy from its latest checkpoint"),
+        Binding("v", "view_agent", "Agent", tooltip="watch the run's best policy (p there: its final one, its latest checkpoint's)"),
         Binding("w", "app.show_sweeps", "Sweeps",
                 tooltip="the sweeps in the store, and its studies: watch one's trials and curves"),
         Binding("n", "app.new_run", "New run", tooltip="configure and start a new run"),
@@ -176,8 +178,11 @@ class RunsScreen(Screen):
             hint.update("no runs yet: n starts one")
             return
         r = self.app.store.get_run(run_id)
-        best = "–" if r.best_eval is None else f"{r.best_eval:,.1f}"
-        line = f"{r.run_id}: {r.status}, {r.env_id}, {r.strategy}, {r.episodes:,} episodes, best eval {best}"
+        best = "–" if r.best_eval is None else f"{r.best_eval:,.1f}" + (
+            f" at step {r.best_step:,}" if r.best_step is not None else "")
+        last = "–" if r.final_eval is None else f"{r.final_eval:,.1f}"
+        line = (f"{r.run_id}: {r.status}, {r.env_id}, {r.strategy}, {r.episodes:,} episodes, best eval {best}, "
+                f"last eval {last}")
         if r.message:
             line += f" · {r.message}"
         hint.update(Text(line))

@@ -18,13 +18,13 @@ DARK = {
     "raw": (135, 150, 170), "rolling": (80, 170, 255), "eval": (255, 190, 60), "level": (240, 90, 110),
     "positive": (90, 200, 120), "negative": (240, 120, 90), "total": (80, 170, 255), "neutral": (230, 220, 90),
     "critic": (80, 170, 255), "actor": (255, 150, 60), "mean_q": (190, 140, 255),
-    "q_estimate": (255, 190, 60), "observed": (90, 200, 120), "distance": (90, 200, 120),
+    "q_estimate": (255, 190, 60), "observed": (90, 200, 120), "distance": (90, 200, 120), "best": (255, 110, 220),
 }
 LIGHT = {
     "raw": (95, 95, 110), "rolling": (0, 70, 160), "eval": (160, 85, 0), "level": (170, 20, 50),
     "positive": (0, 115, 40), "negative": (175, 50, 20), "total": (0, 70, 160), "neutral": (110, 100, 0),
     "critic": (0, 70, 160), "actor": (165, 75, 0), "mean_q": (110, 40, 170),
-    "q_estimate": (160, 85, 0), "observed": (0, 115, 40), "distance": (0, 115, 40),
+    "q_estimate": (160, 85, 0), "observed": (0, 115, 40), "distance": (0, 115, 40), "best": (150, 0, 120),
 }
 # Extra colours for overlaying several runs.
 RUN_COLOURS_DARK = [(80, 170, 255), (255, 150, 60), (90, 200, 120), (240, 90, 110), (190, 140, 255), (230, 220, 90)]

@@ -1,6 +1,7 @@
-"""Episode returns, their rolling mean (as the report plots it) and the evaluations; for an env
-that reports how far the body got, the rolling mean of that distance on the right axis, so a
-walker that stands still without falling (the report's BipedalWalker) shows as both flat near 0."""
+"""Episode returns, their rolling mean (as the report plots it) and the evaluations, the best
+of them starred; for an env that reports how far the body got, the rolling mean of that
+distance on the right axis, so a walker that stands still without falling (the report's
+BipedalWalker) shows as both flat near 0."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from app.tui.downsample import envelope, means
 from app.tui.widgets.chart import Chart
 
 EVAL_MARKER = "◆"
+BEST_MARKER = "★"  # the evaluation whose policy best_policy.pt keeps
 
 
 class ReturnChart(Chart):
@@ -25,6 +27,8 @@ class ReturnChart(Chart):
         if evals:
             x, y = envelope([e.episode for e in evals], [e.mean_return for e in evals], buckets)
             self.dots(x, y, "eval", "eval", marker=EVAL_MARKER)
+            best = h.best_evaluation
+            self.dots([best.episode], [best.mean_return], "best", f"best, step {best.step:,}", marker=BEST_MARKER)
         if len(h.distance):
             self.line(*means(h.distance.x, h.distance.y, buckets), "distance", f"distance {ROLLING_WINDOW} →",
                       yside="right")
