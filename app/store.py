@@ -362,7 +362,7 @@ class RunStore:
     def get_run(self, run_id: str) -> RunRow:
         row = self.db.execute("SELECT * FROM runs WHERE run_id = ?", (check_run_id(run_id),)).fetchone()
         if row is None:
-            raise StoreError(f"no run {run_id!r} in {self.path}")
+            raise StoreError(f"no run {run_id!r} in {self.path}; `ddpg-tui runs` lists them")
         return _run_row(row)
 
     def episodes(self, run_id: str) -> list[sqlite3.Row]:

@@ -192,19 +192,24 @@ def measure_populations(mode: Mode, threads: int, log) -> list[dict]:
     return out
 
 
+def _choices(names) -> str:
+    """Choices as the rest of the command line writes them: ``[a|b]``."""
+    return "[" + "|".join(names) + "]"
+
+
 def parse_args(argv: list[str], prog: str) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog=prog, description="Training steps/s of ddpg-tui, SB3 DDPG and a "
                                 "CleanRL-style loop on identical settings; writes BENCHMARKS.md.")
     p.add_argument("--quick", action="store_true", help="a short version (Pendulum only, ~3 minutes)")
     p.add_argument("--json", action="store_true", help="print one JSON object per measured row on stdout")
-    p.add_argument("--out", type=Path, help="the report to (over)write [BENCHMARKS.md; --only big: "
+    p.add_argument("--out", type=Path, metavar="FILE", help="the report to (over)write [BENCHMARKS.md; --only big: "
                    "BENCHMARKS-big.md; --only store: none]")
-    p.add_argument("--threads", type=int, default=1, help="torch threads, the same for every impl")
-    p.add_argument("--env", action="append", help="env id (repeatable) [mode's]")
-    p.add_argument("--buffer", action="append", type=int, help="buffer capacity (repeatable) [mode's]")
-    p.add_argument("--impl", action="append", choices=list(IMPLS), help="impl (repeatable) [all]")
-    p.add_argument("--strategy", action="append", choices=list(STRATEGIES), help="strategy (repeatable) [all]")
-    p.add_argument("--only", choices=["big", "store"], help="only this part: big, the 10^7-transition buffer "
+    p.add_argument("--threads", type=int, default=1, metavar="N", help="torch threads, the same for every impl")
+    p.add_argument("--env", action="append", metavar="ENV_ID", help="env id (repeatable) [mode's]")
+    p.add_argument("--buffer", action="append", type=int, metavar="N", help="buffer capacity (repeatable) [mode's]")
+    p.add_argument("--impl", action="append", choices=list(IMPLS), metavar=_choices(IMPLS), help="impl (repeatable) [all]")
+    p.add_argument("--strategy", action="append", choices=list(STRATEGIES), metavar=_choices(STRATEGIES), help="strategy (repeatable) [all]")
+    p.add_argument("--only", choices=["big", "store"], metavar=_choices(["big", "store"]), help="only this part: big, the 10^7-transition buffer "
                    "rows (memory, sampling cost, checkpoints; writes --out, BENCHMARKS-big.md by default); "
                    "store, the run store at scale (bench/store_scale.py; prints its section)")
     for name, what in (("prefill", "synthetic transitions written before timing"),
@@ -214,7 +219,7 @@ def parse_args(argv: list[str], prog: str) -> argparse.Namespace:
                        ("population", "members of the CPU population row, 0 for none"),
                        ("big-size", "capacity of the big-buffer rows, 0 for none"),
                        ("warmup", f"random-action steps before updates [{Settings().warmup}]")):
-        p.add_argument(f"--{name}", type=int, help=what if name == "warmup" else f"{what} [mode's]")
+        p.add_argument(f"--{name}", type=int, metavar="N", help=what if name == "warmup" else f"{what} [mode's]")
     store_scale.add_arguments(p, quick=False)
     args = p.parse_args(argv)
     if args.only == "big" and args.out is None:

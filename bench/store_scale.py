@@ -294,7 +294,7 @@ def run(runs: int, episodes: int, repeats: int, seeds: int = SEEDS, runs_dir: Pa
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m bench.store_scale", description=__doc__.split("\n\n")[0])
     add_arguments(p, quick=True)
-    p.add_argument("--dir", type=Path, help="make the store here (a folder without one) and keep it")
+    p.add_argument("--dir", type=Path, metavar="DIR", help="make the store here (a folder without one) and keep it")
     p.add_argument("--keep", action="store_true", help="keep the temporary store and say where it is")
     args = p.parse_args(argv)
     if args.dir is not None and (args.dir / DB_NAME).exists():
@@ -310,11 +310,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def add_arguments(p: argparse.ArgumentParser, quick: bool) -> None:
     """The sizes, shared with ``ddpg-tui bench`` (which has its own ``--quick``)."""
-    p.add_argument("--runs", type=int, help=f"runs in the store, 0 for none [{RUNS:,}]")
-    p.add_argument("--episodes", type=int, help=f"episodes a run [{EPISODES}; --quick {QUICK_EPISODES}]")
-    p.add_argument("--seeds", type=int, default=SEEDS,
+    p.add_argument("--runs", type=int, metavar="N", help=f"runs in the store, 0 for none [{RUNS:,}]")
+    p.add_argument("--episodes", type=int, metavar="N", help=f"episodes a run [{EPISODES}; --quick {QUICK_EPISODES}]")
+    p.add_argument("--seeds", type=int, metavar="N", default=SEEDS,
                    help=f"seeds of the compared sweep's 12 configurations [{SEEDS}]")
-    p.add_argument("--store-repeats", type=int, help="times each store command is timed [3; --quick 1]")
+    p.add_argument("--store-repeats", type=int, metavar="N", help="times each store command is timed [3; --quick 1]")
     if quick:
         p.add_argument("--quick", action="store_true", help=f"{QUICK_RUNS:,} runs x {QUICK_EPISODES} episodes")
 

@@ -278,8 +278,8 @@ def test_plan_asks_for_the_seeds_statsmodels_finds(pilot, effect, family, family
     (["--margin", "0"], ["--margin", "'0'", "must be positive and finite"]),
     (["--margin", "abc"], ["--margin", "'abc' is neither a number nor a percentage such as 5%"]),
     (["--plan", "-3"], ["--plan", "'-3'", "effect must be positive and finite"]),
-    (["--test", "z"], ["--test", "'z' is not one of 'paired-t', 'wilcoxon'"]),
-    (["--family", "x"], ["--family", "'x' is not one of 'metric', 'all'"]),
+    (["--test", "z"], ["--test", "'z' is not one of paired-t|wilcoxon"]),
+    (["--family", "x"], ["--family", "'x' is not one of metric|all"]),
 ], ids=["margin-0", "margin-abc", "plan-negative", "test-z", "family-x"])
 def test_bad_options_exit_2_naming_the_option_and_the_rule(pilot, tmp_path, args, words):
     runs_dir, ids = pilot

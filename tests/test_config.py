@@ -130,5 +130,5 @@ def test_bad_preset_files_are_refused(tmp_path, content, message):
 
 
 def test_missing_preset_suggests_names():
-    with pytest.raises(PresetError, match="did you mean pendulum-uniform"):
+    with pytest.raises(PresetError, match="did you mean 'pendulum-uniform'"):
         load_preset("pendulum-unform")

@@ -90,7 +90,7 @@ def test_runs_shows_and_runs_json_carries_the_best_and_the_last_evaluation(finis
         summary = row["final_evals"][policy]
         assert {k: summary[k] for k in ("step", "episodes", "mean_return", "low", "high", "first_seed")} == {
             k: event[k] for k in ("step", "episodes", "mean_return", "low", "high", "first_seed")}
-    table = run_cli("runs", runs_dir=runs).stdout  # 120 columns: the best and last kept, two others left out
-    assert "best step" in table and "last eval" in table and "2 columns left out" in table
-    assert f"{row['best_step']:,}" in table.split(run_id)[1] and f"{row['last_eval']:,.1f}" in table
-    assert "…" not in table  # no cell cut
+    table = run_cli("runs", runs_dir=runs).stdout  # piped: plain text, every column
+    header, line = [text.split() for text in table.splitlines()[1:3]]
+    assert line[0] == run_id and line[-2:] == [f"{row['best_eval']:,.1f}", f"{row['best_step']:,}"]
+    assert line[-3] == f"{row['last_eval']:,.1f}" and " ".join(header).endswith("last eval best eval best step")

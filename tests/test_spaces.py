@@ -42,8 +42,10 @@ def test_the_shipped_spaces_search_their_ranges_from_the_reports_settings():
     assert ranges["pendulum-stratified"] == ranges["bipedal-stratified"] == stratified
     assert base_values(load_space("pendulum-softmax-beta"), space_base(load_space("pendulum-softmax-beta")), []) == {
         "buffer.strategy.beta": 1.0}  # the report's setting is trial 0
-    with pytest.raises(SpaceError, match="no search space 'pendulum-beta' \\(shipped spaces: bipedal-stratified, "):
+    with pytest.raises(SpaceError, match="no search space 'pendulum-beta'; did you mean 'pendulum-softmax-beta'"):
         load_space("pendulum-beta")
+    with pytest.raises(SpaceError, match="no search space 'zzz' \\(shipped spaces: bipedal-stratified, "):
+        load_space("zzz")  # nothing near: the shipped ones
 
 
 @pytest.mark.parametrize("data, message", [

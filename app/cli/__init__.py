@@ -9,8 +9,11 @@ from __future__ import annotations
 
 import inspect
 
+import typer
+
 # isort: off
 from app.cli.root import app
+from app.cli.words import in_words
 from app.cli import training, records, exports, sweeps, tuning, bench, policy  # noqa: F401  (each registers; this order is --help's)
 # isort: on
 
@@ -19,4 +22,4 @@ for _command in app.registered_commands:  # listed whole in `ddpg-tui --help`, n
 
 
 def entry() -> None:
-    app()
+    in_words(typer.main.get_command(app))(prog_name="ddpg-tui")

@@ -11,6 +11,7 @@ import typer
 
 from app.cli.completion import complete_run_ids
 from app.cli.exits import EXIT_FAILED, err, fail
+from app.cli.ids import full_ids
 from app.cli.options import RUNS_DIR, choice_enum, choices, open_store
 from app.cli.root import app
 from app.cli.run_policies import POLICY_HELP, PolicyChoice, policy_file, stored_config_or_fail
@@ -36,6 +37,7 @@ def export(
     runs_dir: Optional[Path] = RUNS_DIR,
 ) -> None:
     """Export runs' per-episode (or evaluation) rows as CSV, or a run's policy as TorchScript or ONNX."""
+    run_ids = full_ids(runs_dir, "run", run_ids)
     given = {name for name, value in (("--csv", csv_path), ("--out", out)) if value is not None}
     if len(given) != 1:
         fail("invalid options", ["give --csv FILE (the runs' rows) or --out FILE (a run's policy)"

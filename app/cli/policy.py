@@ -12,6 +12,7 @@ from pydantic import ValidationError
 
 from app.cli.completion import complete_run_ids
 from app.cli.exits import EXIT_BELOW, EXIT_FAILED, err, fail
+from app.cli.ids import full_id
 from app.cli.options import RUNS_DIR, choices, interactive, open_store, runs_dir_option
 from app.cli.root import app
 from app.cli.run_policies import POLICY_HELP, PolicyChoice, policy_file, stored_config_or_fail
@@ -30,6 +31,7 @@ def view(
     runs_dir: Optional[Path] = RUNS_DIR,
 ) -> None:
     """Watch a run's best policy in the terminal (p: its final or latest checkpoint's), or export a GIF of its checkpoint's."""
+    run_id = full_id(runs_dir, "run", run_id)
     from app.store import StoreError, check_run_id
     from ddpg.checkpoints.names import LATEST, CheckpointError
     from ddpg.configuration.models import stored_config
@@ -97,6 +99,7 @@ def evaluate(
     json_out: bool = typer.Option(False, "--json", help="One JSON object on stdout: mean, sd, interval, returns."),
 ) -> None:
     """Score a stored run's best or final policy on noise-free episodes; the store is only read."""
+    run_id = full_id(runs_dir, "run", run_id)
     from ddpg.checkpoints.names import CheckpointError
     from ddpg.run.preflight import PreflightError, check_env
 
@@ -123,8 +126,9 @@ def evaluate(
         typer.echo(json.dumps({"run_id": run_id, "env_id": env_id, **event.to_dict()}))
     else:
         interval = f" [{scored.low:,.1f}, {scored.high:,.1f}] (95% t)" if math.isfinite(scored.low) else ""
+        spread = f", sd {scored.sd:,.1f}" if math.isfinite(scored.sd) else ""
         typer.echo(f"{run_id} {policy.value} policy (step {info.step:,}) on {env_id}: mean {scored.mean:,.1f}"
-                   f"{interval}, sd {scored.sd:,.1f}, {len(scored.returns)} episodes from env seed {first_seed}")
+                   f"{interval}{spread}, {len(scored.returns)} episodes from env seed {first_seed}")
     if gif is not None:
         _write_gif(actor, env_id, first_seed, gif)
     if fail_below is not None and scored.mean < fail_below:

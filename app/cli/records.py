@@ -58,6 +58,7 @@ def runs(
     limit: Optional[int] = typer.Option(None, "--limit", "-n", min=1, metavar="N",
                                         help=f"List the newest N runs [{RUNS_LIMIT}; with --json, all]."),
     all_runs: bool = typer.Option(False, "--all", "-a", help="List every run."),
+    wide: bool = typer.Option(False, "--wide", "-w", help="Every column, as plain text (as when piped)."),
 ) -> None:
     """List the runs in the store: the newest, oldest first (--limit N, --all)."""
     if limit is not None and all_runs:
@@ -78,9 +79,13 @@ def runs(
         title += f" · the newest {len(rows):,} of {total:,} (--all lists every run, --limit N the newest N)"
     console = Console()
     cells = [_run_cells(r) for r in rows]
+    if wide or not console.is_terminal:  # for a pipe or a wide look: every column, whole, no box
+        typer.echo(title)
+        typer.echo(plain_table(RUN_COLUMNS, cells))
+        return
     shown = _columns_that_fit(cells, console.width)
     if len(shown) < len(RUN_COLUMNS):
-        title += f" · {len(RUN_COLUMNS) - len(shown)} columns left out at this width (--json has every field)"
+        title += f" · {len(RUN_COLUMNS) - len(shown)} columns left out at this width (--wide shows them)"
     table = Table(*(RUN_COLUMNS[i] for i in shown), title=title, title_justify="left")
     for row in cells:
         table.add_row(*(row[i] for i in shown))
@@ -98,6 +103,14 @@ def _run_cells(r) -> list[str]:
     fmt = lambda v: "" if v is None else f"{v:,.1f}"  # noqa: E731
     return [r.run_id, r.status, r.env_id, r.strategy, r.precision or "", f"{r.episodes:,}", f"{r.steps:,}",
             fmt(r.last_return), fmt(r.final_eval), fmt(r.best_eval), "" if r.best_step is None else f"{r.best_step:,}"]
+
+
+def plain_table(header: tuple[str, ...], rows: list[list[str]]) -> str:
+    """Columns of text aligned by spaces, none cut, "-" for an empty cell: what `grep` and
+    `awk` read."""
+    widths = [max([len(name), *(len(row[i]) for row in rows)]) for i, name in enumerate(header)]
+    lines = [header, *rows]
+    return "\n".join("  ".join((cell or "-").ljust(w) for cell, w in zip(line, widths)).rstrip() for line in lines)
 
 
 def _columns_that_fit(cells: list[list[str]], width: int) -> list[int]:

@@ -34,7 +34,8 @@ def policy_file(runs_dir: Optional[Path], run_id: str, policy: str, verb: str) -
         fail(f"cannot {verb}", [str(exc)])
     if row is None:
         fail(f"cannot {verb}", [f"no run {run_id!r} in {root}" + (f" (latest: {', '.join(latest)})" if latest
-                                                                  else " (it has no runs)")])
+                                                                  else " (it has no runs)")
+                                + "; `ddpg-tui runs` lists them"])
     folder = root / run_id
     path = folder / POLICIES[policy]
     if not path.is_file():

@@ -10,6 +10,7 @@ import typer
 from rich.console import Console
 
 from app.cli.completion import complete_compare_targets, complete_sweep_ids
+from app.cli.ids import full_id, full_target
 from app.cli.configs import check_preflight, flag_overrides
 from app.cli.exits import EXIT_FAILED, EXIT_INTERRUPTED, err, fail
 from app.cli.options import (JSON, NO_TENSORBOARD, RAY_ADDRESS, RUNS_DIR, TENSORBOARD, CompareMetric, HolmFamily,
@@ -61,6 +62,7 @@ def compare(
                              resolve_targets)
     from app.compare_report import json_lines, render_table, write_outputs
 
+    targets = [full_target(runs_dir, t) for t in targets]
     with open_store(runs_dir) as store:
         try:
             check_outputs(png, csv_path)
@@ -138,6 +140,7 @@ def sweep(
 
     if (grid is None) == (resume_id is None):
         fail("invalid sweep", ["give a GRID to start a sweep, or --resume SWEEP_ID to continue one (not both)"])
+    resume_id = resume_id and full_id(runs_dir, "sweep", resume_id)
     tensorboard = tensorboard_option(tensorboard, no_tensorboard)
     try:
         if resume_id is not None:
@@ -177,6 +180,7 @@ def sweeps(
     """List the sweeps in the store, or watch one: its trials and each configuration's curve over seeds."""
     from app.sweeps.listing import check_sweep, print_sweep, print_sweeps
 
+    watch = watch and full_id(runs_dir, "sweep", watch)
     list_or_watch(("sweep", "sweeps"), runs_dir, watch, json_out, print_sweeps, print_sweep, check_sweep)
 
 

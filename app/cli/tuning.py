@@ -10,6 +10,7 @@ import typer
 from rich.console import Console
 
 from app.cli.completion import complete_study_ids
+from app.cli.ids import full_id
 from app.cli.configs import check_preflight, flag_overrides
 from app.cli.exits import EXIT_FAILED, EXIT_INTERRUPTED, err, fail
 from app.cli.options import (JSON, NO_TENSORBOARD, RAY_ADDRESS, RUNS_DIR, TENSORBOARD, CompareMetric, Pruner,
@@ -42,12 +43,12 @@ def tune(
     episodes: Optional[int] = episodes_option("every run"),
     steps: Optional[int] = steps_option("every run"),
     set_: list[str] = set_option("every run"),
-    metric: Optional[CompareMetric] = typer.Option(None, "--metric",
+    metric: Optional[CompareMetric] = typer.Option(None, "--metric", metavar=choices(CompareMetric),
                                                    help="A trial's value: the IQM over its seeds of the final or AUC "
                                                         "training return, of the last evaluation, of the final "
                                                         "distance, or of the final evaluation of the final or best "
                                                         "policy, as in compare [final]."),
-    pruner: Optional[Pruner] = typer.Option(None, "--pruner",
+    pruner: Optional[Pruner] = typer.Option(None, "--pruner", metavar=choices(Pruner),
                                             help="median: stop a trial whose curve falls below the median of the "
                                                  "complete trials at the same episode (the space's [pruner] sets its "
                                                  "patience); on --backend ray, ASHA, which keeps the better half of "
@@ -89,6 +90,7 @@ def tune(
                                "STUDY_ID to confirm its best trial (one of them)"])
     tensorboard = tensorboard_option(tensorboard, no_tensorboard)
     root = runs_dir_option(runs_dir)
+    resume_id, confirm_id = (named and full_id(runs_dir, "study", named) for named in (resume_id, confirm_id))
     if confirm_id is not None:
         given = given_options(trials=trials, episodes=episodes, steps=steps, set=set_, metric=metric, pruner=pruner,
                        seed=seed, best_preset=best_preset)
@@ -199,4 +201,5 @@ def studies(
     """List the studies in the store (trials done, complete, pruned, failed, the best value), or watch one: its trials and the best value so far."""
     from app.tuning.listing import check_study, print_studies, print_study
 
+    watch = watch and full_id(runs_dir, "study", watch)
     list_or_watch(("study", "studies"), runs_dir, watch, json_out, print_studies, print_study, check_study)

@@ -124,7 +124,7 @@ class ReadOnlyStore:
         if row is None:
             known = [s.sweep.sweep_id for s in reversed(self.sweeps())][:3]
             hint = f" (latest: {', '.join(known)})" if known else " (it has no sweeps)"
-            raise StoreError(f"no sweep {sweep_id!r} in {self.path}{hint}")
+            raise StoreError(f"no sweep {sweep_id!r} in {self.path}{hint}; `ddpg-tui sweeps` lists them")
         return _sweep_row(row)
 
     def trials(self, sweep_id: str) -> list[TrialRow]:

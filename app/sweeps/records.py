@@ -100,7 +100,7 @@ class SweepRecords:
         if row is None:
             known = [r[0] for r in self.db.execute("SELECT sweep_id FROM sweeps ORDER BY created_at DESC LIMIT 3")]
             hint = f" (latest: {', '.join(known)})" if known else ""
-            raise StoreError(f"no sweep {sweep_id!r} in {self.store.path}{hint}")
+            raise StoreError(f"no sweep {sweep_id!r} in {self.store.path}{hint}; `ddpg-tui sweeps` lists them")
         return SweepRow(**{k: row[k] for k in SweepRow.__dataclass_fields__})
 
     def trials(self, sweep_id: str) -> list[TrialRow]:

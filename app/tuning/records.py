@@ -119,7 +119,7 @@ def find_study(db: sqlite3.Connection, study_id: str, where: object) -> StudyRow
         known = [r[0] for r in db.execute("SELECT study_id FROM studies ORDER BY created_at DESC LIMIT 3")] \
             if tables else []
         hint = f" (latest: {', '.join(known)})" if known else " (it has no studies)"
-        raise StoreError(f"no study {study_id!r} in {where}{hint}")
+        raise StoreError(f"no study {study_id!r} in {where}{hint}; `ddpg-tui studies` lists them")
     return study_row(row)
 
 

@@ -32,6 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from ddpg.configuration.builder import assign, build_config
 from ddpg.configuration.models import RunConfig
+from ddpg.configuration.nearest import did_you_mean
 from ddpg.configuration.presets import PresetError, describe_errors, load_preset, presets_dir, read_toml
 
 MAX_TRIALS = 100_000
@@ -171,8 +172,9 @@ def load_shipped_or_path(name_or_path: str, folder: Path, what: str, shipped: st
     ones); ``error`` where there is no such file or it cannot be read."""
     path = toml_path(name_or_path, folder)
     if path is None:
-        known = ", ".join(toml_names(folder)) or "none"
-        raise error(f"no {what} {name_or_path!r} (shipped {shipped}: {known})")
+        names = toml_names(folder)
+        hint = did_you_mean(name_or_path, names) or f" (shipped {shipped}: {', '.join(names) or 'none'})"
+        raise error(f"no {what} {name_or_path!r}{hint}")
     try:
         return parse(read_toml(path), where=str(path))
     except PresetError as exc:

@@ -19,6 +19,7 @@ from pydantic import BaseModel, ValidationError
 
 from ddpg import strategies
 from ddpg.configuration.models import RunConfig
+from ddpg.configuration.nearest import did_you_mean
 
 MAX_PRESET_BYTES = 256 * 1024
 
@@ -54,8 +55,7 @@ def _preset_path(name_or_path: str) -> Path:
         return path
     path = presets_dir() / f"{name_or_path}.toml"
     if not path.is_file():
-        close = difflib.get_close_matches(name_or_path, preset_names(), n=3)
-        hint = f"; did you mean {', '.join(close)}?" if close else "; `ddpg-tui presets` lists them"
+        hint = did_you_mean(name_or_path, preset_names()) or "; `ddpg-tui presets` lists them"
         raise PresetError(f"no preset named {name_or_path!r}{hint}")
     return path
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 import warnings
 from functools import lru_cache
 
@@ -23,8 +24,9 @@ class EnvNotCreatable(ValueError):
 def _action_space_name(env_id: str) -> str:
     """'' for a Box action space, else the space's repr. Raises ValueError if unusable."""
     if env_id not in gym.registry:
-        close = [k for k in gym.registry if k.lower().split("-")[0] == env_id.lower().split("-")[0]]
-        hint = f"; did you mean {close[0]!r}?" if close else ""
+        by_folded = {k.casefold(): k for k in gym.registry}  # configuration.nearest's rule; envs sit below it
+        close = [by_folded[c] for c in difflib.get_close_matches(env_id.casefold(), list(by_folded), n=3)]
+        hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else "; `gymnasium.pprint_registry()` lists them"
         raise ValueError(f"{env_id!r} is not a registered gymnasium environment{hint}")
     try:
         env = create_env(env_id)
