@@ -232,33 +232,46 @@ class Trainer:
             self.buffer.update_priorities(batch.indices, stats.td_errors)
 
     def after_step(self) -> Iterator[Event]:
-        """Loss reports, evaluations and the episode's end, in that order. A generator, so
+        """The step's loss report, the episode that ends at it, then the evaluation taken at
+        it, in that order (docs/cli.md, "Headless output"): an evaluation counts the episodes
+        emitted before it, and every episode after it ends at a later step. A generator, so
         each event reaches the consumers before a later step (a checkpoint) can fail."""
         t = self.config.train
         if len(self._stats) >= t.log_every:
             yield self._update_event()
-        if self.step % t.eval_every == 0:
-            yield from self._evaluate_and_keep()
+        due = self.step % t.eval_every == 0
         if not self.episode_over:
+            if due:
+                yield from self._evaluate_and_keep()
             return
+        episode = self._end_episode()
+        # The evaluation is taken before the Episode event goes out, so a consumer that sees
+        # the episode (and asks for a stop on it) sees the state its checkpoint holds. It
+        # touches neither the buffer nor the noise: the numbers are those of either order.
+        evaluated = list(self._evaluate_and_keep()) if due else []
+        yield episode
+        yield from evaluated
+
+    def _end_episode(self) -> Episode:
         self.buffer.end_episode()
         self.episode += 1
         elapsed = max(time.perf_counter() - self._ep_started, 1e-9)
-        yield Episode(
+        self.noise.reset()
+        return Episode(
             self.episode, self.step, self._ep_return, self._ep_length, self.buffer.fill(),
             self.buffer.threshold, self._ep_length / elapsed, self._progress.distance,
         )
-        self.noise.reset()
 
     def episode_boundary(self, stop: bool) -> Iterator[Event]:
         """After an episode's end: checkpoint and stop, or checkpoint when due and go on.
         Checkpoints are taken here, between episodes and before the env's reset: a resumed
-        run restores the env's random stream and resets to the same state."""
+        run restores the env's random stream and resets to the same state. The episode that
+        ends the run gets its checkpoint from ``finish`` alone, once."""
         if stop:
             yield from self._checkpoint()
             yield Finished("interrupted", self.step, self.episode)
             return
-        if self.episode % self.config.train.checkpoint_every == 0:
+        if self.episode % self.config.train.checkpoint_every == 0 and not self.done:
             yield from self._checkpoint()
         self.begin_episode()
 
