@@ -254,6 +254,7 @@ class DashboardApp(App, inherit_bindings=False):
 
 def help_sections() -> Sections:
     """The help's key sections, read from the app and its screens."""
+    from app.tui.screens.agent import AgentScreen
     from app.tui.screens.study import StudyScreen
     from app.tui.screens.sweep import SweepScreen
 
@@ -261,7 +262,7 @@ def help_sections() -> Sections:
     return [("everywhere", [*DashboardApp.BINDINGS, palette]), ("configure", ConfigureScreen.BINDINGS),
             ("live view", LiveScreen.BINDINGS), ("runs", RunsScreen.BINDINGS),
             ("sweeps", SweepsScreen.BINDINGS), ("sweep", SweepScreen.BINDINGS),
-            ("study", StudyScreen.BINDINGS)]
+            ("study", StudyScreen.BINDINGS), ("policy view", AgentScreen.BINDINGS)]
 
 
 def make_app(runs_dir: Path | str, *, start: RunConfig | None = None, preset: str | None = None,

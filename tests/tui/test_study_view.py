@@ -217,11 +217,10 @@ def test_the_runs_screen_lists_the_study_beside_the_sweeps_and_opens_it(own_stud
 
 
 def test_help_names_the_study_views_keys():
-    lines = help_text(help_sections()).plain.splitlines()
-    assert any(line.startswith("study") and "open the trial's run, or overlay its runs' returns" in line
-               for line in lines)
-    assert any(line.startswith("study    the best value so far against the trial number") for line in lines)
-    assert any("w" in line and "the sweeps in the store, and its studies" in line for line in lines)
+    text = " ".join(help_text(help_sections()).plain.split())  # its lines wrap to fit 80 columns
+    assert "study enter open the trial's run, or overlay its runs' returns" in text
+    assert "study the best value so far against the trial number" in text
+    assert "w the sweeps in the store, and its studies" in text
 
 
 def test_watch_without_a_terminal_prints_the_trials(own_study):

@@ -57,12 +57,24 @@ class LiveScreen(Screen):
     def run_id(self) -> str:
         return self.history.run_id
 
-    def compose(self) -> ComposeResult:
-        h = self.history
-        c = h.config
+    def titles(self) -> list[Text]:
+        """The run's title, longest first: the screen shows the first that fits its width."""
+        h, c = self.history, self.history.config
         budget = f"{c.train.steps:,} steps" if c.train.steps else f"{c.train.episodes:,} episodes"
-        title = Text.assemble((h.run_id, "bold"), f" · {c.env.id} · {c.strategy_summary()} · {budget} · seed {c.train.seed}")
-        yield Static(title, id="run-title")
+        strategy = c.buffer.strategy
+        parts = [[c.env.id, c.strategy_summary(), budget, f"seed {c.train.seed}"],
+                 [c.env.id, strategy.short_summary(), budget, f"seed {c.train.seed}"],
+                 [c.env.id, strategy.short_summary(), f"seed {c.train.seed}"],
+                 [strategy.short_summary()]]
+        return [Text.assemble((h.run_id, "bold"), "".join(f" · {p}" for p in rest)) for rest in parts]
+
+    def on_resize(self) -> None:
+        room = self.size.width - 2  # the title's padding
+        fitting = next((t for t in self.titles() if t.cell_len <= room), self.titles()[-1])
+        self.query_one("#run-title", Static).update(fitting)
+
+    def compose(self) -> ComposeResult:
+        yield Static(self.titles()[0], id="run-title")
         yield StatusLine(id="status")
         yield Static(id="error", markup=False)
         yield RunProgress(id="progress")
