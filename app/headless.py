@@ -1,156 +1,90 @@
 """Training in this process for ``--no-ui``: each run recorded (``app.recording``: the store,
-JSON lines, TensorBoard), with a Rich progress bar and a summary on the terminal."""
+JSON lines, TensorBoard), with its progress on stderr (a Rich bar on a terminal, plain lines
+otherwise) and a summary of the whole run, as the store holds it, at the end."""
 
 from __future__ import annotations
 
+import dataclasses
+import json
+import shlex
 import sys
-import time
-from collections import deque
+from collections.abc import Sequence
 from pathlib import Path
 
 from rich.console import Console
-from rich.progress import BarColumn, Progress, ProgressColumn, Task, TextColumn, TimeRemainingColumn
 from rich.table import Table
-from rich.text import Text
 
+from app.guarded_output import GuardedOutput, tell_now
+from app.progress import ProgressBar, ProgressLines, RunSummary, progress_every_s, show_number
 from app.recording import RunRecorder, checkpoint_ahead_of_the_store, starting_over
-from app.signals import graceful_stop
+from app.signals import OUTPUT_CLOSED, StopRequest, graceful_stop
 from app.stats import ROLLING_WINDOW
 from app.store import RunStore, StoreError
 from ddpg.configuration.models import RunConfig
-from ddpg.run.events import Episode, Eval, Event, Finished, RunStarted
+from ddpg.run.events import Finished
+
+FIRST_SIGNAL = "ddpg-tui: stopping after this episode, checkpointing… (Ctrl-C again stops at once)"
+SECOND_SIGNAL = "ddpg-tui: stopping now: the episode under way is dropped, the last checkpoint is kept"
+OUTPUT_CLOSED_MESSAGE = "stopped because its output was closed"
 
 
-class _StepsPerSecond(ProgressColumn):
-    def render(self, task: Task) -> Text:
-        sps = task.fields.get("sps")
-        return Text(f"{sps:,.0f} steps/s" if sps else "- steps/s", style="cyan")
-
-
-class RunSummary:
-    """Running totals every headless view shows: progress, returns, evaluations."""
-
-    def __init__(self) -> None:
-        self.started = time.perf_counter()
-        self.episode = self.step = 0
-        self.returns: deque[float] = deque(maxlen=ROLLING_WINDOW)
-        self.distances: deque[float] = deque(maxlen=ROLLING_WINDOW)
-        self.last_eval: Eval | None = None
-        self.best_eval: float | None = None
-        self.finished: Finished | None = None
-        self.run_started: RunStarted | None = None
-
-    def __call__(self, event: Event) -> None:
-        if isinstance(event, RunStarted):
-            self.run_started = event
-        elif isinstance(event, Episode):
-            self.episode, self.step = event.episode, event.step
-            self.returns.append(event.return_)
-            if event.distance is not None:
-                self.distances.append(event.distance)
-        elif isinstance(event, Eval):
-            self.last_eval = event
-            self.best_eval = max(self.best_eval or event.mean_return, event.mean_return)
-        elif isinstance(event, Finished):
-            self.finished = event
-            self.step, self.episode = event.step, event.episode
-
-    @property
-    def rolling_return(self) -> float | None:
-        return sum(self.returns) / len(self.returns) if self.returns else None
-
-    @property
-    def steps_per_second(self) -> float:
-        return self.step / max(time.perf_counter() - self.started, 1e-9)
-
-
-class ProgressBar:
-    """A Rich progress bar over the run's budget (episodes or steps), on ``console``."""
-
-    def __init__(self, console: Console, summary: RunSummary):
-        self.summary = summary
-        self.progress = Progress(
-            TextColumn("[bold]{task.description}"),
-            BarColumn(),
-            TextColumn("{task.fields[position]}"),
-            _StepsPerSecond(),
-            TextColumn("return {task.fields[last]} (avg10 {task.fields[rolling]})"),
-            TimeRemainingColumn(),
-            console=console,
-            transient=False,
-        )
-        self.task = None
-        self.by_episodes = False
-
-    def __call__(self, event: Event) -> None:
-        s = self.summary
-        if isinstance(event, RunStarted):
-            self.by_episodes = event.total_steps is None
-            total = event.total_episodes if self.by_episodes else event.total_steps
-            self.task = self.progress.add_task(event.env_id, total=total, position="", last="-",
-                                               rolling="-", sps=None)
-            self.progress.start()
-            return
-        if self.task is None:
-            return
-        if isinstance(event, Episode):
-            self.progress.update(
-                self.task,
-                completed=s.episode if self.by_episodes else s.step,
-                position=f"ep {s.episode:,} · step {s.step:,}",
-                last=f"{event.return_:,.1f}",
-                rolling=f"{s.rolling_return:,.1f}",
-                sps=s.steps_per_second,
-            )
-        elif isinstance(event, Finished):
-            if event.status == "finished":
-                self.progress.update(self.task, completed=self.progress.tasks[0].total)
-            self.progress.stop()
-
-
-def summary_table(run_id: str, summary: RunSummary) -> Table:
+def summary_table(store: RunStore, run_id: str, summary: RunSummary) -> Table:
+    """The whole run as the store holds it (a resumed run's earlier episodes too); the time
+    and the rate are this process's."""
+    run = store.get_run(run_id)
     table = Table(title=f"run {run_id}", show_header=False, title_justify="left")
     table.add_column(style="bold")
     table.add_column()
-    fin = summary.finished
-    status = fin.status if fin else "unknown"
-    colour = {"finished": "green", "interrupted": "yellow", "failed": "red"}.get(status, "white")
-    table.add_row("status", f"[{colour}]{status}[/]" + (f": {fin.message}" if fin and fin.message else ""))
-    if summary.run_started:
-        table.add_row("env", summary.run_started.env_id)
-        table.add_row("strategy", summary.run_started.strategy)
-    table.add_row("episodes / steps", f"{summary.episode:,} / {summary.step:,}")
-    table.add_row("wall time", f"{time.perf_counter() - summary.started:,.1f} s")
-    table.add_row("steps/s", f"{summary.steps_per_second:,.0f}")
-    if summary.rolling_return is not None:
-        table.add_row(f"return (last {len(summary.returns)})", f"{summary.rolling_return:,.1f}")
-    if summary.distances:
-        mean = sum(summary.distances) / len(summary.distances)
-        table.add_row(f"distance (last {len(summary.distances)})", f"{mean:,.2f}")
-    if summary.last_eval:
-        e = summary.last_eval
-        table.add_row("final eval", f"{e.mean_return:,.1f} ± {e.std_return:,.1f} ({len(e.returns)} episodes)")
-        table.add_row("best eval", f"{summary.best_eval:,.1f}")
-        table.add_row("Q estimate / observed", f"{e.q_estimate:,.1f} / {e.discounted_return:,.1f}")
+    colour = {"finished": "green", "interrupted": "yellow", "failed": "red"}.get(run.status, "white")
+    table.add_row("status", f"[{colour}]{run.status}[/]" + (f": {run.message}" if run.message else ""))
+    table.add_row("env", run.env_id)
+    table.add_row("strategy", run.strategy)
+    table.add_row("episodes / steps", f"{run.episodes:,} / {run.steps:,}")
+    here = ""
+    if summary.resumed:
+        start = summary.run_started
+        table.add_row("resumed from", f"episode {start.start_episode:,} · step {start.start_step:,}")
+        here = " (since the resume)"
+    table.add_row(f"wall time{here}", f"{summary.wall_time:,.1f} s")
+    table.add_row(f"steps/s{here}", show_number(summary.steps_per_second, 0))
+    returns = store.episode_columns([run_id], "return")[run_id][-ROLLING_WINDOW:]
+    if returns:
+        table.add_row(f"return (last {len(returns)})", show_number(sum(returns) / len(returns)))
+    distances = [d for d in store.episode_columns([run_id], "distance")[run_id][-ROLLING_WINDOW:] if d is not None]
+    if distances:
+        table.add_row(f"distance (last {len(distances)})", show_number(sum(distances) / len(distances), 2))
+    evals = store.evals(run_id)
+    if evals:
+        e = evals[-1]
+        episodes = len(json.loads(e["returns_json"]))
+        table.add_row("final eval", f"{show_number(e['mean_return'])} ± {show_number(e['std_return'])} ({episodes} episodes)")
+        table.add_row("best eval", show_number(run.best_eval))
+        table.add_row("Q estimate / observed", f"{show_number(e['q_estimate'])} / {show_number(e['discounted_return'])}")
     return table
 
 
 def record_members(store: "RunStore", run_ids: list[str], events, *, json_out: bool,
-          tensorboard: Path | bool = True) -> tuple[str, float | None]:
+                   tensorboard: Path | bool = True, warmup_steps: int = 0, quiet: bool = False,
+                   resume_args: Sequence[str] = ()) -> tuple[str, float | None]:
     """Feed the events of one run, or of a population's runs, to a recorder per run (the
-    store, JSON lines on stdout given ``json_out``, TensorBoard as ``tensorboard`` says) and to
-    the terminal views; Ctrl-C as app.signals says.
-    ``events(stop)`` yields (member index, event). Returns the worst member status and the
-    lowest final evaluation's mean return."""
+    store, JSON lines on stdout given ``json_out``, TensorBoard as ``tensorboard`` says) and,
+    unless ``quiet``, to the progress view of the first. Ctrl-C as app.signals says, told on
+    stderr, and a stopped run's ``ddpg-tui resume`` command (with ``resume_args``) at the end.
+    ``events(stop)`` yields (member index, event). Returns the worst member status (OUTPUT_CLOSED
+    where a reader of the output went away) and the lowest last evaluation's mean return."""
     from ddpg.run.process import prepare_training_process
 
     prepare_training_process(len(run_ids))  # this process only trains
-    err = Console(stderr=True)
+    stop = StopRequest(on_first=lambda: tell_now(FIRST_SIGNAL), on_second=lambda: tell_now(SECOND_SIGNAL))
+    stdout, stderr = GuardedOutput(sys.stdout, stop), GuardedOutput(sys.stderr, stop)
     summaries = [RunSummary() for _ in run_ids]
-    recorders = [RunRecorder(store, run_id, tensorboard=tensorboard, json_out=sys.stdout if json_out else None)
+    recorders = [RunRecorder(store, run_id, tensorboard=tensorboard, json_out=stdout if json_out else None)
                  for run_id in run_ids]
     members = [[recorder, summary] for recorder, summary in zip(recorders, summaries)]
-    members[0].append(ProgressBar(err, summaries[0]))
+    err = Console(file=stderr)
+    if not quiet:
+        members[0].append(ProgressBar(err, summaries[0], warmup_steps) if err.is_terminal
+                          else ProgressLines(stderr, summaries[0], warmup_steps, progress_every_s()))
 
     def finish_unfinished(status: str, message: str) -> None:
         for sinks, summary in zip(members, summaries):
@@ -158,9 +92,11 @@ def record_members(store: "RunStore", run_ids: list[str], events, *, json_out: b
                 for sink in sinks:
                     sink(Finished(status, summary.step, summary.episode, message))
 
-    with graceful_stop() as stop:
+    with graceful_stop(stop):
         try:
             for k, event in events(stop):
+                if isinstance(event, Finished) and event.status == "interrupted" and stop.output_closed:
+                    event = dataclasses.replace(event, message=OUTPUT_CLOSED_MESSAGE)
                 for sink in members[k]:
                     sink(event)
         except KeyboardInterrupt:
@@ -170,12 +106,20 @@ def record_members(store: "RunStore", run_ids: list[str], events, *, json_out: b
         finally:
             for recorder in recorders:
                 recorder.close()
-    out = err if json_out else Console()
+    out = err if json_out else Console(file=stdout)
     for run_id, summary in zip(run_ids, summaries):
-        out.print(summary_table(run_id, summary))
+        out.print(summary_table(store, run_id, summary))
+    runs = [store.get_run(run_id) for run_id in run_ids]
+    for run in runs:
+        if run.status == "interrupted":
+            stderr.write(f"{run.run_id}: interrupted at episode {run.episodes:,}; to go on: "
+                         f"{shlex.join(['ddpg-tui', 'resume', run.run_id, *resume_args])}\n")
+    stderr.flush()
     order = {"failed": 0, "interrupted": 1, "finished": 2}
     status = min((s.finished.status if s.finished else "failed" for s in summaries), key=order.get)
-    finals = [s.last_eval.mean_return for s in summaries if s.last_eval]
+    if stop.output_closed and status != "failed":
+        status = OUTPUT_CLOSED
+    finals = [run.final_eval for run in runs if run.final_eval is not None]
     return status, min(finals) if finals else None
 
 
@@ -184,9 +128,9 @@ def as_one_member(events):
     return lambda stop: ((0, event) for event in events(stop))
 
 
-def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool,
-                 tensorboard: Path | bool = True) -> tuple[str, float | None]:
-    """Start a new run in this process. Raises StoreError when the runs dir is unusable."""
+def run_headless(config: RunConfig, runs_dir: Path, **output) -> tuple[str, float | None]:
+    """Start a new run in this process; ``output``: record_members' keywords (json_out, ...).
+    Raises StoreError when the runs dir is unusable."""
     from ddpg.run.trainer import train
 
     with RunStore(runs_dir) as store:
@@ -194,11 +138,10 @@ def run_headless(config: RunConfig, runs_dir: Path, *, json_out: bool,
         checkpoints = store.make_run_dir(run_id)
         return record_members(store, [run_id],
                               as_one_member(lambda stop: train(config, should_stop=stop, checkpoint_dir=checkpoints)),
-                              json_out=json_out, tensorboard=tensorboard)
+                              warmup_steps=config.train.warmup_steps, **output)
 
 
-def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool,
-                    tensorboard: Path | bool = True) -> tuple[str, float | None]:
+def resume_headless(run_id: str, runs_dir: Path, **output) -> tuple[str, float | None]:
     """Continue a stopped or crashed run from its last checkpoint (or from the start if it
     crashed before its first). Raises StoreError or CheckpointError before any row changes."""
     from ddpg.checkpoints.files import LATEST, load_checkpoint
@@ -220,13 +163,13 @@ def resume_headless(run_id: str, runs_dir: Path, *, json_out: bool,
             del tensors  # a copy of the buffer as large as it: not held while the run goes on
         else:
             trainer = Trainer(RunConfig.model_validate_json(run.config_json), checkpoints)
-        return record_members(store, [run_id], as_one_member(trainer.run), json_out=json_out, tensorboard=tensorboard)
+        return record_members(store, [run_id], as_one_member(trainer.run),
+                              warmup_steps=trainer.config.train.warmup_steps, **output)
 
 
-def run_population_headless(configs: list[RunConfig], runs_dir: Path, *, json_out: bool,
-                            tensorboard: Path | bool = True) -> tuple[str, float | None]:
+def run_population_headless(configs: list[RunConfig], runs_dir: Path, **output) -> tuple[str, float | None]:
     """K runs trained together (``ddpg.run.population``), each its own run in the store; the
-    progress bar follows the first."""
+    progress follows the first."""
     from ddpg.run.population import train_population
 
     with RunStore(runs_dir) as store:
@@ -234,4 +177,4 @@ def run_population_headless(configs: list[RunConfig], runs_dir: Path, *, json_ou
         dirs = [store.make_run_dir(r) for r in run_ids]
         return record_members(store, run_ids,
                               lambda stop: train_population(configs, should_stop=stop, checkpoint_dirs=dirs),
-                              json_out=json_out, tensorboard=tensorboard)
+                              warmup_steps=configs[0].train.warmup_steps, **output)

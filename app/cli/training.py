@@ -15,9 +15,13 @@ from app.cli.options import (FAIL_BELOW, JSON, NO_TENSORBOARD, RUNS_DIR, TENSORB
                              episodes_option, interactive, runs_dir_option, set_option, steps_option,
                              tensorboard_option)
 from app.cli.root import app, open_dashboard
+from app.cli.ids import full_id
 from app.cli.strategy_flags import given_parameters, with_strategy_flags
 from ddpg.configuration.models import RunConfig
 from ddpg.configuration.presets import describe_errors, preset_names
+
+QUIET = typer.Option(False, "--quiet", "-q", help="Headless, without progress: the summary (or the --json "
+                                                  "lines), a stopped run's resume command and the exit code stay.")
 
 
 @app.command()
@@ -37,10 +41,11 @@ def run(
     runs_dir: Optional[Path] = RUNS_DIR,
     no_ui: bool = typer.Option(
         False, "--no-ui",
-        help="Headless: progress bar on stderr, summary at the end. Also what happens without "
-             "this flag when stdin or stdout is not a terminal (scripts, CI) or with --json.",
+        help="Headless: progress on stderr, summary at the end. Also what happens without "
+             "this flag when stdin or stdout is not a terminal (scripts, CI), or with --json or --quiet.",
     ),
     json_out: bool = JSON,
+    quiet: bool = QUIET,
     fail_below: Optional[float] = FAIL_BELOW,
     population: int = typer.Option(1, "--population", min=1, max=256, metavar="K",
                                    help="Train K agents (seeds seed..seed+K-1) together in one process, headless."),
@@ -57,17 +62,19 @@ def run(
     config = resolve_config(preset, strategy, flags, set_)
     check_preflight(config)
     tensorboard = tensorboard_option(tensorboard, no_tensorboard)
+    output = dict(json_out=json_out, tensorboard=tensorboard, quiet=quiet,
+                  resume_args=_resume_args(runs_dir, tensorboard))
     if population > 1:
-        exit_for(*_population(config, population, runs_dir_option(runs_dir), json_out, tensorboard), fail_below)
+        exit_for(*_population(config, population, runs_dir_option(runs_dir), output), fail_below)
         return
-    if not (no_ui or json_out) and interactive():
+    if not (no_ui or json_out or quiet) and interactive():
         exit_for(*_dashboard_outcome(runs_dir_option(runs_dir), config, tensorboard), fail_below)
         return
     from app.headless import run_headless  # imports torch: only once the input is valid
     from app.store import StoreError
 
     try:
-        outcome = run_headless(config, runs_dir_option(runs_dir), json_out=json_out, tensorboard=tensorboard)
+        outcome = run_headless(config, runs_dir_option(runs_dir), **output)
     except StoreError as exc:
         fail("cannot store the run", [str(exc)])
     exit_for(*outcome, fail_below)
@@ -85,8 +92,15 @@ def _dashboard_outcome(runs_dir: Path, config: RunConfig, tensorboard: Path | bo
     return row.status, row.final_eval
 
 
-def _population(config: RunConfig, size: int, runs_dir: Path, json_out: bool,
-                tensorboard: Path | bool) -> tuple[str, float | None]:
+def _resume_args(runs_dir: Optional[Path], tensorboard: Path | bool) -> list[str]:
+    """What ``ddpg-tui resume RUN_ID`` needs to be told again of a stopped run: where it is stored."""
+    args = ["--runs-dir", str(runs_dir)] if runs_dir is not None else []
+    if tensorboard is False:
+        return [*args, "--no-tensorboard"]
+    return [*args, "--tensorboard", str(tensorboard)] if tensorboard is not True else args
+
+
+def _population(config: RunConfig, size: int, runs_dir: Path, output: dict) -> tuple[str, float | None]:
     from app.headless import run_population_headless
     from app.store import StoreError
     from ddpg.run.population_rules import check_population
@@ -95,7 +109,7 @@ def _population(config: RunConfig, size: int, runs_dir: Path, json_out: bool,
                for k in range(size)]
     try:
         check_population(configs)
-        return run_population_headless(configs, runs_dir, json_out=json_out, tensorboard=tensorboard)
+        return run_population_headless(configs, runs_dir, **output)
     except ValueError as exc:
         fail("invalid configuration", [f"--population: {exc}"])
     except StoreError as exc:
@@ -107,8 +121,9 @@ def resume(
     run_id: str = typer.Argument(..., metavar="RUN_ID", autocompletion=complete_run_ids,
                                  help="The run to continue (see `ddpg-tui runs`)."),
     runs_dir: Optional[Path] = RUNS_DIR,
-    no_ui: bool = typer.Option(False, "--no-ui", help="Headless: progress bar on stderr, summary at the end."),
+    no_ui: bool = typer.Option(False, "--no-ui", help="Headless: progress on stderr, summary at the end."),
     json_out: bool = JSON,
+    quiet: bool = QUIET,
     fail_below: Optional[float] = FAIL_BELOW,
     tensorboard: Optional[Path] = TENSORBOARD,
     no_tensorboard: bool = NO_TENSORBOARD,
@@ -121,11 +136,13 @@ def resume(
     from ddpg.run.preflight import PreflightError, check_env
 
     tensorboard = tensorboard_option(tensorboard, no_tensorboard)
+    run_id = full_id(runs_dir, "run", run_id)
     try:
         with RunStore(runs_dir_option(runs_dir), create=False) as store:
             check_env(stored_config(store.get_run(check_run_id(run_id)).config_json).env.id)
         outcome = resume_headless(check_run_id(run_id), runs_dir_option(runs_dir), json_out=json_out,
-                                  tensorboard=tensorboard)
+                                  tensorboard=tensorboard, quiet=quiet,
+                                  resume_args=_resume_args(runs_dir, tensorboard))
     except StoreError as exc:
         fail("cannot resume", [str(exc)])
     except PreflightError as exc:
