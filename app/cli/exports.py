@@ -14,7 +14,7 @@ from app.cli.exits import EXIT_FAILED, err, fail
 from app.cli.ids import full_ids
 from app.cli.options import RUNS_DIR, choice_enum, choices, open_store
 from app.cli.root import app
-from app.cli.run_policies import POLICY_HELP, PolicyChoice, policy_file, stored_config_or_fail
+from app.cli.run_policies import POLICY_HELP, PolicyChoice, env_checked_or_fail, policy_file, stored_config_or_fail
 
 ExportFormat = choice_enum("ExportFormat", ("torchscript", "onnx"))  # ddpg.checkpoints.export.FORMATS
 
@@ -80,14 +80,10 @@ def _export_policy(run_id: str, policy: str, out: Path, fmt: str, runs_dir: Opti
     from ddpg.checkpoints import export as exporting  # torch: only once the input is valid
     from ddpg.checkpoints.names import CheckpointError
     from ddpg.checkpoints.policy_files import read_policy
-    from ddpg.run.preflight import PreflightError, check_env
 
     if fmt == "onnx" and not exporting.onnx_available():
         fail("cannot export", ["--format onnx needs onnx and onnxscript: pip install 'ddpg-tui[onnx]'"])
-    try:
-        check_env(env_id)
-    except PreflightError as exc:
-        fail("cannot export", exc.lines)
+    env_checked_or_fail(env_id, "export")
     try:
         state, info = read_policy(path)
         metadata = exporting.export_metadata(info, policy, exporting.env_spaces(env_id),

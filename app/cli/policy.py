@@ -15,7 +15,8 @@ from app.cli.exits import EXIT_BELOW, EXIT_FAILED, err, fail
 from app.cli.ids import full_id
 from app.cli.options import RUNS_DIR, choices, interactive, open_store, runs_dir_option
 from app.cli.root import app
-from app.cli.run_policies import POLICY_HELP, PolicyChoice, policy_file, stored_config_or_fail
+from app.cli.run_policies import (POLICY_HELP, PolicyChoice, env_checked_or_fail, policy_file,
+                                  stored_config_or_fail)
 from ddpg.configuration.presets import describe_errors
 from ddpg.run.events import FinalEval
 
@@ -31,13 +32,13 @@ def view(
     runs_dir: Optional[Path] = RUNS_DIR,
 ) -> None:
     """Watch a run's best policy in the terminal (p: its final or latest checkpoint's), or export a GIF of its checkpoint's."""
-    run_id = full_id(runs_dir, "run", run_id)
     from app.store import StoreError, check_run_id
     from ddpg.checkpoints.names import LATEST, CheckpointError
     from ddpg.configuration.models import stored_config
     from ddpg.envs.gl_platform import NoRenderer
     from ddpg.run.preflight import PreflightError, check_env
 
+    run_id = full_id(runs_dir, "run", run_id)
     with open_store(runs_dir) as store:
         try:
             config_json = store.get_run(check_run_id(run_id)).config_json
@@ -99,17 +100,13 @@ def evaluate(
     json_out: bool = typer.Option(False, "--json", help="One JSON object on stdout: mean, sd, interval, returns."),
 ) -> None:
     """Score a stored run's best or final policy on noise-free episodes; the store is only read."""
-    run_id = full_id(runs_dir, "run", run_id)
     from ddpg.checkpoints.names import CheckpointError
-    from ddpg.run.preflight import PreflightError, check_env
 
+    run_id = full_id(runs_dir, "run", run_id)
     path, config_json, _ = policy_file(runs_dir, run_id, policy.value, "evaluate")
     config = stored_config_or_fail(config_json, "evaluate")
     env_id = _eval_env(set_, config.env.id)
-    try:
-        check_env(env_id)
-    except PreflightError as exc:
-        fail("cannot evaluate", exc.lines)
+    env_checked_or_fail(env_id, "evaluate")
     from ddpg.checkpoints.policy_files import policy_actor  # torch: only once the input is valid
     from ddpg.run.policy_evaluation import evaluate_policy, final_eval_seed
 

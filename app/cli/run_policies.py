@@ -47,6 +47,16 @@ def policy_file(runs_dir: Optional[Path], run_id: str, policy: str, verb: str) -
     return path, row[0], row[1]
 
 
+def env_checked_or_fail(env_id: str, verb: str) -> None:
+    """Exit 2 naming what this machine lacks to make ``env_id`` (its extra, a renderer)."""
+    from ddpg.run.preflight import PreflightError, check_env
+
+    try:
+        check_env(env_id)
+    except PreflightError as exc:
+        fail(f"cannot {verb}", exc.lines)
+
+
 def stored_config_or_fail(config_json: str, verb: str):
     from ddpg.configuration.models import stored_config
 
