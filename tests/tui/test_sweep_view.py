@@ -25,7 +25,7 @@ from app.tui.widgets.sweep_legend import SweepLegend
 from app.tui.widgets.trials_table import TrialsTable
 from ddpg.run.events import Finished
 
-SIZES = [(80, 24), (160, 48)]
+SIZES = [(80, 24), (120, 40), (160, 48)]
 UNIFORM, SOFTMAX = [0, 1, 2], [3, 4, 5]  # trials of each configuration (configuration-major)
 
 
