@@ -26,7 +26,7 @@ def fake_checkout(root: Path, main: str) -> Path:
 def test_it_runs_the_harness_of_the_checkout_under_its_own_name(capfd):
     assert launch(["--help"]) == 0
     out = capfd.readouterr().out
-    assert out.startswith("usage: ddpg-tui bench ") and "--quick" in out and "--only {big,store}" in out, out
+    assert out.startswith("usage: ddpg-tui bench ") and "--quick" in out and "--only [big|store]" in out, out
 
 
 def test_without_a_checkout_the_command_says_so_and_exits_2(tmp_path, monkeypatch):
