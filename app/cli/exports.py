@@ -15,8 +15,9 @@ from app.cli.ids import full_ids
 from app.cli.options import RUNS_DIR, choice_enum, choices, open_store
 from app.cli.root import app
 from app.cli.run_policies import POLICY_HELP, PolicyChoice, env_checked_or_fail, policy_file, stored_config_or_fail
+from ddpg.checkpoints.names import EXPORT_FORMATS
 
-ExportFormat = choice_enum("ExportFormat", ("torchscript", "onnx"))  # ddpg.checkpoints.export.FORMATS
+ExportFormat = choice_enum("ExportFormat", EXPORT_FORMATS)
 
 
 @app.command()

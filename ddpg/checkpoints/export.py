@@ -24,10 +24,10 @@ import torch
 from torch import nn
 
 from ddpg.checkpoints.atomic import atomic_write
+from ddpg.checkpoints.names import EXPORT_FORMATS
 from ddpg.checkpoints.policy_files import PolicyInfo, actor_from
 
 EXPORT_FORMAT = "ddpg-tui-exported-policy/1"
-FORMATS = ("torchscript", "onnx")
 METADATA_FILE = "metadata.json"  # the TorchScript archive's extra file
 ONNX_METADATA_KEY = "ddpg_tui"
 
@@ -85,8 +85,8 @@ def env_spaces(env_id: str) -> dict[str, Any]:
 
 def export_policy(module: ScaledActor, obs_dim: int, out: Path, fmt: str = "torchscript") -> None:
     """Write ``module`` to ``out`` atomically, as TorchScript or ONNX."""
-    if fmt not in FORMATS:
-        raise ValueError(f"format {fmt!r}: one of {', '.join(FORMATS)}")
+    if fmt not in EXPORT_FORMATS:
+        raise ValueError(f"format {fmt!r}: one of {', '.join(EXPORT_FORMATS)}")
     if fmt == "torchscript":
         with quiet_torch(), atomic_write(Path(out)) as f:
             torch.jit.save(torch.jit.script(module), f, _extra_files={METADATA_FILE: module.metadata})

@@ -6,6 +6,7 @@ from pathlib import Path
 LATEST = "latest.pt"
 BEST, FINAL = "best_policy.pt", "final_policy.pt"  # a run's policies beside its checkpoint
 POLICIES = {"best": BEST, "final": FINAL}
+EXPORT_FORMATS = ("torchscript", "onnx")  # what ``ddpg-tui export --out`` writes (checkpoints.export)
 
 
 def has_checkpoint(run_dir: Path) -> bool:
