@@ -1,25 +1,31 @@
-"""A new strategy is one module plus one registry line: a test-only toy (tests/toy_strategy.py)
+"""A new strategy is one module: one in ddpg/strategies/ is found by the registry (in its
+listing order), and a test-only toy kept outside it (tests/toy_strategy.py), once registered,
 is picked up by the config, make_buffer, the memory check, presets, the form, the dashboard,
 the CLI and the bench, with no other edits."""
 
 from __future__ import annotations
 
 import asyncio
+import importlib
 import json
 import math
 import os
+import subprocess
+import sys
 import time
 from pathlib import Path
+from typing import Literal
 
 import pytest
 from conftest import ROOT, TINY, run_cli
-from pydantic import ValidationError
+from pydantic import Field, ValidationError
 from toy_strategy import ToyStrategy
 
 from ddpg import strategies
 from ddpg.configuration.builder import build_config
 from ddpg.configuration.models import RunConfig
 from ddpg.configuration.presets import describe_errors
+from ddpg.strategies.base import StrategyModel
 from ddpg.strategies.make_buffer import make_buffer
 
 TESTS = Path(__file__).resolve().parent
@@ -37,6 +43,68 @@ def toy_plugin(monkeypatch):
     """Child processes register the toy through the plugin hook."""
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(TESTS), str(ROOT), os.environ.get("PYTHONPATH", "")]))
     monkeypatch.setenv(strategies.PLUGINS_ENV, "toy_strategy")
+
+
+BUILT_IN = ("uniform", "softmax", "stratified", "per", "lap")
+
+
+def test_the_built_in_strategies_are_found_and_listed_in_their_order():
+    assert tuple(m.model_fields["kind"].default for m in strategies.builtin_models()) == BUILT_IN
+    assert strategies.kinds()[: len(BUILT_IN)] == BUILT_IN
+    assert not hasattr(strategies, "BUILTIN")  # no list to keep
+
+
+NEW_MODULE = """
+from typing import Literal
+
+from pydantic import Field
+
+from ddpg.strategies.base import StrategyModel
+
+
+class ZetaStrategy(StrategyModel):
+    kind: Literal["zeta"] = Field("zeta", description="sampling strategy")
+    listing_order = 35
+
+
+STRATEGY = ZetaStrategy
+"""
+
+
+def test_a_module_added_to_the_package_is_found_in_its_place(tmp_path, monkeypatch):
+    """A module dropped into the package (here a folder added to its path) is found and put by
+    its listing_order; one without STRATEGY is skipped; make_buffer is never imported."""
+    (tmp_path / "zeta.py").write_text(NEW_MODULE)
+    (tmp_path / "helpers.py").write_text("VALUE = 1\n")
+    (tmp_path / "make_buffer.py").write_text("raise AssertionError('make_buffer was imported')\n")
+    monkeypatch.setattr(strategies, "__path__", [str(tmp_path), *strategies.__path__])
+    for name in ("zeta", "helpers", "make_buffer"):
+        monkeypatch.delitem(sys.modules, f"ddpg.strategies.{name}", raising=False)
+    importlib.invalidate_caches()
+    found = [m.model_fields["kind"].default for m in strategies.builtin_models()]
+    assert found == ["uniform", "softmax", "stratified", "per", "zeta", "lap"]
+    assert "ddpg.strategies.helpers" in sys.modules and "ddpg.strategies.make_buffer" not in sys.modules
+
+
+def test_reading_a_config_imports_neither_torch_nor_make_buffer():
+    script = ("import sys\n"
+              "from ddpg.configuration.models import RunConfig\n"
+              "RunConfig.model_validate({'buffer': {'strategy': {'kind': 'lap'}}})\n"
+              "print([m for m in ('torch', 'ddpg.strategies.make_buffer') if m in sys.modules])")
+    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+def test_a_strategy_declares_a_known_critic_loss_and_an_int_listing_order():
+    with pytest.raises(TypeError, match="critic_loss must be one of"):
+        class L1Strategy(StrategyModel):
+            kind: Literal["l1"] = Field("l1", description="sampling strategy")
+            critic_loss = "l1"
+    with pytest.raises(TypeError, match="listing_order must be an int"):
+        class LateStrategy(StrategyModel):
+            kind: Literal["late"] = Field("late", description="sampling strategy")
+            listing_order = 1.5
 
 
 def test_the_config_validates_and_summarizes_a_registered_strategy(toy):

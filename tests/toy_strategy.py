@@ -1,4 +1,4 @@
-"""A test-only strategy, to show that a new strategy is one module plus one registry line.
+"""A test-only strategy kept outside ddpg/strategies/, to show that a new strategy is one module.
 
 In-process tests ``register(ToyStrategy)``; subprocesses (the CLI, the bench) import it through
 the registry's plugin hook: this folder on PYTHONPATH and ``DDPG_TUI_STRATEGIES=toy_strategy``.

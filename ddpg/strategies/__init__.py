@@ -1,19 +1,23 @@
-"""The replay sampling strategies: one module each, listed once here.
+"""The replay sampling strategies: one module each, found here by discovery.
 
 Each module names its ``StrategyModel`` subclass ``STRATEGY`` (see ``base``); the config's
 strategy union, the kinds the CLI and the form offer, preset error messages, ``make_buffer``,
 the memory check, run summaries and the benchmark's strategies all come from this registry,
 and so do the parameters' CLI flags and form fields (``parameters_by_name``) and the buffer
 parts' chart series and export columns (``part_names``).
-A new strategy is a new module and its line in ``BUILTIN``; one kept outside this package is
-named in the ``DDPG_TUI_STRATEGIES`` environment variable instead (comma-separated module
-names, imported with the built-in ones; child processes inherit it), or passed to
+A new strategy is a new module of this package and nothing else: every module here but
+``base`` and ``make_buffer`` (which imports torch, and configs are read where torch need not
+be loaded) is imported, and those that define ``STRATEGY`` are registered, in the order of
+their ``listing_order``, then kind. One kept outside this package is named in the
+``DDPG_TUI_STRATEGIES`` environment variable instead (comma-separated module names, registered
+after the built-in ones, in that order; child processes inherit it), or passed to
 ``register()``.
 """
 
 from __future__ import annotations
 
 import os
+import pkgutil
 from collections.abc import Callable
 from importlib import import_module
 from typing import Annotated, Union
@@ -23,12 +27,7 @@ from pydantic import Field
 from ddpg.strategies.base import StrategyModel, StrategyParameter
 
 DEFAULT_KIND = "uniform"  # the strategy of a config that names none; the only place it is named
-BUILTIN = (
-    "ddpg.strategies.uniform",
-    "ddpg.strategies.softmax",
-    "ddpg.strategies.stratified",
-    "ddpg.strategies.per",
-)
+_NOT_STRATEGIES = frozenset({"base", "make_buffer"})  # this package's modules that declare none: not imported
 PLUGINS_ENV = "DDPG_TUI_STRATEGIES"
 
 _MODELS: dict[str, type[StrategyModel]] = {}
@@ -105,9 +104,17 @@ def _plugin_modules() -> list[str]:
     return [name.strip() for name in os.environ.get(PLUGINS_ENV, "").split(",") if name.strip()]
 
 
+def builtin_models() -> tuple[type[StrategyModel], ...]:
+    """The ``STRATEGY`` of each module of this package, by ``listing_order``, then kind."""
+    modules = (import_module(f"{__name__}.{info.name}") for info in pkgutil.iter_modules(__path__)
+               if not info.ispkg and info.name not in _NOT_STRATEGIES)
+    found = [module.STRATEGY for module in modules if hasattr(module, "STRATEGY")]
+    return tuple(sorted(found, key=lambda model: (model.listing_order, model.model_fields["kind"].default)))
+
+
 def _load() -> None:
-    for name in BUILTIN:
-        register(import_module(name).STRATEGY)
+    for model in builtin_models():
+        register(model)
     for name in _plugin_modules():
         try:
             module = import_module(name)

@@ -11,13 +11,16 @@ A strategy declares itself once, in its own module, and nothing else names it:
 - its buffer parts (``buffer_parts``: the keys of its sampler's ``fill()``, each with a label
   and a tone) and its level (``buffer_level``: what its sampler's ``threshold`` is, if it has
   one): the dashboard's buffer chart, the CSV export's ``fill_<part>`` columns and the
-  TensorBoard tags come from them.
+  TensorBoard tags come from them;
+- what it asks of the agent (``critic_loss``: the loss its critic is trained with) and its
+  place in the listings (``listing_order``: the CLI's and the form's kinds, the configuration
+  reference, the benchmark).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, get_args
 
 from pydantic import Field
 
@@ -74,6 +77,7 @@ class BufferLevel:
 
 
 DEFAULT_PARTS = (BufferPart("all", "stored", "total"),)
+CriticLoss = Literal["mse", "huber"]  # squared TD error; Huber's with kappa = 1
 
 
 class StrategyModel(ConfigModel):
@@ -88,6 +92,11 @@ class StrategyModel(ConfigModel):
     - ``buffer_parts``: the parts its sampler's ``fill()`` counts (default: one, ``all``),
       and ``buffer_level``: what its sampler's ``threshold`` is (default None: it has none);
     - ``make_sampler``: the sampler of a new buffer;
+    - ``critic_loss`` if its critic is not trained on the squared TD error (default "mse"):
+      "huber" (kappa = 1) where the sampling is derived for it (``lap``). It is the strategy's,
+      not a setting: the agent reads ``config.buffer.strategy.critic_loss``;
+    - ``listing_order``: its place among the built-in strategies, which the registry lists by
+      it, then by kind (default 100: after the ones that give theirs);
     - ``summary()`` if the default (the kind, then each form parameter's value) does not fit,
       and ``short_summary()`` for a narrower one in the runs table (default: the summary).
 
@@ -97,6 +106,8 @@ class StrategyModel(ConfigModel):
     bytes_per_slot: ClassVar[int] = 0
     buffer_parts: ClassVar[tuple[BufferPart, ...]] = DEFAULT_PARTS
     buffer_level: ClassVar[BufferLevel | None] = None
+    critic_loss: ClassVar[CriticLoss] = "mse"
+    listing_order: ClassVar[int] = 100
     form_fields: ClassVar[dict[str, str]] = {}
 
     @classmethod
@@ -112,6 +123,11 @@ class StrategyModel(ConfigModel):
             raise TypeError(f"{cls.__name__}.buffer_parts: each part needs a name of its own")
         if not (cls.buffer_level is None or isinstance(cls.buffer_level, BufferLevel)):
             raise TypeError(f"{cls.__name__}.buffer_level must be a BufferLevel or None")
+        if cls.critic_loss not in get_args(CriticLoss):
+            raise TypeError(f"{cls.__name__}.critic_loss must be one of {get_args(CriticLoss)}, "
+                            f"got {cls.critic_loss!r}")
+        if type(cls.listing_order) is not int:
+            raise TypeError(f"{cls.__name__}.listing_order must be an int")
         for name, field in cls.model_fields.items():
             if name != "kind" and field.is_required():
                 raise TypeError(f"{cls.__name__}.{name} needs a default: a config may give the kind alone")

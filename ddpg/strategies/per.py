@@ -32,6 +32,7 @@ class PerStrategy(StrategyModel):
     # A float32 leaf per slot, and the internal nodes of a float64 sum tree and a float32 min
     # tree (about one node each per slot: ddpg.buffers.level_tree).
     bytes_per_slot = 4 + 8 + 4
+    listing_order = 30
 
     def summary(self) -> str:
         return f"per alpha={self.alpha:g} beta0={self.beta0:g}"

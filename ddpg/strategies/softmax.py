@@ -18,6 +18,7 @@ class SoftmaxStrategy(StrategyModel):
     # The rewards are the storage's own column; the sampler adds a float64 sum tree of
     # internal nodes only: about one node per slot (ddpg.buffers.level_tree).
     bytes_per_slot = 8
+    listing_order = 10
 
     def short_summary(self) -> str:
         return f"{self.kind} β={self.beta:g}"

@@ -21,6 +21,7 @@ class StratifiedStrategy(StrategyModel):
     bytes_per_slot = 1 + 3 * 4
     buffer_parts = (BufferPart("good", "good", "positive"), BufferPart("bad", "bad", "negative"))
     buffer_level = BufferLevel("threshold", "t")
+    listing_order = 20
 
     def short_summary(self) -> str:
         return f"strat x={self.x:g} r={self.ratio:g}"

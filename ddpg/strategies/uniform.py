@@ -13,6 +13,7 @@ class UniformStrategy(StrategyModel):
     """The paper's baseline: i.i.d. uniform over the stored transitions."""
 
     kind: Literal["uniform"] = Field("uniform", description="sampling strategy")
+    listing_order = 0
 
     def make_sampler(self, storage, run_steps):
         from ddpg.buffers.uniform import UniformSampler
