@@ -25,9 +25,9 @@ DEFAULTS = {
     "description": "",
     "env": {"id": "Pendulum-v1"},
     "agent": {
-        "hidden": [256, 256], "actor_lr": 0.001, "critic_lr": 0.001, "critic_weight_decay": 0.0,
+        "algorithm": "ddpg", "hidden": [256, 256], "actor_lr": 0.001, "critic_lr": 0.001, "critic_weight_decay": 0.0,
         "critic_action_layer": 1, "gamma": 0.98, "tau": 0.005, "batch_size": 256, "target_networks": True,
-        "batch_norm": False, "noise": {"kind": "gaussian", "sigma": 0.1, "theta": 0.15, "dt": 0.01},
+        "batch_norm": False, "policy_noise": 0.2, "noise_clip": 0.5, "policy_delay": 2, "noise": {"kind": "gaussian", "sigma": 0.1, "theta": 0.15, "dt": 0.01},
         "implementation": None, "device": "cpu", "matmul": "auto",
     },
     "buffer": {"size": 1_000_000, "strategy": {"kind": "uniform"}},
@@ -44,6 +44,7 @@ STRATEGY_DEFAULTS = {
     "softmax": {"kind": "softmax", "beta": 1.0},
     "stratified": {"kind": "stratified", "x": 0.5, "ratio": 0.7, "window": 50},
     "per": {"kind": "per", "alpha": 0.6, "beta0": 0.4, "beta_steps": None, "eps": 1e-6},
+    "lap": {"kind": "lap", "alpha": 0.4},
 }
 
 
@@ -66,16 +67,26 @@ def test_pers_beta_anneals_over_the_documented_fallback_horizon():
 # preset pins them, tests/test_presets_pinned.py's NOT_TRAINING).
 
 EVERYDAY_AGENT = {
-    "hidden": [256, 256], "actor_lr": 1e-3, "critic_lr": 1e-3, "critic_weight_decay": 0.0, "critic_action_layer": 1,
-    "gamma": 0.98, "tau": 0.005, "batch_size": 256, "target_networks": True, "batch_norm": False,
+    "algorithm": "ddpg", "hidden": [256, 256], "actor_lr": 1e-3, "critic_lr": 1e-3, "critic_weight_decay": 0.0,
+    "critic_action_layer": 1, "gamma": 0.98, "tau": 0.005, "batch_size": 256, "target_networks": True,
+    "batch_norm": False, "policy_noise": 0.2, "noise_clip": 0.5, "policy_delay": 2,  # TD3's, unread by DDPG
     "noise": {"kind": "gaussian", "sigma": 0.1, "theta": 0.15, "dt": 1e-2},
     "implementation": None, "device": "cpu", "matmul": "auto",
+}
+# CleanRL's td3_continuous_action.py settings (the td3-* presets).
+TD3_AGENT = {
+    "algorithm": "td3", "hidden": [256, 256], "actor_lr": 3e-4, "critic_lr": 3e-4, "critic_weight_decay": 0.0,
+    "critic_action_layer": 1, "gamma": 0.99, "tau": 0.005, "batch_size": 256, "target_networks": True,
+    "batch_norm": False, "policy_noise": 0.2, "noise_clip": 0.5, "policy_delay": 2,
+    "noise": {"kind": "gaussian", "sigma": 0.1, "theta": 0.15, "dt": 1e-2},
+    "implementation": None, "device": "cpu", "matmul": "float32",
 }
 FINAL_EVAL = {"final_eval_episodes": 10, "stop_at_return": None}
 PENDULUM_TRAIN = {"steps": 20_000, "episodes": None, "warmup_steps": 1000, "eval_every": 2000, "eval_episodes": 5,
                   "seed": 0, "threads": 1, **FINAL_EVAL}
 BIPEDAL_TRAIN = {"steps": 1_000_000, "episodes": None, "warmup_steps": 10_000, "eval_every": 20_000,
                  "eval_episodes": 5, "seed": 0, "threads": 1, **FINAL_EVAL}
+TD3_TRAIN = {"steps": 1_000_000, "episodes": None, "warmup_steps": 25_000, "seed": 0, "threads": 1, **FINAL_EVAL}
 FIG1_TRAIN = {"steps": None, "episodes": 100, "warmup_steps": 1000, "eval_every": 2000, "eval_episodes": 5,
               "seed": 0, "threads": 1, **FINAL_EVAL}
 
@@ -99,6 +110,14 @@ PRESETS = {
                                   BIPEDAL_TRAIN)
        for kind, strategy in EVERYDAY_STRATEGIES.items()},
 }
+PRESETS.update({
+    "td3-pendulum": _preset("Pendulum-v1", {**TD3_AGENT, "matmul": "auto"}, 1_000_000, {"kind": "uniform"},
+                            PENDULUM_TRAIN),
+    "td3-bipedal": _preset("BipedalWalker-v3", TD3_AGENT, 1_000_000, {"kind": "uniform"},
+                           {**TD3_TRAIN, "eval_every": 20_000, "eval_episodes": 5}),
+    "td3-halfcheetah": _preset("HalfCheetah-v5", TD3_AGENT, 1_000_000, {"kind": "uniform"},
+                               {**TD3_TRAIN, "eval_every": 5_000, "eval_episodes": 10}),
+})
 for _tag, _size in (("sb", 10_000), ("lb", 1_000_000)):
     _fig1 = {
         "uniform": {"kind": "uniform"},
@@ -129,5 +148,5 @@ def test_each_preset_holds_its_documented_settings(name):
 
 def test_every_shipped_preset_is_pinned_by_value():
     """A new preset gets its values written out here or beside its own promise."""
-    assert len(PRESETS) == 8 + 12
+    assert len(PRESETS) == 8 + 3 + 12
     assert set(preset_names()) == set(PRESETS) | PINNED_ELSEWHERE

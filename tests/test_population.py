@@ -29,9 +29,10 @@ def by_member(pairs, k: int) -> list:
     return [e for member, e in pairs if member == k]
 
 
-def test_a_population_of_one_is_a_normal_run():
-    single = list(train(config(seed=3)))
-    pairs = list(train_population([config(seed=3)]))
+@pytest.mark.parametrize("algorithm", ["ddpg", "td3"])
+def test_a_population_of_one_is_a_normal_run(algorithm):
+    single = list(train(config(seed=3, algorithm=algorithm)))
+    pairs = list(train_population([config(seed=3, algorithm=algorithm)]))
     assert {k for k, _ in pairs} == {0}
     assert returns(by_member(pairs, 0)) == returns(single)
     evals = lambda events: [e.returns for e in events if isinstance(e, Eval)]  # noqa: E731

@@ -21,6 +21,9 @@ NOT_TRAINING = {"description", "train.log_every", "train.checkpoint_every"}
 # follows agent.batch_norm, PER's beta anneals over the run's budget. Pinning their resolved
 # value would break the rule when a flag changes those fields (--set agent.batch_norm=true).
 NONE_BY_RULE = {"agent.implementation", "buffer.strategy.beta_steps"}
+# Fields only one algorithm reads (agent.algorithm): they shape no run of the other, so a
+# preset of the other need not pin them.
+READ_BY = {"agent.policy_noise": "td3", "agent.noise_clip": "td3", "agent.policy_delay": "td3"}
 # Fields whose None turns a behaviour off, which TOML (it has no null) cannot write: a preset
 # that sets them is pinned, one that leaves them is off.
 NONE_MEANS_OFF = {"train.stop_at_return"}
@@ -34,6 +37,7 @@ def unpinned(data: dict[str, Any]) -> list[str]:
     config = build_config(data)
     by_rule = {"train.steps"} if config.train.steps is None else {"train.episodes"}
     by_rule |= {path for path in NONE_BY_RULE | NONE_MEANS_OFF if _value(config, path.split(".")) is None}
+    by_rule |= {path for path, algorithm in READ_BY.items() if config.agent.algorithm != algorithm}
     return [path for path in _leaves(config) if path not in NOT_TRAINING | by_rule
             and not _names(data, path.split("."))]
 
@@ -100,8 +104,12 @@ def test_a_changed_default_leaves_every_preset_as_it_was(monkeypatch):
 
 
 def _without_logging(dump: dict[str, Any]) -> dict[str, Any]:
+    """The dump without what cannot change the run's numbers: logging, and the fields its
+    algorithm does not read."""
     train = {k: v for k, v in dump["train"].items() if k not in {"log_every", "checkpoint_every"}}
-    return {**dump, "train": train}
+    unread = {path.split(".")[1] for path, algorithm in READ_BY.items() if dump["agent"]["algorithm"] != algorithm}
+    agent = {k: v for k, v in dump["agent"].items() if k not in unread}
+    return {**dump, "agent": agent, "train": train}
 
 
 @pytest.mark.parametrize("grid", grid_names())

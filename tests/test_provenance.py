@@ -24,7 +24,7 @@ from ddpg.configuration.models import RunConfig
 from ddpg.run.checkout import checkout_state
 from ddpg.run.events import Episode, Finished
 from ddpg.run.machine import machine
-from ddpg.run.provenance import config_file_text, reproducing_config, resolved_precision
+from ddpg.run.provenance import config_file_text, provenance, reproducing_config, resolved_precision
 
 # What a run records beside its precision, by key, with the distribution it names.
 VERSIONS = {"torch": "torch", "gymnasium": "gymnasium", "numpy": "numpy", "box2d": "box2d", "mujoco": "mujoco",
@@ -252,3 +252,15 @@ def test_compare_names_the_precision_in_its_table_and_records(tmp_path):
     assert records and {r["precision"] for r in records} == {"float32"}
     table = run_cli("compare", *a, *b, runs_dir=tmp_path)
     assert "float32 products" in table.stdout
+
+
+@pytest.mark.parametrize("agent, strategy, loss, critic", [
+    ({}, {"kind": "uniform"}, "mse", "the only one"),
+    ({"algorithm": "td3"}, {"kind": "lap"}, "huber", "first of two"),
+    ({"algorithm": "td3"}, {"kind": "per"}, "mse", "first of two"),
+])
+def test_a_run_records_the_loss_its_strategy_implies_and_the_critic_its_value_check_reads(agent, strategy, loss,
+                                                                                           critic):
+    config = RunConfig.model_validate({"agent": agent, "buffer": {"strategy": strategy}})
+    recorded = provenance(config)
+    assert (recorded["critic_loss"], recorded["value_critic"]) == (loss, critic)

@@ -12,6 +12,7 @@ STRATEGIES = {
     "uniform": {"kind": "uniform"},
     "softmax": {"kind": "softmax", "beta": 0.5},
     "stratified": {"kind": "stratified", "x": -0.5, "ratio": 0.7, "window": 3},
+    "lap": {"kind": "lap"},
 }
 
 
@@ -55,7 +56,10 @@ def stop_after(episodes):
 @pytest.mark.parametrize("strategy, noise, agent", [
     ("uniform", "gaussian", None), ("softmax", "ou", None), ("stratified", "gaussian", None),
     ("uniform", "ou", PAPER_CRITIC), ("uniform", "ou", {**PAPER_CRITIC, "implementation": "autograd"}),
-], ids=["uniform", "softmax-ou", "stratified", "paper-critic-fused", "paper-critic-autograd"])
+    ("uniform", "gaussian", {"algorithm": "td3"}), ("lap", "gaussian", {"algorithm": "td3", "policy_delay": 3}),
+    ("lap", "gaussian", {"algorithm": "td3", "implementation": "autograd"}),
+], ids=["uniform", "softmax-ou", "stratified", "paper-critic-fused", "paper-critic-autograd", "td3", "td3-lap-delay-3",
+        "td3-lap-autograd"])
 def test_interrupted_and_resumed_equals_uninterrupted(tmp_path, strategy, noise, agent):
     cfg = config(strategy, noise=noise, agent=agent)
     reference = outcome(train(cfg))

@@ -262,9 +262,11 @@ def test_trials_pack_by_what_a_population_shares_up_to_its_size():
         return TrialRow(index, "c", 0, f"run-{index}", "pending", 0, 0, None, None, config.model_dump_json())
 
     trials = [trial(0), trial(1, agent={"hidden": [64, 64]}), trial(2), trial(3), trial(4, buffer={"size": 9000}),
-              trial(5, train={"steps": None, "episodes": 5}), trial(6, agent={"hidden": [64, 64]}), trial(7)]
+              trial(5, train={"steps": None, "episodes": 5}), trial(6, agent={"hidden": [64, 64]}), trial(7),
+              trial(8, agent={"algorithm": "td3"}), trial(9, agent={"algorithm": "td3", "policy_delay": 3}),
+              trial(10, agent={"algorithm": "td3"})]
     packs = pack_trials(trials, 3, resumes=lambda t: t.trial == 7)
-    # Same env, network shape and steps budget pack together whatever their buffers;
-    # an episodes budget or a checkpoint to resume from trains alone.
-    assert [[t.trial for t in pack] for pack in packs] == [[0, 2, 3], [1, 6], [4], [5], [7]]
-    assert [[t.trial for t in pack] for pack in pack_trials(trials, 1, lambda t: False)] == [[i] for i in range(8)]
+    # Same env, network shape, algorithm (and TD3's delay) and steps budget pack together
+    # whatever their buffers; an episodes budget or a checkpoint to resume from trains alone.
+    assert [[t.trial for t in pack] for pack in packs] == [[0, 2, 3], [1, 6], [4], [5], [7], [8, 10], [9]]
+    assert [[t.trial for t in pack] for pack in pack_trials(trials, 1, lambda t: False)] == [[i] for i in range(11)]

@@ -9,20 +9,21 @@ from contextlib import contextmanager
 import numpy as np
 import torch
 
+from ddpg.algorithm.critic_loss import critic_loss
 from ddpg.algorithm.networks import Actor, Critic
 from ddpg.algorithm.update_stats import UpdateStats
 from ddpg.buffers import Batch
 from ddpg.configuration.models import AgentConfig
 
 
-def _adam(params, lr: float) -> torch.optim.Adam:
+def adam(params, lr: float) -> torch.optim.Adam:
     try:
         return torch.optim.Adam(params, lr=lr, fused=True)
     except (RuntimeError, TypeError):  # fused kernels missing for this device or build
         return torch.optim.Adam(params, lr=lr, foreach=True)
 
 
-def _decayed_groups(module: torch.nn.Module, weight_decay: float):
+def decayed_groups(module: torch.nn.Module, weight_decay: float):
     """The parameters, as Adam's groups: the Linear layers' weights decayed, the rest (biases,
     batch-norm scales and shifts) not. One plain group without decay, as before the option
     existed, so the optimizer state of older checkpoints still loads."""
@@ -35,10 +36,11 @@ def _decayed_groups(module: torch.nn.Module, weight_decay: float):
 
 
 class DDPGAgent:
-    """The reference implementation: readable, autograd, every ablation."""
+    """The reference implementation: readable, autograd, every ablation. ``loss``: the
+    critic's, "mse" or "huber" (``ddpg.algorithm.critic_loss``), as the run's strategy says."""
 
-    def __init__(self, obs_dim: int, act_dim: int, config: AgentConfig):
-        self.config = config
+    def __init__(self, obs_dim: int, act_dim: int, config: AgentConfig, loss: str = "mse"):
+        self.config, self.loss = config, loss
         self.actor = Actor(obs_dim, act_dim, config.hidden, config.batch_norm)
         self.critic = Critic(obs_dim, act_dim, config.hidden, config.batch_norm, config.critic_action_layer)
         if config.target_networks:
@@ -46,8 +48,8 @@ class DDPGAgent:
             self.critic_target = copy.deepcopy(self.critic).requires_grad_(False).eval()
         else:  # the ablation of Figure 2: bootstrap from the networks being trained
             self.actor_target, self.critic_target = self.actor, self.critic
-        self.actor_opt = _adam(self.actor.parameters(), config.actor_lr)
-        self.critic_opt = _adam(_decayed_groups(self.critic, config.critic_weight_decay), config.critic_lr)
+        self.actor_opt = adam(self.actor.parameters(), config.actor_lr)
+        self.critic_opt = adam(decayed_groups(self.critic, config.critic_weight_decay), config.critic_lr)
         self._critic_params = list(self.critic.parameters())
 
     @contextmanager
@@ -88,26 +90,31 @@ class DDPGAgent:
         target = self.td_target(batch)
         q = self.critic(batch.obs, batch.action)
         td = q - target
-        weights = getattr(batch, "weights", None)  # importance weights of prioritized replay
-        critic_loss = (td * td).mean() if weights is None else (weights * td * td).mean()
+        loss = critic_loss(td, getattr(batch, "weights", None), self.loss)  # importance weights (PER) or None
+        self._critic_step(loss)
+        actor_loss = self._actor_step(batch.obs)
+        if self.config.target_networks:
+            self._soft_update(self.actor_target, self.actor)
+            self._soft_update(self.critic_target, self.critic)
+        return UpdateStats(loss.detach(), actor_loss, q.detach().mean(), td.detach())
+
+    def _critic_step(self, loss: torch.Tensor) -> None:
         self.critic_opt.zero_grad(set_to_none=True)
-        critic_loss.backward()
+        loss.backward()
         self.critic_opt.step()
 
+    def _actor_step(self, obs: torch.Tensor) -> torch.Tensor:
+        """One ascent step of the actor on Q(s, mu(s)); returns its loss, -Q's mean."""
         # The actor step needs dQ/da only: freezing the critic skips its weight gradients.
         for p in self._critic_params:
             p.requires_grad_(False)
-        actor_loss = -self.critic(batch.obs, self.actor(batch.obs)).mean()
+        actor_loss = -self.critic(obs, self.actor(obs)).mean()
         self.actor_opt.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.actor_opt.step()
         for p in self._critic_params:
             p.requires_grad_(True)
-
-        if self.config.target_networks:
-            self._soft_update(self.actor_target, self.actor)
-            self._soft_update(self.critic_target, self.critic)
-        return UpdateStats(critic_loss.detach(), actor_loss.detach(), q.detach().mean(), td.detach())
+        return actor_loss.detach()
 
     def state_dict(self) -> dict:
         state = {"actor": self.actor.state_dict(), "critic": self.critic.state_dict(),

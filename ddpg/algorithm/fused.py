@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from ddpg.algorithm.critic_loss import loss_and_gradient
 from ddpg.algorithm.device import resolve_bf16
 from ddpg.algorithm.stacked import StackedAdam, StackedMLP
 from ddpg.algorithm.update_stats import UpdateStats
@@ -21,11 +22,13 @@ from ddpg.configuration.models import AgentConfig
 
 
 def check_fusable(configs: list[AgentConfig]) -> None:
-    """ValueError unless ``configs`` can share one fused update: one network shape, no batch norm."""
-    hidden, action_layer = configs[0].hidden, configs[0].critic_action_layer
-    if (any(c.hidden != hidden or c.critic_action_layer != action_layer for c in configs)
+    """ValueError unless ``configs`` can share one fused update: one network shape and
+    algorithm, no batch norm."""
+    first = configs[0]
+    if (any((c.hidden, c.critic_action_layer, c.algorithm) != (first.hidden, first.critic_action_layer,
+                                                                first.algorithm) for c in configs)
             or any(c.batch_norm for c in configs)):
-        raise ValueError("fused agents need one network shape and no batch normalization")
+        raise ValueError("fused agents need one network shape, one algorithm and no batch normalization")
 
 
 class StackedPolicy:
@@ -55,29 +58,45 @@ class StackedPolicy:
         return self.actor.is_finite() and self.critic.is_finite()
 
 
+def huber_rows(losses: list[str], device) -> bool | torch.Tensor:
+    """``loss_and_gradient``'s ``huber`` for rows with these losses: one bool when they agree."""
+    if len(set(losses)) == 1:
+        return losses[0] == "huber"
+    return torch.tensor([loss == "huber" for loss in losses], device=device).view(-1, 1)
+
+
 class FusedDDPG(StackedPolicy):
     """K DDPG agents of one network shape (``check_fusable``), updated together: built by
     ``ddpg.algorithm.build.make_fused``. Learning rates, the critic's weight decay, gamma and
-    tau may differ per member."""
+    tau may differ per member, and so may the critic's loss (``losses``, "mse" or "huber"
+    each; default all "mse").
+
+    ``critics_per_member`` critics each (TD3 has two): the critic stack holds every member's
+    first critic, then every member's second, so member k's are rows k and K + k."""
+
+    critics_per_member = 1
 
     def __init__(self, obs_dim: int, act_dim: int, configs: list[AgentConfig], actor: StackedMLP,
-                 critic: StackedMLP, bf16_hidden: bool):
+                 critic: StackedMLP, bf16_hidden: bool, losses: list[str] | None = None):
         check_fusable(configs)
         actor.bf16_hidden = critic.bf16_hidden = bf16_hidden
         super().__init__(obs_dim, act_dim, actor, critic)
         self.configs = configs
+        self.losses = list(losses) if losses is not None else ["mse"] * len(configs)
+        critic_configs = configs * self.critics_per_member
+        self._huber = huber_rows(self.losses * self.critics_per_member, self.device)
         self.target_networks = all(c.target_networks for c in configs)
         if not self.target_networks and any(c.target_networks for c in configs):
             raise ValueError("fused agents need target networks on for all members or none")
         self.actor_target = self.actor.clone() if self.target_networks else self.actor
         self.critic_target = self.critic.clone() if self.target_networks else self.critic
         self.gamma = torch.tensor([c.gamma for c in configs], dtype=torch.float32, device=self.device).view(-1, 1)
-        taus = [c.tau for c in configs]
-        self.actor_tau, self.critic_tau = (taus[0] if len(set(taus)) == 1 else net.per_member(torch.tensor(taus))
-                                           for net in (actor, critic))
+        self.actor_tau, self.critic_tau = (
+            taus[0] if len(set(taus)) == 1 else net.per_member(torch.tensor(taus))
+            for net, taus in ((actor, [c.tau for c in configs]), (critic, [c.tau for c in critic_configs])))
         self.actor_opt = StackedAdam(self.actor, [c.actor_lr for c in configs])
-        self.critic_opt = StackedAdam(self.critic, [c.critic_lr for c in configs],
-                                      [c.critic_weight_decay for c in configs])
+        self.critic_opt = StackedAdam(self.critic, [c.critic_lr for c in critic_configs],
+                                      [c.critic_weight_decay for c in critic_configs])
         self._actor_grad = torch.empty_like(self.actor.flat)
         self._critic_grad = torch.empty_like(self.critic.flat)
 
@@ -86,7 +105,7 @@ class FusedDDPG(StackedPolicy):
         """One population of the given (fresh, never updated) agents, in order."""
         configs = [c for p in parts for c in p.configs]
         return cls(parts[0].obs_dim, parts[0].act_dim, configs, StackedMLP.concat([p.actor for p in parts]),
-                   StackedMLP.concat([p.critic for p in parts]), resolve_bf16(configs))
+                   concat_critics(parts), resolve_bf16(configs), [loss for p in parts for loss in p.losses])
 
     def member(self, k: int) -> StackedPolicy:
         return StackedPolicy(self.obs_dim, self.act_dim, self.actor.member(k), self.critic.member(k))
@@ -105,27 +124,35 @@ class FusedDDPG(StackedPolicy):
             obs, action, reward, next_obs, terminated = (
                 t.to(self.device, non_blocking=True) for t in (obs, action, reward, next_obs, terminated))
             weights = None if weights is None else weights.to(self.device, non_blocking=True)
-        batch = obs.shape[1]
         target = self.td_target(next_obs, reward, terminated)
+        q, td, critic_loss = self._critic_step(obs, action, target, weights)
+        actor_loss = self._actor_step(obs, self.critic)
+        if self.target_networks:
+            self._soft_update_targets()
+        return UpdateStats(critic_loss, actor_loss, q.mean(dim=(1, 2)), td)
 
+    def _critic_step(self, obs, action, target, weights):
+        """Regress every critic row to ``target`` (rows, B); returns Q, the TD errors and the loss."""
         q, inputs = self.critic.forward(obs, action, keep=True)
         td = q.squeeze(-1) - target
-        weighted = td if weights is None else td * weights
-        critic_loss = (weighted * td).mean(dim=1)
-        self.critic.backward((weighted * (2.0 / batch)).unsqueeze(-1), q, inputs, self._critic_grad)
+        critic_loss, grad = loss_and_gradient(td, weights, self._huber)
+        self.critic.backward(grad.unsqueeze(-1), q, inputs, self._critic_grad)
         self.critic_opt.step(self._critic_grad)
+        return q, td, critic_loss
 
+    def _actor_step(self, obs, critic: StackedMLP) -> torch.Tensor:
+        """One ascent step of every actor on ``critic``'s Q(s, mu(s)); returns -Q's mean per member."""
         mu, actor_inputs = self.actor.forward(obs, keep=True)
-        q_pi, critic_inputs = self.critic.forward(obs, mu, keep=True)
-        grad_q = torch.full_like(q_pi, -1.0 / batch)
-        grad_a = self.critic.backward(grad_q, q_pi, critic_inputs)
+        q_pi, critic_inputs = critic.forward(obs, mu, keep=True)
+        grad_q = torch.full_like(q_pi, -1.0 / obs.shape[1])
+        grad_a = critic.backward(grad_q, q_pi, critic_inputs)
         self.actor.backward(grad_a, mu, actor_inputs, self._actor_grad)
         self.actor_opt.step(self._actor_grad)
+        return -q_pi.mean(dim=(1, 2))
 
-        if self.target_networks:
-            self.actor_target.flat.lerp_(self.actor.flat, self.actor_tau)
-            self.critic_target.flat.lerp_(self.critic.flat, self.critic_tau)
-        return UpdateStats(critic_loss, -q_pi.mean(dim=(1, 2)), q.mean(dim=(1, 2)), td)
+    def _soft_update_targets(self) -> None:
+        self.actor_target.flat.lerp_(self.actor.flat, self.actor_tau)
+        self.critic_target.flat.lerp_(self.critic.flat, self.critic_tau)
 
     # -- one member in the layout of ddpg.algorithm.agent.DDPGAgent.state_dict ----------------------
     def member_state_dict(self, k: int) -> dict:
@@ -145,6 +172,14 @@ class FusedDDPG(StackedPolicy):
         if self.target_networks:
             self.actor_target.load_member_state_dict(k, state["actor_target"])
             self.critic_target.load_member_state_dict(k, state["critic_target"])
+
+
+def concat_critics(parts: list[FusedDDPG]) -> StackedMLP:
+    """The parts' critic stacks as one, in ``FusedDDPG``'s layout: every first critic, then
+    every second."""
+    per = parts[0].critics_per_member
+    rows = [p.critic.members_between(j * p.members, (j + 1) * p.members) for j in range(per) for p in parts]
+    return StackedMLP.concat(rows)
 
 
 class MemberAgent:

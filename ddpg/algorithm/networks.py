@@ -67,13 +67,18 @@ class Critic(nn.Module):
 
 
 def stacked_networks(obs_dim: int, act_dim: int, configs, device) -> tuple[StackedMLP, StackedMLP]:
-    """K actors and critics of ``configs[0]``'s shape as stacks, for the fused update. They are
-    initialised through the nn.Modules above, so a fused run starts from the same weights (and
-    consumes the same random numbers) as the autograd reference."""
+    """K actors and critics of ``configs[0]``'s shape as stacks, for the fused update: with TD3,
+    two critics each, every member's first critic then every member's second. They are
+    initialised through the nn.Modules above, member by member, so a fused run starts from the
+    same weights (and consumes the same random numbers) as the autograd reference."""
     hidden, action_layer = configs[0].hidden, configs[0].critic_action_layer
-    modules = [(Actor(obs_dim, act_dim, hidden), Critic(obs_dim, act_dim, hidden, action_layer=action_layer))
-               for _ in configs]
-    actor = StackedMLP.from_modules([a for a, _ in modules], tanh=True, device=device)
-    critic = StackedMLP.from_modules([c for _, c in modules], tanh=False, device=device,
+    twins = 2 if configs[0].algorithm == "td3" else 1
+    actors, critics = [], [[] for _ in range(twins)]
+    for _ in configs:
+        actors.append(Actor(obs_dim, act_dim, hidden))
+        for row in critics:
+            row.append(Critic(obs_dim, act_dim, hidden, action_layer=action_layer))
+    actor = StackedMLP.from_modules(actors, tanh=True, device=device)
+    critic = StackedMLP.from_modules([c for row in critics for c in row], tanh=False, device=device,
                                      side_layer=action_layer - 1, side_width=act_dim)
     return actor, critic

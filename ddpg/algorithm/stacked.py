@@ -175,12 +175,16 @@ class StackedMLP:
 
     def member(self, k: int) -> "StackedMLP":
         """Member k alone, as views (no flat tensor of its own): it sees every update of the stack."""
+        return self.members_between(k, k + 1)
+
+    def members_between(self, start: int, stop: int) -> "StackedMLP":
+        """Members start, ..., stop - 1, as views, like ``member``."""
         view = object.__new__(StackedMLP)
-        view.sizes, view.members, view.tanh, view.bf16_hidden = self.sizes, 1, self.tanh, self.bf16_hidden
+        view.sizes, view.members, view.tanh, view.bf16_hidden = self.sizes, stop - start, self.tanh, self.bf16_hidden
         view.side_layer, view.side_width = self.side_layer, self.side_width
         view.flat = None
-        view.weights = [w[k:k + 1] for w in self.weights]
-        view.biases = [b[k:k + 1] for b in self.biases]
+        view.weights = [w[start:stop] for w in self.weights]
+        view.biases = [b[start:stop] for b in self.biases]
         return view
 
     @classmethod

@@ -65,7 +65,15 @@ class NoiseConfig(_Model):
 
 
 class AgentConfig(_Model):
-    """The networks and the DDPG update.
+    """The networks and the update: DDPG's, or TD3's (``algorithm``).
+
+    TD3 (Fujimoto, van Hoof and Meger 2018) changes DDPG's update in three ways, and only
+    ``algorithm = "td3"`` reads the fields that set them: a second critic, the target taking
+    the smaller of the two target critics' values; target policy smoothing, Gaussian noise of
+    std ``policy_noise`` clipped to ±``noise_clip`` added to the target actor's action (in the
+    actor's [-1, 1] scale, then clipped to it); and the actor and every target network updated
+    once per ``policy_delay`` critic updates. The actor ascends the first critic, and the
+    evaluations' value check reads the first critic too.
 
     ``critic_weight_decay`` is the L2 penalty on the critic of the paper (Lillicrap et al. 2015,
     section 7: 1e-2), coupled as torch's ``Adam(weight_decay=...)`` couples it: ``decay * w``
@@ -80,6 +88,9 @@ class AgentConfig(_Model):
     only the layers before the action joins (the state input and h1), as the paper did.
     """
 
+    algorithm: Literal["ddpg", "td3"] = Field(
+        "ddpg", description="the update: ddpg (Lillicrap et al. 2015) or td3 (Fujimoto et al. 2018)",
+    )
     hidden: list[Annotated[int, Field(ge=1, le=4096)]] = Field(
         default_factory=lambda: [256, 256], min_length=1, max_length=8,
         description="hidden layer widths of actor and critic",
@@ -98,6 +109,13 @@ class AgentConfig(_Model):
     tau: float = Field(0.005, gt=0, le=1, description="soft target update rate")
     batch_size: int = Field(256, ge=1, le=65_536, description="transitions per update")
     target_networks: bool = Field(True, description="off: bootstrap from the online networks")
+    policy_noise: float = Field(
+        0.2, ge=0, le=10, description="td3: std of the target policy smoothing noise, in the [-1, 1] action scale",
+    )
+    noise_clip: float = Field(0.5, ge=0, le=10, description="td3: the smoothing noise is clipped to ± this")
+    policy_delay: int = Field(
+        2, ge=1, le=1_000, description="td3: critic updates per actor and target-network update",
+    )
     batch_norm: bool = Field(False, description="batch normalization in actor and critic")
     noise: NoiseConfig = Field(default_factory=NoiseConfig, description="exploration noise")
     implementation: Literal["fused", "autograd"] | None = Field(
@@ -117,6 +135,9 @@ class AgentConfig(_Model):
             raise ValueError("agent.implementation 'fused' has no batch normalization; use 'autograd'")
         if self.device == "cuda" and self.resolved_implementation != "fused":
             raise ValueError("agent.device 'cuda' needs the fused update (no batch_norm, implementation fused)")
+        if self.algorithm == "td3" and not self.target_networks:
+            raise ValueError("agent.algorithm 'td3' needs target networks (agent.target_networks true): its "
+                             "target takes the smaller of two target critics")
         if self.critic_action_layer > len(self.hidden):
             raise ValueError(f"agent.critic_action_layer {self.critic_action_layer} needs at least "
                              f"{self.critic_action_layer} hidden layers in agent.hidden (got {len(self.hidden)})")

@@ -1,5 +1,5 @@
 """K independent DDPG agents trained in one process: one env, buffer, strategy, noise and
-random streams each, and one batched update for all of them (``ddpg.algorithm.fused``).
+random streams each, and one batched update for all of them (``ddpg.algorithm.fused``, ``fused_td3``).
 
 Each member is a ``Trainer`` whose agent is a view into the shared ``FusedDDPG``, so a
 member behaves, checkpoints and resumes like a single run; with K = 1 it *is* one.
@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ddpg.algorithm.fused import FusedDDPG, MemberAgent
+from ddpg.algorithm.fused import MemberAgent
 from ddpg.configuration.models import RunConfig
 from ddpg.run.events import Event
 from ddpg.run.population_rules import check_population
@@ -29,7 +29,8 @@ class Population:
         # Each Trainer seeds torch with its member's seed before building its networks, so
         # member k starts from the weights its own single run would start from.
         self.members = [Trainer(c, d) for c, d in zip(configs, dirs)]
-        self.fused = FusedDDPG.concat([m.agent.fused for m in self.members])
+        parts = [m.agent.fused for m in self.members]
+        self.fused = type(parts[0]).concat(parts)  # FusedDDPG or FusedTD3: one algorithm (check_population)
         for k, member in enumerate(self.members):
             member.agent = MemberAgent(self.fused, k)
 

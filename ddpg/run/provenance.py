@@ -48,6 +48,9 @@ def provenance(config: RunConfig, runs_dir: Path | None = None) -> dict[str, Any
         "precision": resolved_precision(config.agent),
         "cpu_bf16": bf16_products_available(),
         "device": config.agent.device,
+        # The critic's loss follows from the strategy (StrategyModel.critic_loss), not a field.
+        "critic_loss": config.buffer.strategy.critic_loss,
+        "value_critic": "first of two" if config.agent.algorithm == "td3" else "the only one",
         "torch": _version("torch"),
         "gymnasium": _version("gymnasium"),
         "numpy": _version("numpy"),

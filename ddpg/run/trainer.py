@@ -151,7 +151,7 @@ class Trainer:
         obs_dim = int(np.prod(self.env.observation_space.shape))
         self.act_dim = int(np.prod(space.shape))
         self.obs_dim = obs_dim
-        self.agent = make_agent(obs_dim, self.act_dim, config.agent)
+        self.agent = make_agent(obs_dim, self.act_dim, config.agent, config.buffer.strategy.critic_loss)
         spec = self.env.spec
         self.buffer = make_buffer(
             config.buffer.strategy, config.buffer.size, obs_dim, self.act_dim, seed + _BUFFER_SEED_OFFSET,
