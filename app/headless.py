@@ -57,9 +57,16 @@ def summary_table(store: RunStore, run_id: str, summary: RunSummary) -> Table:
     if evals:
         e = evals[-1]
         episodes = len(json.loads(e["returns_json"]))
-        table.add_row("final eval", f"{show_number(e['mean_return'])} ± {show_number(e['std_return'])} ({episodes} episodes)")
-        table.add_row("best eval", show_number(run.best_eval))
+        table.add_row("last eval", f"{show_number(e['mean_return'])} ± {show_number(e['std_return'])} "
+                                   f"({episodes} episodes, step {e['step']:,})")
+        at = f" (step {run.best_step:,})" if run.best_step is not None else ""
+        table.add_row("best eval", show_number(run.best_eval) + at)
         table.add_row("Q estimate / observed", f"{show_number(e['q_estimate'])} / {show_number(e['discounted_return'])}")
+    for policy, row in sorted(store.final_evals(run_id).items(), key=lambda item: item[0] != "final"):
+        # The scores to report: each kept policy on fresh episodes (train.final_eval_episodes).
+        table.add_row(f"{policy} policy", f"{show_number(row['mean_return'])} [{show_number(row['low'])}, "
+                                          f"{show_number(row['high'])}] ({row['episodes']} fresh episodes, "
+                                          f"step {row['step']:,})")
     return table
 
 

@@ -121,7 +121,10 @@ def test_fail_below_exits_3_and_keeps_the_run(runs_dir):
 def test_summary_table_is_printed_without_json(runs_dir):
     out = run_cli("run", "--no-ui", "--steps", "400", *TINY, runs_dir=runs_dir)
     assert out.returncode == 0, out.stderr
-    assert "status" in out.stdout and "finished" in out.stdout and "final eval" in out.stdout
+    assert "status" in out.stdout and "finished" in out.stdout and "last eval" in out.stdout
+    # The scores to report are the final evaluations', on fresh episodes, not the last periodic one's.
+    (final,) = [line for line in out.stdout.splitlines() if "final policy" in line]
+    assert "fresh episodes, step 400" in final
 
 
 def test_export_and_runs_refuse_bad_ids(runs_dir, tmp_path):

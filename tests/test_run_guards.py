@@ -81,7 +81,7 @@ def test_run_without_a_terminal_on_both_ends_trains_headless_without_no_ui(runs_
         if proc.poll() is None:
             proc.kill()
     assert ALTERNATE_SCREEN not in stdout
-    assert "final eval" in stdout  # the headless summary table
+    assert "last eval" in stdout  # the headless summary table
     run = only_run(runs_dir)
     assert run.status == "finished" and run.steps == 200
 
