@@ -24,7 +24,8 @@ PASSED_THROUGH = {name for name, c in COMMANDS.items() if not c.add_help_option}
 
 # The bracketed notes Rich markup used to swallow, by command.
 NOTES = {
-    "run": ["[default: $DDPG_TUI_RUNS_DIR or ./runs]", "[cpu]", "[the preset's, or 0]", "[default: 1; 1<=x<=256]"],
+    "run": ["[default: $DDPG_TUI_RUNS_DIR or ./runs]", "[cpu]", "[the preset's, or 0]", "[the preset's, or ddpg]",
+            "[default: 1; 1<=x<=256]"],
     "sweep": ["[one per core]", "[a local Ray]", "[the grid's]", "[default: local]", "[1<=x<=10000]"],
     "compare": ["[default: 0; x>=0]"],
 }
@@ -127,6 +128,7 @@ def complete(monkeypatch, words: str) -> list[str]:
 def test_completion_through_the_entry_point(monkeypatch, runs_dir):
     assert complete(monkeypatch, "ddpg-tui run --preset pen") == [n for n in preset_names() if n.startswith("pen")]
     assert complete(monkeypatch, "ddpg-tui run --device ") == ["cpu", "cuda"]
+    assert complete(monkeypatch, "ddpg-tui run --algorithm ") == ["ddpg", "td3"]
     assert complete(monkeypatch, "ddpg-tui sweep ") == grid_names() and "seed-figure1" in grid_names()
     make_sweep(runs_dir)
     run_ids = [run_id for run_id, _ in complete_run_ids(SimpleNamespace(params={"runs_dir": runs_dir}))]

@@ -10,11 +10,17 @@ from ddpg.configuration.models import RunConfig
 from ddpg.configuration.presets import PresetError, describe_errors, field_overrides, parse_set
 
 
-def flag_overrides(env=None, strategy_params=None, buffer_size=None, episodes=None, steps=None, seed=None) -> dict:
+def flag_overrides(env=None, strategy_params=None, buffer_size=None, episodes=None, steps=None, seed=None,
+                   algorithm=None, device=None) -> dict:
+    """The flags' layer; ``algorithm`` and ``device`` as their choices (``app.cli.options``) or None."""
     if episodes is not None and steps is not None:
         fail("invalid options", ["--episodes and --steps: give one budget, not both"])
     budget = ("episodes", episodes) if episodes is not None else ("steps", steps) if steps is not None else None
-    return field_overrides(env=env, strategy_params=strategy_params, buffer_size=buffer_size, budget=budget, seed=seed)
+    flags = field_overrides(env=env, algorithm=algorithm.value if algorithm else None, strategy_params=strategy_params,
+                            buffer_size=buffer_size, budget=budget, seed=seed)
+    if device is not None:
+        flags.setdefault("agent", {})["device"] = device.value
+    return flags
 
 
 def resolve_config(preset, strategy, flags: dict, sets: list[str]) -> RunConfig:

@@ -17,14 +17,22 @@ from ddpg.configuration.models import AgentConfig
 from ddpg.configuration.spaces import PRUNERS
 
 
-def choice_enum(name: str, values) -> type[enum.Enum]:
-    """A Click choice from the tuple of values its home declares."""
-    return enum.Enum(name, {value: value for value in values}, type=str)
+def choice_enum(name: str, values, config_field: str | None = None) -> type[enum.Enum]:
+    """A Click choice from the tuple of values its home declares; ``config_field``, the field
+    it sets, is named when a value is not one of them (``app.cli.words``)."""
+    kinds = enum.Enum(name, {value: value for value in values}, type=str)
+    kinds.config_field = config_field
+    return kinds
 
 
-StrategyKind = choice_enum("StrategyKind", strategies.kinds())
+def _agent_choices(field: str) -> tuple[str, ...]:
+    return get_args(AgentConfig.model_fields[field].annotation)
 
-Device = choice_enum("Device", get_args(AgentConfig.model_fields["device"].annotation))
+
+StrategyKind = choice_enum("StrategyKind", strategies.kinds(), "buffer.strategy.kind")
+
+Algorithm = choice_enum("Algorithm", _agent_choices("algorithm"), "agent.algorithm")
+Device = choice_enum("Device", _agent_choices("device"), "agent.device")
 SweepBackend = choice_enum("SweepBackend", ("local", "ray"))
 CompareMetric = choice_enum("CompareMetric", METRICS)
 PrimaryTest = choice_enum("PrimaryTest", PRIMARY_TESTS)

@@ -11,8 +11,8 @@ from pydantic import ValidationError
 from app.cli.completion import complete_run_ids
 from app.cli.configs import check_preflight, flag_overrides, resolve_config
 from app.cli.exits import EXIT_FAILED, exit_for, fail
-from app.cli.options import (FAIL_BELOW, JSON, NO_TENSORBOARD, RUNS_DIR, TENSORBOARD, Device, StrategyKind, choices,
-                             episodes_option, interactive, runs_dir_option, set_option, steps_option,
+from app.cli.options import (FAIL_BELOW, JSON, NO_TENSORBOARD, RUNS_DIR, TENSORBOARD, Algorithm, Device, StrategyKind,
+                             choices, episodes_option, interactive, runs_dir_option, set_option, steps_option,
                              tensorboard_option)
 from app.cli.root import app, open_dashboard
 from app.cli.ids import full_id
@@ -30,6 +30,11 @@ def run(
     preset: Optional[str] = typer.Option(None, "--preset", "-p", metavar="NAME|FILE", autocompletion=preset_names,
                                          help="Preset name (`ddpg-tui presets`) or path to a TOML file."),
     env: Optional[str] = typer.Option(None, "--env", metavar="ENV_ID", help="Gymnasium env id (continuous actions)."),
+    algorithm: Optional[Algorithm] = typer.Option(
+        None, "--algorithm", metavar=choices(Algorithm),
+        help="The update: ddpg or td3 (agent.algorithm) [the preset's, or ddpg]. td3 also reads "
+             "agent.policy_noise, agent.noise_clip and agent.policy_delay, which --set sets.",
+    ),
     strategy: Optional[StrategyKind] = typer.Option(None, "--strategy", metavar=choices(StrategyKind),
                                                     help="Buffer sampling strategy."),
     buffer_size: Optional[int] = typer.Option(None, "--buffer-size", metavar="N", help="Replay capacity (transitions)."),
@@ -56,9 +61,8 @@ def run(
     **strategy_params,  # a flag per strategy parameter (with_strategy_flags)
 ) -> None:
     """Train one run from a preset and/or flags: in the dashboard's live view, or headless."""
-    flags = flag_overrides(env, given_parameters(strategy_params), buffer_size, episodes, steps, seed)
-    if device is not None:
-        flags["agent"] = {"device": device.value}
+    flags = flag_overrides(env, given_parameters(strategy_params), buffer_size, episodes, steps, seed,
+                           algorithm=algorithm, device=device)
     config = resolve_config(preset, strategy, flags, set_)
     check_preflight(config)
     tensorboard = tensorboard_option(tensorboard, no_tensorboard)

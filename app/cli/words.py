@@ -1,6 +1,7 @@
 """The command line in its own words: an argument shows as ``RUN_ID...`` or ``[GRID]`` in the
 usage line and without a Python type (``<list[str]>``) in the help; a choice that is not one
-says which are, in the help's style, and the nearest to what was typed."""
+says which are, in the help's style, the nearest to what was typed, and the config field the
+option sets (``app.cli.options.choice_enum``), as ``--set`` of that field would."""
 
 from __future__ import annotations
 
@@ -22,8 +23,10 @@ def _suggesting(param, process_value, ctx, value):
         names = [c.value if isinstance(c, enum.Enum) else str(c) for c in param.type_descriptor.choices or ()]
         given = [v for v in (value if isinstance(value, (list, tuple)) else [value]) if v not in names]
         typed = str(given[0]) if given else str(value)
+        field = getattr(param.type_descriptor.annotation, "config_field", None)
+        hint = f"{param.get_error_hint()} ({field})" if field else None
         raise typer.BadParameter(f"{typed!r} is not one of {'|'.join(names)}{did_you_mean(typed, names)}",
-                                 ctx=ctx, param=param) from None
+                                 ctx=ctx, param=param, param_hint=hint) from None
 
 
 class WordsOption(TyperOption):

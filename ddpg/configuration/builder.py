@@ -25,8 +25,8 @@ LAYERS = (
                "it opened"),
     ("grid/space `[set]`", "a grid's or a space's `[set]` table, then the grid's axis values or the trial's "
                            "sampled values"),
-    ("flags", "`--env`, `--strategy` and its parameters' flags, `--buffer-size`, `--episodes`/`--steps`, "
-              "`--seed`, `--device`; the form's fields"),
+    ("flags", "`--env`, `--algorithm`, `--strategy` and its parameters' flags, `--buffer-size`, "
+              "`--episodes`/`--steps`, `--seed`, `--device`; the form's fields"),
     ("`--set`", "each `--set FIELD=VALUE`, in the order given; the form's extra field"),
 )
 _BUDGETS = {"steps": "episodes", "episodes": "steps"}

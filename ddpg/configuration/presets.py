@@ -97,15 +97,20 @@ def flat_fields(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
-def field_overrides(*, env: str | None = None, strategy_params: dict[str, Any] | None = None,
+def field_overrides(*, env: str | None = None, algorithm: str | None = None,
+                    algorithm_params: dict[str, Any] | None = None, strategy_params: dict[str, Any] | None = None,
                     buffer_size: Any = None, budget: tuple[str, Any] | None = None,
                     seed: Any = None) -> dict[str, Any]:
     """The override that the CLI's flags and the dashboard form's fields stand for; a None
-    leaves that field as the preset has it. ``budget``: ("steps" or "episodes", its value),
-    which drops the other budget."""
+    leaves that field as the preset has it. ``algorithm_params``: fields of ``agent`` that the
+    algorithm reads (td3's ``policy_delay``, say). ``budget``: ("steps" or "episodes", its
+    value), which drops the other budget."""
     out: dict[str, Any] = {}
     if env is not None:
         out["env"] = {"id": env}
+    agent = {**({"algorithm": algorithm} if algorithm is not None else {}), **(algorithm_params or {})}
+    if agent:
+        out["agent"] = agent
     buffer: dict[str, Any] = {}
     if buffer_size is not None:
         buffer["size"] = buffer_size

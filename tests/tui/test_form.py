@@ -27,6 +27,10 @@ def test_values_round_trip_through_the_form():
     (dict(buffer_size="-5"), "buffer_size", "buffer.size"),
     (dict(extra="agent.tau=2"), "extra", "agent.tau"),
     (dict(extra="oops"), "extra", "expected dotted.field=value"),
+    (dict(algorithm="td3", policy_delay="0"), "policy_delay", "agent.policy_delay: Input should be greater than"),
+    (dict(algorithm="td3", noise_clip="-1"), "noise_clip", "agent.noise_clip"),
+    (dict(algorithm="td3", policy_noise="lots"), "policy_noise", "agent.policy_noise"),
+    (dict(algorithm="ddpg", extra="agent.policy_delay=0"), "extra", "agent.policy_delay"),  # no TD3 field shown
 ])
 def test_each_error_goes_to_its_field_in_the_models_words(change, field, words):
     base = values_from_config(build_config("pendulum-uniform"))
@@ -34,6 +38,18 @@ def test_each_error_goes_to_its_field_in_the_models_words(change, field, words):
     assert not result.valid and result.config is None
     assert words in " ".join(result.errors[field])
     assert set(result.errors) == {field}
+
+
+def test_a_td3_config_round_trips_and_only_td3_reads_its_fields():
+    td3 = {"agent": {"algorithm": "td3", "policy_noise": 0.3, "policy_delay": 4}}
+    config = build_config("pendulum-stratified", td3)
+    values = values_from_config(config)
+    assert (values.algorithm, values.algorithm_params) == ("td3", {"policy_noise": "0.3", "noise_clip": "0.5",
+                                                                    "policy_delay": "4"})
+    result = validate(load_preset("pendulum-stratified"), values)
+    assert result.valid and result.config == config
+    ddpg = validate(load_preset("pendulum-stratified"), values.with_(algorithm="ddpg", policy_delay="9")).config
+    assert (ddpg.agent.algorithm, ddpg.agent.policy_delay) == ("ddpg", 2)
 
 
 def test_a_strategy_switch_starts_from_that_strategys_defaults():

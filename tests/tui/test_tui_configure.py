@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from textual.widgets import Button, Input, Select
-from tui_helpers import run_async
+from textual.widgets import Button, Input, Label, Select
+from tui_helpers import run_async, wait_for
 
 from app.tui.app import make_app
 from app.tui.screens.configure import ConfigureScreen
@@ -177,3 +177,68 @@ def test_keys_typed_right_after_tab_land_in_the_field_tab_moved_to(runs_dir):
     budget_value, seed_value, focused = run_async(scenario())
     assert seed_value == "42" and "42" not in budget_value
     assert focused.id == "seed"
+
+
+def test_td3_shows_its_fields_each_with_its_own_errors_and_ddpg_hides_them(runs_dir):
+    td3_fields = ("policy_noise", "noise_clip", "policy_delay")
+
+    async def scenario():
+        app = make_app(runs_dir)
+        async with app.run_test(size=(100, 40)) as pilot:
+            form = app.screen
+            start = form.query_one("#start", Button)
+            assert form.query_one("#algorithm", Select).value == "ddpg"
+            assert not any(form.query_one(f"#row-{name}").display for name in td3_fields)
+
+            form.query_one("#algorithm", Select).value = "td3"
+            await wait_for(pilot, lambda: form.query_one("#row-policy_delay").display, what="the TD3 fields")
+            assert all(form.query_one(f"#row-{name}").display for name in td3_fields)
+            labels = [str(form.query_one(f"#row-{name}").query_one(Label).render()) for name in td3_fields]
+            assert labels == ["Policy noise", "Noise clip", "Policy delay"]
+            defaults = [str(form.query_one(f"#{name}-default").render()) for name in td3_fields]
+            assert defaults == ["default 0.2", "default 0.5", "default 2"]
+
+            delay = form.query_one("#policy_delay", Input)
+            delay.focus()
+            delay.value = ""
+            await pilot.press("0")
+            await wait_for(pilot, lambda: "policy_delay" in form.result.errors, what="the bad policy delay")
+            assert start.disabled
+            assert delay.has_class("-invalid")
+            assert "agent.policy_delay: Input should be greater than or equal to 1" in field_error(form, "policy_delay")
+            assert field_error(form, "policy_noise") == field_error(form, "extra") == ""
+
+            form.query_one("#policy_noise", Input).value = "0.3"
+            await pilot.press("backspace", "3")
+            await wait_for(pilot, lambda: form.result.valid and form.result.config.agent.policy_delay == 3,
+                           what="the fixed policy delay")
+            assert not start.disabled
+            assert not delay.has_class("-invalid") and field_error(form, "policy_delay") == ""
+            agent = form.result.config.agent
+            assert (agent.algorithm, agent.policy_noise, agent.noise_clip, agent.policy_delay) == ("td3", 0.3, 0.5, 3)
+
+            form.query_one("#algorithm", Select).value = "ddpg"
+            await wait_for(pilot, lambda: not form.query_one("#row-policy_delay").display, what="ddpg's form")
+            assert not any(form.query_one(f"#row-{name}").display for name in td3_fields)
+            assert form.result.config.agent.algorithm == "ddpg"
+            assert form.result.config.agent.policy_delay == 2  # a hidden field sets nothing
+
+    run_async(scenario())
+
+
+def test_a_td3_runs_config_fills_the_algorithm_and_its_fields(runs_dir):
+    config = build_config("pendulum-softmax", {"agent": {"algorithm": "td3", "policy_delay": 5, "noise_clip": 0.25}})
+
+    async def scenario():
+        app = make_app(runs_dir)
+        async with app.run_test(size=(100, 40)) as pilot:
+            await app.push_screen(ConfigureScreen(config=config))
+            form = app.screen
+            await wait_for(pilot, lambda: form.result.valid, what="the filled form")
+            assert form.query_one("#algorithm", Select).value == "td3"
+            assert form.query_one("#row-policy_delay").display
+            assert (form.query_one("#policy_delay", Input).value, form.query_one("#noise_clip", Input).value) == (
+                "5", "0.25")
+            assert form.result.config == config
+
+    run_async(scenario())

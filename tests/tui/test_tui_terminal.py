@@ -74,8 +74,9 @@ def test_keys_start_a_preset_the_charts_fill_and_q_quits(tmp_path):
         wait_screen(session, lambda s: "pendulum-stratified" in s, what="the preset search")
         keys(session, "Enter")
         wait_screen(session, lambda s: "stratified sampling" in s, what="the preset's description")
-        # Focus order with a stratified preset: env, env list, strategy, x, ratio, size, budget kind, budget
-        keys(session, *["Tab"] * 8, "End", "C-u")
+        # Focus order with a stratified DDPG preset: env, env list, algorithm, strategy, x, ratio, size,
+        # budget kind, budget
+        keys(session, *["Tab"] * 9, "End", "C-u")
         # Long enough (a few seconds) that the poll below sees the run while it trains.
         keys(session, "10000", literal=True)
         keys(session, "Tab", "Tab")

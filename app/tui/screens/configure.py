@@ -14,8 +14,8 @@ from textual.screen import Screen
 from textual.suggester import SuggestFromList
 from textual.widgets import Button, Footer, Input, Label, Select, Static
 
-from app.tui.form import (BUDGET_KINDS, FormResult, FormValues, param_names, strategy_fields, validate,
-                          values_from_config)
+from app.tui.form import (ALGORITHMS, BUDGET_KINDS, DEFAULT_ALGORITHM, FormResult, FormValues, algorithm_fields,
+                          algorithm_param_names, param_names, strategy_fields, validate, values_from_config)
 from ddpg import strategies
 from ddpg.configuration.builder import build_config
 from ddpg.configuration.models import RunConfig
@@ -23,7 +23,7 @@ from ddpg.configuration.presets import PresetError, describe_errors, load_preset
 from ddpg.envs.make import continuous_env_ids
 from ddpg.run.preflight import PreflightError, preflight
 
-# form field -> (label, placeholder); a strategy's parameter fields come from its model
+# form field -> (label, placeholder); a strategy's or an algorithm's parameter fields come from its model
 TEXT_FIELDS = {
     "env": ("Environment", "any continuous-action gymnasium id"),
     "buffer_size": ("Buffer size", "transitions"),
@@ -65,6 +65,12 @@ class ConfigureScreen(Screen):
         label = TEXT_FIELDS.get(name, (name.title(), ""))[0]
         return Horizontal(Label(label, classes="field-label"), *widgets, id=f"row-{name}", classes="field-row")
 
+    def _param_rows(self, names) -> ComposeResult:
+        """A row per parameter, its label, hint and default filled in once its owner is selected."""
+        for name in names:
+            yield self._row(name, Input(id=name, compact=True), Static(id=f"{name}-default", classes="field-default"))
+            yield Static(id=f"{name}-error", classes="field-error")
+
     def _input(self, name: str, **kw) -> Input:
         return Input(id=name, placeholder=TEXT_FIELDS[name][1], compact=True, **kw)
 
@@ -78,11 +84,12 @@ class ConfigureScreen(Screen):
             yield self._row("env", self._input("env", suggester=SuggestFromList(env_ids, case_sensitive=False)),
                             Select([(e, e) for e in env_ids], id="env-list", prompt="list", compact=True))
             yield Static(id="env-error", classes="field-error")
+            yield self._row("algorithm", Select([(a, a) for a in ALGORITHMS], id="algorithm", allow_blank=False,
+                                                value=DEFAULT_ALGORITHM, compact=True))
+            yield from self._param_rows(algorithm_param_names())
             yield self._row("strategy", Select([(k, k) for k in strategies.kinds()], id="strategy",
                                                allow_blank=False, value=strategies.DEFAULT_KIND, compact=True))
-            for name in param_names():  # labels, hints and defaults: the selected strategy's
-                yield self._row(name, Input(id=name, compact=True), Static(id=f"{name}-default", classes="field-default"))
-                yield Static(id=f"{name}-error", classes="field-error")
+            yield from self._param_rows(param_names())
             yield self._row("buffer_size", self._input("buffer_size"))
             yield Static(id="buffer_size-error", classes="field-error")
             yield self._row("budget", Select([(k, k) for k in BUDGET_KINDS], id="budget_kind",
@@ -112,10 +119,13 @@ class ConfigureScreen(Screen):
     # -- the form's values ---------------------------------------------------------------------
     def values(self) -> FormValues:
         get = lambda name: self.query_one(f"#{name}", Input).value  # noqa: E731
+        algorithm = str(self.query_one("#algorithm", Select).value)
         strategy = str(self.query_one("#strategy", Select).value)
         budget_kind = self.query_one("#budget_kind", Select).value
         return FormValues(
-            env=get("env"), strategy=strategy, params={p.name: get(p.name) for p in strategy_fields(strategy)},
+            env=get("env"), algorithm=algorithm,
+            algorithm_params={p.name: get(p.name) for p in algorithm_fields(algorithm)},
+            strategy=strategy, params={p.name: get(p.name) for p in strategy_fields(strategy)},
             buffer_size=get("buffer_size"), budget_kind=str(budget_kind), budget=get("budget"),
             seed=get("seed"), extra=get("extra"),
         )
@@ -127,6 +137,9 @@ class ConfigureScreen(Screen):
                 self.query_one(f"#{name}", Input).value = getattr(values, name)
             for name in param_names():
                 self.query_one(f"#{name}", Input).value = values.params.get(name, "")
+            for name in algorithm_param_names():
+                self.query_one(f"#{name}", Input).value = values.algorithm_params.get(name, "")
+            self.query_one("#algorithm", Select).value = values.algorithm
             self.query_one("#strategy", Select).value = values.strategy
             self.query_one("#budget_kind", Select).value = values.budget_kind
         finally:
@@ -136,9 +149,10 @@ class ConfigureScreen(Screen):
     def revalidate(self) -> None:
         values = self.values()
         self.result = validate(self.base, values)
-        self._show_strategy_fields(values.strategy)
+        self._show_param_fields(strategy_fields(values.strategy), param_names())
+        self._show_param_fields(algorithm_fields(values.algorithm), algorithm_param_names())
         self.query_one("#preflight-error", Static).display = False  # until the next Start
-        for name in (*TEXT_FIELDS, *param_names()):
+        for name in (*TEXT_FIELDS, *param_names(), *algorithm_param_names()):
             messages = self.result.errors.get(name, [])
             widget = self.query_one(f"#{name}", Input)
             widget.set_class(bool(messages), "-invalid")
@@ -158,10 +172,11 @@ class ConfigureScreen(Screen):
         state.set_class(not valid, "-invalid")
         self.refresh_bindings()
 
-    def _show_strategy_fields(self, kind: str) -> None:
-        """The selected strategy's parameter rows, with its labels, hints and defaults."""
-        shown = {p.name: p for p in strategy_fields(kind)}
-        for name in param_names():
+    def _show_param_fields(self, selected, names: list[str]) -> None:
+        """Of the parameter rows ``names``, the ``selected`` strategy's or algorithm's, with its
+        labels, hints and defaults."""
+        shown = {p.name: p for p in selected}
+        for name in names:
             row = self.query_one(f"#row-{name}")
             row.display = name in shown
             if name in shown:
@@ -180,7 +195,7 @@ class ConfigureScreen(Screen):
     def _next_field(self) -> None:
         self.focus_next()
 
-    @on(Select.Changed, "#strategy, #budget_kind")
+    @on(Select.Changed, "#algorithm, #strategy, #budget_kind")
     def _select_changed(self) -> None:
         if not self._filling:
             self.revalidate()
