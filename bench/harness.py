@@ -42,14 +42,17 @@ class Mode:
     gpu_population: int = 32  # members of the GPU population row, where torch sees a GPU
     big_size: int = 0  # capacity of the big-buffer rows (bench.big; 0: none)
     batching_rounds: int = 10  # alternating rounds of the population rows' batching measurement
+    td3_buffers: tuple[int, ...] | None = None  # where the TD3 rows are measured (None: every buffer)
+    named_only: tuple[str, ...] = ()  # impls measured only where --impl names them
 
 
 FULL = Mode(("Pendulum-v1", "BipedalWalker-v3"), (10_000, 1_000_000), (10_000, 1_000_000),
             1_000_000, 200, 1_500, 3, 1_000_000, big_size=10_000_000)
 # About three minutes on 2 cores: five batching rounds and one store repeat (the memory rows stay
-# at 10^6, where their target is).
+# at 10^6, where their target is); of the TD3 rows, only the pair of the float32 target (and
+# the bfloat16 one where the CPU has native bfloat16 products), at 10^6 only.
 QUICK = Mode(("Pendulum-v1",), (10_000, 1_000_000), (1_000_000,), 100_000, 100, 300, 2, 1_000_000,
-             batching_rounds=5)
+             batching_rounds=5, td3_buffers=(1_000_000,), named_only=("cleanrl-td3",))
 
 
 @dataclass
@@ -75,6 +78,11 @@ def available(impl: str) -> bool:
     return module is None or importlib.util.find_spec(module) is not None
 
 
+def asked_impls(mode: Mode, names: list[str] | None) -> list[str]:
+    """The impls --impl names, or else every impl but those the mode measures only when named."""
+    return list(names) if names else [i for i in IMPLS if i not in mode.named_only]
+
+
 def _neighbour_order(row: Row) -> int:
     """Within one env and buffer: softmax, stratified, ddpg-tui uniform, the peers, then the rest,
     so every row a target compares runs next to (or one row from) its reference."""
@@ -91,20 +99,26 @@ def plan(mode: Mode, impls: list[str], strategies: list[str]) -> list[Row]:
             for impl in impls:
                 for strategy in strategies:
                     wanted = strategy == "uniform" or buffer in mode.strategy_buffers
+                    if IMPLS[impl].algorithm == "td3" and mode.td3_buffers is not None:
+                        wanted = wanted and buffer in mode.td3_buffers
                     if wanted and strategy in IMPLS[impl].strategies:
                         group.append(Row(env, strategy, buffer, impl))
             rows += sorted(group, key=_neighbour_order)  # stable: impls keep their order
     return rows
 
 
+# impl with every product in float32 -> the same impl with "auto" products
+FLOAT32_TWINS = {"ddpg-tui-float32": "ddpg-tui", "ddpg-tui-td3-float32": "ddpg-tui-td3"}
+
+
 def float32_stand_ins(impls: list[str]) -> dict[str, str]:
-    """{"ddpg-tui-float32": "ddpg-tui"} where both are asked for and "auto" means float32 here
-    (no native bfloat16 products): the two would time the same path."""
+    """{"ddpg-tui-float32": "ddpg-tui"} (and TD3's pair alike) where both are asked for and
+    "auto" means float32 here (no native bfloat16 products): the two would time the same path."""
     from ddpg.algorithm.device import bf16_products_available
 
-    if {"ddpg-tui", "ddpg-tui-float32"} <= set(impls) and not bf16_products_available():
-        return {"ddpg-tui-float32": "ddpg-tui"}
-    return {}
+    if bf16_products_available():
+        return {}
+    return {f32: auto for f32, auto in FLOAT32_TWINS.items() if {f32, auto} <= set(impls)}
 
 
 def run_job(job: dict) -> dict:
@@ -198,8 +212,8 @@ def _choices(names) -> str:
 
 
 def parse_args(argv: list[str], prog: str) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog=prog, description="Training steps/s of ddpg-tui, SB3 DDPG and a "
-                                "CleanRL-style loop on identical settings; writes BENCHMARKS.md.")
+    p = argparse.ArgumentParser(prog=prog, description="Training steps/s of ddpg-tui, SB3 and CleanRL-style "
+                                "loops, DDPG and TD3, on identical settings; writes BENCHMARKS.md.")
     p.add_argument("--quick", action="store_true", help="a short version (Pendulum only, ~3 minutes)")
     p.add_argument("--json", action="store_true", help="print one JSON object per measured row on stdout")
     p.add_argument("--out", type=Path, metavar="FILE", help="the report to (over)write [BENCHMARKS.md; --only big: "
@@ -207,7 +221,8 @@ def parse_args(argv: list[str], prog: str) -> argparse.Namespace:
     p.add_argument("--threads", type=int, default=1, metavar="N", help="torch threads, the same for every impl")
     p.add_argument("--env", action="append", metavar="ENV_ID", help="env id (repeatable) [mode's]")
     p.add_argument("--buffer", action="append", type=int, metavar="N", help="buffer capacity (repeatable) [mode's]")
-    p.add_argument("--impl", action="append", choices=list(IMPLS), metavar=_choices(IMPLS), help="impl (repeatable) [all]")
+    p.add_argument("--impl", action="append", choices=list(IMPLS), metavar=_choices(IMPLS),
+                   help="impl (repeatable) [all; --quick: all but cleanrl-td3]")
     p.add_argument("--strategy", action="append", choices=list(STRATEGIES), metavar=_choices(STRATEGIES), help="strategy (repeatable) [all]")
     p.add_argument("--only", choices=["big", "store"], metavar=_choices(["big", "store"]), help="only this part: big, the 10^7-transition buffer "
                    "rows (memory, sampling cost, checkpoints; writes --out, BENCHMARKS-big.md by default); "
@@ -248,6 +263,7 @@ def store_only(args: argparse.Namespace, log) -> int:
 
 def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
     from bench.report import Report, machine
+    from ddpg.algorithm.device import bf16_products_available
 
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parse_args(argv, prog)
@@ -259,13 +275,14 @@ def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
                  "big_size": args.big_size}
     mode = replace(mode, **{k: v for k, v in overrides.items() if v is not None})
     if args.buffer:
-        mode = replace(mode, strategy_buffers=mode.buffers)
+        mode = replace(mode, strategy_buffers=mode.buffers, td3_buffers=None)
     settings = Settings() if args.warmup is None else Settings(warmup=args.warmup)
     log = lambda line: print(line, file=sys.stderr, flush=True)  # noqa: E731
     if args.only == "store":
         return store_only(args, log)
-    impls = [i for i in (args.impl or list(IMPLS)) if available(i)]
-    skipped = [i for i in (args.impl or list(IMPLS)) if i not in impls]
+    asked = asked_impls(mode, args.impl)
+    impls = [i for i in asked if available(i)]
+    skipped = [i for i in asked if i not in impls]
     stand_ins = float32_stand_ins(impls)
     impls = [i for i in impls if i not in stand_ins]
     strategies = args.strategy or list(STRATEGIES)
@@ -284,7 +301,8 @@ def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
     big_rows = big.measure_all(mode.big_size, strategies, args.threads, run_job, log) if mode.big_size else []
     store = store_scale.run_from_args(args, log=log) if args.only is None else None
     report = Report(rows, memory, mode, settings, info, " ".join([prog, *map(shlex.quote, argv)]),
-                    started, time.time(), skipped, populations, big_rows, store, stand_ins)
+                    started, time.time(), skipped, populations, big_rows, store, stand_ins,
+                    bf16_products_available())
     args.out.write_text(report.markdown(), encoding="utf-8")
     log(f"wrote {args.out}")
     for line in report.ratio_lines():

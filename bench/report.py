@@ -17,9 +17,17 @@ SPEED_TARGETS = [
     ("ddpg-tui-float32", "sb3", {"Pendulum-v1": 2.2, "BipedalWalker-v3": 2.0}),
     ("ddpg-tui", "cleanrl", {"Pendulum-v1": 1.5}),
 ]
+# TD3's, the same way, one thread; the last field, bfloat16: the numerator's "auto" rows
+# multiply in bfloat16 only where the CPU does it natively, and where it does not, the line
+# says so instead of giving a number.
+TD3_SPEED_TARGETS = [
+    ("ddpg-tui-td3-float32", "sb3-td3", {"Pendulum-v1": 1.5}, False),
+    ("ddpg-tui-td3", "sb3-td3", {"Pendulum-v1": 2.5}, True),
+    ("ddpg-tui-td3-float32", "cleanrl-td3", {}, False),
+]
 TARGET_ENV = "Pendulum-v1"
 # step-time ratio strategy / uniform (same impl) at a buffer of 10^6: at most.
-STEP_TIME_TARGETS = {"softmax": 1.10, "stratified": 1.05, "per": 1.25}
+STEP_TIME_TARGETS = {"softmax": 1.10, "stratified": 1.05, "per": 1.25, "lap": 1.10}
 STRATEGY_BUFFER = 1_000_000
 MEMORY_TARGET = 1.1  # buffer bytes / raw float32 transition bytes, at most
 BIG_SAMPLING_TARGET = 1.2  # sample(256) cost / uniform's, at the big buffer size, at most
@@ -43,9 +51,12 @@ def _version(module: str) -> str:
 
 
 def machine(threads: int) -> dict[str, str]:
+    from ddpg.algorithm.device import bf16_products_available
+
     return {
         "CPU": _read("/proc/cpuinfo", "model name"), "cores": str(os.cpu_count()),
         "OS": platform.platform(), "Python": platform.python_version(), "torch": _version("torch"),
+        "native bfloat16 products": "yes" if bf16_products_available() else "no",
         "torch threads (every impl)": str(threads), "numpy": _version("numpy"),
         "gymnasium": _version("gymnasium"), "stable-baselines3": _version("stable-baselines3"),
         "load average at start": _loadavg(),
@@ -87,6 +98,7 @@ class Report:
     # impl -> the impl whose rows stand for it: "ddpg-tui-float32" -> "ddpg-tui" where "auto"
     # is float32 (no native bfloat16 products), so the same path is not timed twice.
     stand_ins: dict = None
+    bf16_products: bool = False  # the CPU multiplies bfloat16 natively ("auto" is bfloat16)
 
     def _row(self, env: str, strategy: str, buffer: int, impl: str):
         for row in self.rows:
@@ -169,21 +181,42 @@ class Report:
                        f"{r['read_s']:.2f} | {r['disk_mb']:.0f} | {r['peak_mb_write']:.0f} / {r['peak_mb_read']:.0f} |")
         return out
 
+    def _speed_line(self, num: str, den: str, limits: dict, env: str, buffer: int, what: str = "") -> str | None:
+        source = (self.stand_ins or {}).get(num, num)
+        ratio = self._ratio((env, "uniform", buffer, source), (env, "uniform", buffer, den))
+        if not ratio:
+            return None
+        value, detail = ratio
+        if source != num:
+            detail += f"; the {source} rows, float32 on this CPU"
+        limit = limits.get(env)
+        target = f"target >= {limit}x: {_mark(value, limit, True)}" if limit else "no target"
+        return f"steps/s {num} / {den}{what}, {env}, uniform, buffer {buffer:,}: {value:.2f}x ({target}; {detail})"
+
+    def _td3_lines(self, pairs: list[tuple]) -> list[str]:
+        """TD3 against SB3's and the CleanRL-style TD3; the bfloat16 target, on a CPU without
+        native bfloat16 products, as a line that says so and no number ("auto" is float32 there,
+        and the float32 line already has those rows)."""
+        lines = []
+        for num, den, limits, bf16 in TD3_SPEED_TARGETS:
+            what = " with bfloat16 products" if bf16 else ""
+            for env, buffer in pairs:
+                if bf16 and not self.bf16_products:
+                    if self._row(env, "uniform", buffer, den):
+                        limit = limits.get(env)
+                        lines.append(f"steps/s {num} / {den}{what}, {env}, uniform, buffer {buffer:,}: not measured, "
+                                     "this CPU has no native bfloat16 products (\"auto\" multiplies in float32 here; "
+                                     + (f"target >= {limit}x, not judged)" if limit else "no target)"))
+                elif line := self._speed_line(num, den, limits, env, buffer, what):
+                    lines.append(line)
+        return lines
+
     def ratio_lines(self) -> list[str]:
         lines = []
         pairs = sorted({(r.env, r.buffer) for r in self.rows}, key=lambda p: (p[0] != TARGET_ENV, p))
         for num, den, limits in SPEED_TARGETS:
-            source = (self.stand_ins or {}).get(num, num)
-            for env, buffer in pairs:
-                ratio = self._ratio((env, "uniform", buffer, source), (env, "uniform", buffer, den))
-                if ratio:
-                    value, detail = ratio
-                    if source != num:
-                        detail += f"; the {source} rows, float32 on this CPU"
-                    limit = limits.get(env)
-                    target = f"target >= {limit}x: {_mark(value, limit, True)}" if limit else "no target"
-                    lines.append(f"steps/s {num} / {den}, {env}, uniform, buffer {buffer:,}: "
-                                 f"{value:.2f}x ({target}; {detail})")
+            lines += [line for env, buffer in pairs if (line := self._speed_line(num, den, limits, env, buffer))]
+        lines += self._td3_lines(pairs)
         for strategy in [s for s in dict.fromkeys(r.strategy for r in self.rows) if s != "uniform"]:
             for env, buffer in pairs:
                 ratio = self._ratio((env, "uniform", buffer, "ddpg-tui"), (env, strategy, buffer, "ddpg-tui"))
@@ -224,7 +257,11 @@ class Report:
             "## Settings", "",
             f"- Every impl: {'x'.join(map(str, s.hidden))} ReLU networks, batch {s.batch_size}, lr {s.lr:g} "
             f"(actor and critic), Gaussian noise {s.noise_sigma:g}, {s.warmup:,} warm-up steps, one gradient "
-            f"update and one policy update per env step, gamma {s.gamma:g}, tau {s.tau:g}, CPU.",
+            f"update and one policy update per env step (TD3: below), gamma {s.gamma:g}, tau {s.tau:g}, CPU.",
+            "- TD3 rows (ddpg-tui-td3 on the fused path, SB3's TD3, a CleanRL-style TD3 loop): the same, with two "
+            f"critics, target policy noise {s.policy_noise:g} clipped to {s.noise_clip:g}, one critic update per env "
+            f"step, and the actor and every target updated once per {s.policy_delay} critic updates (policy delay). ddpg-tui-td3's products are \"auto\" (bfloat16 where the CPU multiplies it natively), "
+            "ddpg-tui-td3-float32's float32.",
             f"- Strategies (ddpg-tui): {_strategies()}; SB3 and the CleanRL-style loop sample uniformly.",
             "- Every impl's process is set up as ddpg-tui's training processes are "
             "(`ddpg.run.process.prepare_training_process`): denormal floats flushed to zero, freed memory "

@@ -12,7 +12,8 @@ from ddpg import strategies
 
 @dataclass(frozen=True)
 class Settings:
-    """Identical for every impl; gamma and tau are SB3's defaults."""
+    """Identical for every impl; gamma and tau are SB3's defaults. The TD3 rows add TD3's three
+    (its paper's, SB3's and CleanRL's defaults): target policy noise, its clip, policy delay."""
 
     hidden: tuple[int, ...] = (256, 256)
     batch_size: int = 256
@@ -21,6 +22,9 @@ class Settings:
     warmup: int = 1_000  # random actions; one gradient update per env step after
     tau: float = 0.005
     gamma: float = 0.99
+    policy_noise: float = 0.2  # TD3: std of the target policy smoothing noise, [-1, 1] action scale
+    noise_clip: float = 0.5  # TD3: the smoothing noise is clipped to +- this
+    policy_delay: int = 2  # TD3: critic updates per actor and target-network update
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -242,3 +242,209 @@ def test_descent_floor_splits_a_find_into_its_numpy_calls_against_uniform():
     # from the printed parts, each rounded to 0.05: the level's rounding counts once a level
     assert floor == pytest.approx(top + levels * level + leaves, abs=0.05 * (levels + 2) + 0.01)
     assert ratio == pytest.approx((uniform + floor) / uniform, abs=0.02)
+
+
+# -- TD3 rows ---------------------------------------------------------------------------------
+TD3_IMPLS = ["ddpg-tui-td3", "ddpg-tui-td3-float32", "sb3-td3", "cleanrl-td3"]
+
+
+def test_the_td3_rows_are_planned_beside_sb3s_td3_in_every_mode():
+    from bench.harness import QUICK, asked_impls
+    from bench.settings import STRATEGIES
+
+    full = plan(FULL, asked_impls(FULL, None), list(STRATEGIES))
+    td3 = {(r.env, r.buffer, r.impl) for r in full if r.impl in TD3_IMPLS}
+    assert td3 == {(env, buffer, impl) for env in FULL.envs for buffer in FULL.buffers for impl in TD3_IMPLS}
+    assert {r.strategy for r in full if r.impl in TD3_IMPLS} == {"uniform"}
+    keys = [(r.env, r.buffer, r.impl) for r in full]
+    for env in FULL.envs:  # the target's pair runs side by side
+        for buffer in FULL.buffers:
+            assert keys.index((env, buffer, "sb3-td3")) - keys.index((env, buffer, "ddpg-tui-td3-float32")) == 1
+            assert keys.index((env, buffer, "sb3-td3")) - keys.index((env, buffer, "ddpg-tui-td3")) == 2
+    # --quick: the pair of the targets (float32, and "auto"), at 10^6 only; CleanRL's when named
+    quick = plan(QUICK, asked_impls(QUICK, None), list(STRATEGIES))
+    assert {(r.buffer, r.impl) for r in quick if r.impl in TD3_IMPLS} == {
+        (1_000_000, "ddpg-tui-td3"), (1_000_000, "ddpg-tui-td3-float32"), (1_000_000, "sb3-td3")}
+    named = plan(QUICK, asked_impls(QUICK, ["cleanrl-td3"]), ["uniform"])
+    assert [(r.buffer, r.impl) for r in named] == [(1_000_000, "cleanrl-td3")]
+
+
+def _tiny_td3_case(impl, settings=None):
+    return Case("Pendulum-v1", "uniform", 1000, impl, prefill=1000, skip=50, window=50,
+                settings=settings or Settings(warmup=300))
+
+
+def _in_one_thread(measure, case):
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as the worker does: more threads on a busy machine crawl
+    try:
+        return measure(case, 1)
+    finally:
+        torch.set_num_threads(threads)
+
+
+@pytest.mark.parametrize("impl, bf16_allowed", [("ddpg-tui-td3", True), ("ddpg-tui-td3-float32", False)])
+def test_the_ddpg_tui_td3_rows_train_fused_td3(impl, bf16_allowed, monkeypatch):
+    from bench.impls import IMPLS
+    from ddpg.algorithm.device import bf16_products_available
+    from ddpg.algorithm.fused_td3 import FusedTD3
+    from ddpg.run import trainer
+
+    made = []
+
+    class Recorded(trainer.Trainer):
+        def __init__(self, config, *args, **kwargs):
+            super().__init__(config, *args, **kwargs)
+            made.append(self)
+
+    monkeypatch.setattr(trainer, "Trainer", Recorded)
+    case = _tiny_td3_case(impl, Settings(warmup=300, policy_noise=0.3, noise_clip=0.4, policy_delay=3))  # not defaults
+    rates = _in_one_thread(IMPLS[impl].measure, case)
+    assert 0 < rates["sps"] < math.inf and 0 < rates["cpu_sps"] < math.inf
+    (run,) = made
+    agent, s = run.config.agent, case.settings
+    assert (agent.algorithm, agent.resolved_implementation) == ("td3", "fused")
+    assert (agent.policy_noise, agent.noise_clip, agent.policy_delay) == (s.policy_noise, s.noise_clip, s.policy_delay)
+    assert isinstance(run.agent.fused, FusedTD3)
+    assert run.agent.fused.actor.bf16_hidden == (bf16_allowed and bf16_products_available())
+
+
+def test_sb3s_td3_is_set_to_the_settings_of_the_ddpg_tui_td3_row():
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.noise import NormalActionNoise
+    from torch import nn
+
+    from bench.impls import ddpg_tui_config, sb3_model
+
+    # every value away from SB3's TD3 defaults, so that one left to its default shows
+    settings = Settings(hidden=(64, 32), batch_size=64, lr=2e-4, noise_sigma=0.15, warmup=300, tau=0.01,
+                        gamma=0.95, policy_noise=0.3, noise_clip=0.4, policy_delay=3)
+    case = _tiny_td3_case("sb3-td3", settings)
+    model = sb3_model(case, "td3")
+    ours = ddpg_tui_config(_tiny_td3_case("ddpg-tui-td3", settings), 1, algorithm="td3")
+    agent = ours.agent
+    assert type(model) is TD3 and model.policy.critic.n_critics == 2
+    assert model.learning_rate == agent.actor_lr == agent.critic_lr
+    assert model.actor.optimizer.param_groups[0]["lr"] == model.critic.optimizer.param_groups[0]["lr"] == agent.actor_lr
+    assert (model.batch_size, model.tau, model.gamma) == (agent.batch_size, agent.tau, agent.gamma)
+    assert (model.train_freq.frequency, model.train_freq.unit.value, model.gradient_steps) == (1, "step", 1)
+    assert (model.policy_delay, model.target_policy_noise, model.target_noise_clip) == (
+        agent.policy_delay, agent.policy_noise, agent.noise_clip)
+    assert (model.buffer_size, model.learning_starts) == (ours.buffer.size, ours.train.warmup_steps)
+    noise = model.action_noise
+    assert isinstance(noise, NormalActionNoise) and agent.noise.kind == "gaussian"
+    assert list(noise._mu) == [0.0] and list(noise._sigma) == [agent.noise.sigma]
+    widths = lambda net: [m.out_features for m in net.modules() if isinstance(m, nn.Linear)][:-1]  # noqa: E731
+    assert widths(model.actor) == widths(model.critic.qf0) == widths(model.critic.qf1) == agent.hidden == [64, 32]
+
+
+def test_the_sb3_td3_row_times_sb3s_td3(monkeypatch):
+    pytest.importorskip("stable_baselines3")
+    from bench import impls
+
+    made = []
+    sb3_model = impls.sb3_model
+    monkeypatch.setattr(impls, "sb3_model", lambda case, algorithm="ddpg": made.append(algorithm) or
+                        sb3_model(case, algorithm))
+    rates = _in_one_thread(impls.IMPLS["sb3-td3"].measure, _tiny_td3_case("sb3-td3"))
+    assert made == ["td3"] and 0 < rates["sps"] < math.inf
+
+
+def test_the_cleanrl_style_td3_updates_two_critics_every_step_and_the_actor_every_second(monkeypatch):
+    import torch
+
+    from bench import cleanrl_td3
+
+    steps = []
+
+    class Counted(torch.optim.Adam):
+        def step(self, *args, **kwargs):
+            steps.append(sum(p.numel() for group in self.param_groups for p in group["params"]))
+            return super().step(*args, **kwargs)
+
+    monkeypatch.setattr(torch.optim, "Adam", Counted)
+    s = Settings(hidden=(16, 16), batch_size=8, warmup=20)
+    cleanrl_td3.train("Pendulum-v1", s, 100, 30, clock={})  # 10 updated steps: 21..30
+    critic = (3 + 1) * 16 + 16 + 16 * 16 + 16 + 16 + 1  # Pendulum: obs 3, act 1
+    actor = 3 * 16 + 16 + 16 * 16 + 16 + 16 + 1
+    assert steps.count(2 * critic) == 10 and steps.count(actor) == 5 and len(steps) == 15
+
+
+def _td3_rows(bf16):
+    auto = 300.0 if bf16 else 160.0  # "auto" is float32 where the CPU has no bfloat16 products
+    rows = [_row("uniform", "ddpg-tui-td3", auto), _row("uniform", "sb3-td3", 100.0),
+            _row("uniform", "cleanrl-td3", 125.0)]
+    return rows + ([_row("uniform", "ddpg-tui-td3-float32", 140.0)] if bf16 else [])
+
+
+def test_td3_ratio_lines_against_sb3_at_float32_and_with_bfloat16_products():
+    stand_in = {"ddpg-tui-td3-float32": "ddpg-tui-td3"}
+    report = Report(_td3_rows(False), [], FULL, Settings(), {}, "x", 0.0, 1.0, [], stand_ins=stand_in)
+    float32, bf16, cleanrl = report.ratio_lines()
+    assert float32.startswith("steps/s ddpg-tui-td3-float32 / sb3-td3, Pendulum-v1, uniform, buffer 1,000,000: "
+                              "1.60x (target >= 1.5x: PASS;") and "the ddpg-tui-td3 rows, float32 on this CPU" in float32
+    assert bf16.startswith("steps/s ddpg-tui-td3 / sb3-td3 with bfloat16 products, Pendulum-v1, uniform, buffer "
+                           "1,000,000: not measured, this CPU has no native bfloat16 products")
+    assert "target >= 2.5x, not judged" in bf16 and not re.search(r"\d\.\d\dx", bf16)  # no number
+    assert cleanrl.startswith("steps/s ddpg-tui-td3-float32 / cleanrl-td3, Pendulum-v1") and "1.28x (no target" in cleanrl
+    text = report.markdown()
+    assert f"- {float32}" in text and f"- {bf16}" in text
+    assert "two critics, target policy noise 0.2 clipped to 0.5" in text and "once per 2 critic updates" in text
+
+    native = Report(_td3_rows(True), [], FULL, Settings(), {}, "x", 0.0, 1.0, [], bf16_products=True)
+    float32, bf16, cleanrl = native.ratio_lines()
+    assert "ddpg-tui-td3-float32 / sb3-td3" in float32 and "1.40x (target >= 1.5x: FAIL" in float32
+    assert bf16.startswith("steps/s ddpg-tui-td3 / sb3-td3 with bfloat16 products, Pendulum-v1, uniform, "
+                           "buffer 1,000,000: 3.00x (target >= 2.5x: PASS;")
+    assert "1.12x (no target" in cleanrl
+
+
+def test_lap_step_time_is_marked_against_uniform_at_a_buffer_of_10_6():
+    rows = [_row("uniform", "ddpg-tui", 200.0), _row("lap", "ddpg-tui", 190.0),
+            _row("uniform", "ddpg-tui", 200.0, buffer=10_000), _row("lap", "ddpg-tui", 100.0, buffer=10_000)]
+    lines = Report(rows, [], FULL, Settings(), {}, "x", 0.0, 1.0, []).ratio_lines()
+    assert any(line.startswith("step time lap / uniform, ddpg-tui, Pendulum-v1, buffer 1,000,000: 1.053x "
+                               "(target <= 1.1x: PASS") for line in lines), lines
+    assert any(line.startswith("step time lap / uniform, ddpg-tui, Pendulum-v1, buffer 10,000: 2.000x (no target")
+               for line in lines), lines
+    from ddpg import strategies
+
+    if "lap" in strategies.kinds():  # registered: the bench measures it as it does every strategy
+        assert ("Pendulum-v1", 1_000_000, "lap") in {(r.env, r.buffer, r.strategy) for r in plan(FULL, ["ddpg-tui"],
+                                                                                                 ["uniform", "lap"])}
+
+
+TINY_TD3 = [*TINY[:TINY.index("--memory-size")], "--memory-size", "0", "--population", "0", "--big-size", "0",
+            "--runs", "0"]
+
+
+@pytest.mark.slow
+def test_bench_measures_the_td3_rows_and_reports_their_ratios(tmp_path):
+    import importlib.util
+
+    out = tmp_path / "BENCH.md"
+    impls = [arg for impl in TD3_IMPLS for arg in ("--impl", impl)]
+    proc = run_cli("bench", *TINY_TD3, *impls, "--json", "--out", str(out), timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    rows = [json.loads(line) for line in proc.stdout.splitlines()]
+    sb3 = importlib.util.find_spec("stable_baselines3") is not None
+    from bench.harness import float32_stand_ins
+
+    stand_ins = float32_stand_ins(TD3_IMPLS)
+    measured = {i for i in TD3_IMPLS if i not in stand_ins and (sb3 or i != "sb3-td3")}
+    assert {r["impl"] for r in rows} == measured
+    assert all(0 < r["sps"] < math.inf and r["cpu_sps"] > 0 and r["peak_mb"] > 0 for r in rows)
+    text = out.read_text()
+    assert "| Pendulum-v1 | uniform | 1,000 | ddpg-tui-td3 |" in text and "| Pendulum-v1 | uniform | 1,000 | cleanrl-td3 |" in text
+    assert "steps/s ddpg-tui-td3-float32 / cleanrl-td3, Pendulum-v1, uniform, buffer 1,000: " in text
+    if not sb3:  # an optional dependency: its rows are skipped, and the report says so
+        assert "Not installed, so not measured: sb3-td3" in text and "/ sb3-td3" not in text
+        return
+    assert "| Pendulum-v1 | uniform | 1,000 | sb3-td3 |" in text
+    assert re.search(r"steps/s ddpg-tui-td3-float32 / sb3-td3, Pendulum-v1, uniform, buffer 1,000: [\d.]+x \(target "
+                     r">= 1.5x: (PASS|FAIL)", text)
+    bf16 = "steps/s ddpg-tui-td3 / sb3-td3 with bfloat16 products, Pendulum-v1, uniform, buffer 1,000: "
+    assert bf16 + ("not measured, this CPU has no native bfloat16 products" if stand_ins else "") in text
