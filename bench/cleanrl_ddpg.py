@@ -86,31 +86,35 @@ class TensorReplay:
         return self.obs[idx], self.actions[idx], self.next_obs[idx], self.rewards[idx], self.dones[idx]
 
 
-def train(env_id: str, s: Settings, buffer_size: int, total_steps: int, *, seed: int = 0,
-          prefill: Iterable[tuple] = (), clock: dict[int, tuple] | None = None) -> None:
-    """Train for ``total_steps`` env steps; ``clock[step]`` gets (wall, CPU) time once env step
-    ``step`` is taken and before its update, for every ``step`` already a key of ``clock``."""
+def soft_update(net: nn.Module, target: nn.Module, tau: float) -> None:
+    """CleanRL's soft target update, a Python loop over the parameters."""
+    for p, tp in zip(net.parameters(), target.parameters()):
+        tp.data.copy_(tau * p.data + (1.0 - tau) * tp.data)
+
+
+def seeded_env(env_id: str, seed: int):
+    """(env, rng, (obs_dim, act_dim, action low, action high)), with torch, numpy and the
+    action space seeded, as the scripts start."""
     torch.manual_seed(seed)
-    rng = np.random.default_rng(seed)
     env = gym.make(env_id)
     env.action_space.seed(seed)
-    low, high = env.action_space.low, env.action_space.high
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    space = env.action_space
+    return env, np.random.default_rng(seed), (env.observation_space.shape[0], space.shape[0], space.low, space.high)
 
-    actor = Actor(obs_dim, act_dim, s.hidden, low, high)
-    qf = QNetwork(obs_dim, act_dim, s.hidden)
-    target_actor = Actor(obs_dim, act_dim, s.hidden, low, high)
-    target_qf = QNetwork(obs_dim, act_dim, s.hidden)
-    target_actor.load_state_dict(actor.state_dict())
-    target_qf.load_state_dict(qf.state_dict())
-    actor_opt = torch.optim.Adam(actor.parameters(), lr=s.lr)
-    q_opt = torch.optim.Adam(qf.parameters(), lr=s.lr)
 
+def filled_replay(buffer_size: int, obs_dim: int, act_dim: int, prefill: Iterable[tuple]) -> TensorReplay:
     rb = TensorReplay(buffer_size, obs_dim, act_dim)
     for chunk in prefill:
         rb.extend(*chunk)
-    clock = clock if clock is not None else {}
+    return rb
 
+
+def collect(env, actor: Actor, rng: np.random.Generator, s: Settings, rb: TensorReplay, total_steps: int,
+            seed: int, clock: dict[int, tuple]):
+    """The scripts' rollout: random actions through the warm-up, then the actor's plus Gaussian
+    noise (times the action scale), each transition stored. Yields each env step's number once
+    it is stored, after ``clock[step]`` got (wall, CPU) time where ``step`` is a key of it."""
+    low, high = env.action_space.low, env.action_space.high
     obs, _ = env.reset(seed=seed)
     for global_step in range(1, total_steps + 1):
         if global_step <= s.warmup:
@@ -125,7 +129,26 @@ def train(env_id: str, s: Settings, buffer_size: int, total_steps: int, *, seed:
         obs = next_obs if not (terminated or truncated) else env.reset()[0]
         if global_step in clock:
             clock[global_step] = (time.perf_counter(), time.process_time())
+        yield global_step
 
+
+def train(env_id: str, s: Settings, buffer_size: int, total_steps: int, *, seed: int = 0,
+          prefill: Iterable[tuple] = (), clock: dict[int, tuple] | None = None) -> None:
+    """Train for ``total_steps`` env steps; ``clock[step]`` gets (wall, CPU) time once env step
+    ``step`` is taken and before its update, for every ``step`` already a key of ``clock``."""
+    env, rng, (obs_dim, act_dim, low, high) = seeded_env(env_id, seed)
+
+    actor = Actor(obs_dim, act_dim, s.hidden, low, high)
+    qf = QNetwork(obs_dim, act_dim, s.hidden)
+    target_actor = Actor(obs_dim, act_dim, s.hidden, low, high)
+    target_qf = QNetwork(obs_dim, act_dim, s.hidden)
+    target_actor.load_state_dict(actor.state_dict())
+    target_qf.load_state_dict(qf.state_dict())
+    actor_opt = torch.optim.Adam(actor.parameters(), lr=s.lr)
+    q_opt = torch.optim.Adam(qf.parameters(), lr=s.lr)
+    rb = filled_replay(buffer_size, obs_dim, act_dim, prefill)
+
+    for global_step in collect(env, actor, rng, s, rb, total_steps, seed, clock if clock is not None else {}):
         if global_step > s.warmup:
             b_obs, b_act, b_next, b_rew, b_done = rb.sample(s.batch_size)
             with torch.no_grad():
@@ -141,8 +164,6 @@ def train(env_id: str, s: Settings, buffer_size: int, total_steps: int, *, seed:
             actor_loss.backward()
             actor_opt.step()
 
-            for p, tp in zip(actor.parameters(), target_actor.parameters()):
-                tp.data.copy_(s.tau * p.data + (1.0 - s.tau) * tp.data)
-            for p, tp in zip(qf.parameters(), target_qf.parameters()):
-                tp.data.copy_(s.tau * p.data + (1.0 - s.tau) * tp.data)
+            soft_update(actor, target_actor, s.tau)
+            soft_update(qf, target_qf, s.tau)
     env.close()

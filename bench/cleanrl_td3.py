@@ -13,33 +13,20 @@ every target (soft update, a Python loop over the parameters) are updated on eve
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterable
 
-import gymnasium as gym
-import numpy as np
 import torch
 import torch.nn.functional as F
 
-from bench.cleanrl_ddpg import Actor, QNetwork, TensorReplay
+from bench.cleanrl_ddpg import Actor, QNetwork, collect, filled_replay, seeded_env, soft_update
 from bench.settings import Settings
-
-
-def _soft_update(net: torch.nn.Module, target: torch.nn.Module, tau: float) -> None:
-    for p, tp in zip(net.parameters(), target.parameters()):
-        tp.data.copy_(tau * p.data + (1.0 - tau) * tp.data)
 
 
 def train(env_id: str, s: Settings, buffer_size: int, total_steps: int, *, seed: int = 0,
           prefill: Iterable[tuple] = (), clock: dict[int, tuple] | None = None) -> None:
     """Train for ``total_steps`` env steps; ``clock[step]`` gets (wall, CPU) time once env step
     ``step`` is taken and before its update, for every ``step`` already a key of ``clock``."""
-    torch.manual_seed(seed)
-    rng = np.random.default_rng(seed)
-    env = gym.make(env_id)
-    env.action_space.seed(seed)
-    low, high = env.action_space.low, env.action_space.high
-    obs_dim, act_dim = env.observation_space.shape[0], env.action_space.shape[0]
+    env, rng, (obs_dim, act_dim, low, high) = seeded_env(env_id, seed)
 
     actor = Actor(obs_dim, act_dim, s.hidden, low, high)
     qf1, qf2 = QNetwork(obs_dim, act_dim, s.hidden), QNetwork(obs_dim, act_dim, s.hidden)
@@ -50,27 +37,9 @@ def train(env_id: str, s: Settings, buffer_size: int, total_steps: int, *, seed:
     q_opt = torch.optim.Adam([*qf1.parameters(), *qf2.parameters()], lr=s.lr)
     actor_opt = torch.optim.Adam(actor.parameters(), lr=s.lr)
     act_low, act_high = torch.as_tensor(low, dtype=torch.float32), torch.as_tensor(high, dtype=torch.float32)
+    rb = filled_replay(buffer_size, obs_dim, act_dim, prefill)
 
-    rb = TensorReplay(buffer_size, obs_dim, act_dim)
-    for chunk in prefill:
-        rb.extend(*chunk)
-    clock = clock if clock is not None else {}
-
-    obs, _ = env.reset(seed=seed)
-    for global_step in range(1, total_steps + 1):
-        if global_step <= s.warmup:
-            action = env.action_space.sample()
-        else:
-            with torch.no_grad():
-                action = actor(torch.as_tensor(obs, dtype=torch.float32).unsqueeze(0))[0].numpy()
-            action = action + rng.normal(0.0, s.noise_sigma * actor.scale.numpy())
-            action = np.clip(action, low, high)
-        next_obs, reward, terminated, truncated, _ = env.step(action)
-        rb.add(obs, next_obs, action, float(reward), terminated)
-        obs = next_obs if not (terminated or truncated) else env.reset()[0]
-        if global_step in clock:
-            clock[global_step] = (time.perf_counter(), time.process_time())
-
+    for global_step in collect(env, actor, rng, s, rb, total_steps, seed, clock if clock is not None else {}):
         if global_step > s.warmup:
             b_obs, b_act, b_next, b_rew, b_done = rb.sample(s.batch_size)
             with torch.no_grad():
@@ -88,7 +57,7 @@ def train(env_id: str, s: Settings, buffer_size: int, total_steps: int, *, seed:
                 actor_opt.zero_grad()
                 actor_loss.backward()
                 actor_opt.step()
-                _soft_update(actor, target_actor, s.tau)
-                _soft_update(qf1, qf1_target, s.tau)
-                _soft_update(qf2, qf2_target, s.tau)
+                soft_update(actor, target_actor, s.tau)
+                soft_update(qf1, qf1_target, s.tau)
+                soft_update(qf2, qf2_target, s.tau)
     env.close()
