@@ -4,6 +4,7 @@ against the autograd reference, and populations of TD3 agents."""
 import dataclasses
 import io
 
+import numpy as np
 import pytest
 import torch
 from test_agent import random_batch
@@ -206,3 +207,19 @@ def _deterministic_target(state, config, batch) -> torch.Tensor:
     for name in ("actor_target", "critic_target", "critic2_target"):
         getattr(agent, name).load_state_dict(state[name])
     return agent.td_target(batch)
+
+
+def test_the_value_check_reads_the_first_critic_on_both_paths():
+    config = AgentConfig(hidden=[16, 16], **TD3)
+    reference, fused = twins(config, obs_dim=3, act_dim=1)
+    for step in range(4):  # the two critics drift apart
+        batch = random_batch(seed=step)
+        reference.update(batch), fused.update(batch)
+    states = np.random.default_rng(0).normal(size=(50, 3)).astype(np.float32)
+    obs = torch.from_numpy(states)
+    with torch.no_grad():
+        first = reference.critic(obs, reference.actor(obs)).numpy()
+        second = reference.critic2(obs, reference.actor(obs)).numpy()
+    np.testing.assert_allclose(reference.q_values(states), first, atol=1e-6)
+    np.testing.assert_allclose(fused.q_values(states), first, atol=1e-5)
+    assert not np.allclose(first, second, atol=1e-4)
