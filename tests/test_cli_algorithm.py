@@ -30,6 +30,19 @@ def test_run_algorithm_td3_trains_to_the_end_with_the_td3_fields_set(runs_dir):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("algorithm", ["ddpg", "td3"])
+def test_lap_trains_with_either_algorithm_and_the_run_records_its_huber_loss(runs_dir, algorithm):
+    out = run_cli("run", "--no-ui", "--algorithm", algorithm, "--strategy", "lap", "--alpha", "0.5", *TINY_TD3,
+                  runs_dir=runs_dir)
+    assert out.returncode == 0, out.stderr
+    (run,) = [json.loads(line) for line in run_cli("runs", "--json", runs_dir=runs_dir).stdout.splitlines()]
+    assert run["status"] == "finished" and run["steps"] == 300
+    assert run["config"]["agent"]["algorithm"] == algorithm
+    assert run["config"]["buffer"]["strategy"] == {"kind": "lap", "alpha": 0.5}
+    assert run["provenance"]["critic_loss"] == "huber"
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("args", [["--algorithm", "td4"], ["--set", "agent.algorithm=td4"]])
 def test_an_unknown_algorithm_exits_2_naming_the_field_and_its_choices_and_writes_nothing(runs_dir, args):
     out = run_cli("run", "--no-ui", "--runs-dir", str(runs_dir), *args)
