@@ -16,8 +16,10 @@ from bench.faults import wait_until  # noqa: F401  (the tests' poll for an event
 settings.register_profile("ddpg-tui", deadline=None)
 settings.load_profile("ddpg-tui")
 
-# In-process training and updates use one torch thread, as a run does by default
-# (train.threads): torch's one thread per core crawls beside the suite's subprocesses.
+# In-process training and updates use one torch thread, as a sweep's trial does: torch's one
+# thread per core crawls beside the suite's subprocesses. OMP_NUM_THREADS caps what
+# train.threads = "auto" takes (ddpg.run.threads), here and in every subprocess a test starts.
+os.environ["OMP_NUM_THREADS"] = "1"
 torch.set_num_threads(1)
 
 # Ray runs its workers at nice 15 by default: behind the suite's other processes on 2 cores a

@@ -34,7 +34,7 @@ DEFAULTS = {
     "train": {
         "steps": 20_000, "episodes": None, "warmup_steps": 1000, "eval_every": 2000, "eval_episodes": 5,
         "log_every": 250, "checkpoint_every": 10, "final_eval_episodes": 10, "stop_at_return": None, "seed": 0,
-        "threads": 1,
+        "threads": "auto",
     },
 }
 
@@ -83,12 +83,12 @@ TD3_AGENT = {
 }
 FINAL_EVAL = {"final_eval_episodes": 10, "stop_at_return": None}
 PENDULUM_TRAIN = {"steps": 20_000, "episodes": None, "warmup_steps": 1000, "eval_every": 2000, "eval_episodes": 5,
-                  "seed": 0, "threads": 1, **FINAL_EVAL}
+                  "seed": 0, "threads": "auto", **FINAL_EVAL}
 BIPEDAL_TRAIN = {"steps": 1_000_000, "episodes": None, "warmup_steps": 10_000, "eval_every": 20_000,
-                 "eval_episodes": 5, "seed": 0, "threads": 1, **FINAL_EVAL}
-TD3_TRAIN = {"steps": 1_000_000, "episodes": None, "warmup_steps": 25_000, "seed": 0, "threads": 1, **FINAL_EVAL}
+                 "eval_episodes": 5, "seed": 0, "threads": "auto", **FINAL_EVAL}
+TD3_TRAIN = {"steps": 1_000_000, "episodes": None, "warmup_steps": 25_000, "seed": 0, "threads": "auto", **FINAL_EVAL}
 FIG1_TRAIN = {"steps": None, "episodes": 100, "warmup_steps": 1000, "eval_every": 2000, "eval_episodes": 5,
-              "seed": 0, "threads": 1, **FINAL_EVAL}
+              "seed": 0, "threads": "auto", **FINAL_EVAL}
 
 # The everyday presets' strategies (x = -0.5, ratio 0.5, window 50: the report's stratified).
 EVERYDAY_STRATEGIES = {

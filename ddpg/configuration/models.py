@@ -175,9 +175,13 @@ class TrainConfig(_Model):
         None, description="end the run once a periodic evaluation's mean return reaches this (None: train the budget)"
     )
     seed: int = Field(0, ge=0, le=2**31 - 1, description="seeds networks, noise, env and buffer")
-    # One thread by default: processes that each spin torch's default of one thread per core
-    # on a shared machine slow each other down far more than one thread costs a run alone.
-    threads: int = Field(1, ge=1, le=256, description="torch intra-op threads")
+    # "auto" by default, for a run alone; a sweep's trials train on one thread each whatever
+    # this says (ddpg.run.threads): processes that each spin a thread per core on a shared
+    # machine slow each other down far more than one thread costs a run alone.
+    threads: Annotated[int, Field(ge=1, le=256)] | Literal["auto"] = Field(
+        "auto", description="torch intra-op threads; auto: the cores a lone run may use, up to 4, where the "
+        "networks are wide enough to split (128 or more), else 1; a sweep's trials use 1",
+    )
 
     @model_validator(mode="before")
     @classmethod

@@ -19,6 +19,7 @@ from ddpg.algorithm.device import bf16_products_available, resolve_bf16
 from ddpg.configuration.models import AgentConfig, RunConfig
 from ddpg.run.checkout import checkout_state
 from ddpg.run.machine import machine
+from ddpg.run.threads import resolve_threads
 
 PRECISIONS = ("float32", "bfloat16")
 # The libraries recorded beside torch, gymnasium and numpy, by key: their distribution names
@@ -41,13 +42,15 @@ def resolved_precision(agent: AgentConfig) -> str:
     return "bfloat16" if resolve_bf16([agent]) else "float32"
 
 
-def provenance(config: RunConfig, runs_dir: Path | None = None) -> dict[str, Any]:
+def provenance(config: RunConfig, runs_dir: Path | None = None, threads: int | None = None) -> dict[str, Any]:
     """What this run resolved to here; ``runs_dir``, the run store's folder, is not counted
-    as a change to the checkout where it lies inside it."""
+    as a change to the checkout where it lies inside it. ``threads``: the torch threads it
+    trains with (``ddpg.run.threads``; a checkpoint's count on a resume)."""
     return {
         "precision": resolved_precision(config.agent),
         "cpu_bf16": bf16_products_available(),
         "device": config.agent.device,
+        "threads": threads if threads is not None else resolve_threads(config.train.threads, config.agent.hidden),
         # The critic's loss follows from the strategy (StrategyModel.critic_loss), not a field.
         "critic_loss": config.buffer.strategy.critic_loss,
         "value_critic": "first of two" if config.agent.algorithm == "td3" else "the only one",
@@ -71,10 +74,12 @@ def _version(*names: str) -> str:
 
 
 def reproducing_config(config: RunConfig, recorded: dict[str, Any]) -> RunConfig:
-    """``config`` with the choices this machine made written out: the update path, and the
-    product precision it resolved ``agent.matmul`` to."""
+    """``config`` with the choices this machine made written out: the update path, the
+    product precision it resolved ``agent.matmul`` to, and the threads ``train.threads`` gave."""
     out = config.model_copy(deep=True)
     out.agent.implementation = config.agent.resolved_implementation
+    if isinstance(recorded.get("threads"), int) and recorded["threads"] >= 1:
+        out.train.threads = recorded["threads"]
     if out.agent.implementation == "fused" and recorded.get("precision") in PRECISIONS:
         out.agent.matmul = recorded["precision"]
     return out

@@ -31,6 +31,7 @@ from ddpg.run.events import (STOPPED_EARLY, Checkpoint, Episode, Eval, Event, Fi
 from ddpg.run.policy_evaluation import evaluate_policy, final_eval_seed
 from ddpg.run.policy_keeper import PolicyKeeper
 from ddpg.run.provenance import provenance
+from ddpg.run.threads import resolve_threads
 from ddpg.strategies.make_buffer import make_buffer
 
 # Offsets keep the env, the evaluation env and the buffer on independent random streams.
@@ -136,12 +137,14 @@ class Trainer:
     """One run's env, buffer, noise and agent, stepped from outside by ``run_loop``; its own
     ``Learner`` when it trains alone."""
 
-    def __init__(self, config: RunConfig, checkpoint_dir: Path | None = None):
+    def __init__(self, config: RunConfig, checkpoint_dir: Path | None = None, threads: int | None = None):
+        """``threads``: the count to train with, a checkpoint's (else ``train.threads``, resolved)."""
         self.config = config
         self.checkpoint_dir = Path(checkpoint_dir) if checkpoint_dir is not None else None
         self._chunks = ChunkWriter(self.checkpoint_dir / FOLDER) if self.checkpoint_dir is not None else None
         seed = config.train.seed
-        torch.set_num_threads(config.train.threads)
+        self.threads = threads or resolve_threads(config.train.threads, config.agent.hidden)
+        torch.set_num_threads(self.threads)
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.env = make_env(config.env.id, seed)
@@ -187,7 +190,8 @@ class Trainer:
         if self.step == 0:
             self.policies.start_fresh()
         return RunStarted(c.env.id, c.strategy_summary(), self.obs_dim, self.act_dim, t.steps,
-                          t.episodes, t.seed, self.step, self.episode, provenance(c, runs_dir=runs_dir))
+                          t.episodes, t.seed, self.step, self.episode,
+                          provenance(c, runs_dir=runs_dir, threads=self.threads))
 
     def begin_episode(self) -> None:
         self.obs, info = self.env.reset()
@@ -302,7 +306,7 @@ class Trainer:
         cls, config: RunConfig, meta: dict[str, Any], tensors: dict[str, Any], checkpoint_dir: Path | None
     ) -> "Trainer":
         """A trainer in the state a checkpoint recorded (see ``load_checkpoint``)."""
-        trainer = cls(config, checkpoint_dir)
+        trainer = cls(config, checkpoint_dir, meta.get("threads"))  # the count it trained with, on any machine
         try:
             trainer.load_state(meta, tensors)
         except (KeyError, TypeError, ValueError, RuntimeError) as exc:
@@ -319,7 +323,7 @@ class Trainer:
         """(JSON-able meta, tensors) describing everything needed to continue exactly."""
         meta = {
             "step": self.step, "episode": self.episode, "last_eval_step": self.last_eval_step,
-            "obs_dim": self.obs_dim, "act_dim": self.act_dim,
+            "obs_dim": self.obs_dim, "act_dim": self.act_dim, "threads": self.threads,
             "random": rng.capture(self._streams()), "noise": self.noise.state(),
         }
         meta["policies"], kept = self.policies.state()
