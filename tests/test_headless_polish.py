@@ -130,6 +130,6 @@ def test_problem11_a_resumed_runs_summary_covers_the_whole_run(runs_dir):
     assert len(returns) == 15
     assert summary_row(resumed.stdout, "episodes / steps") == "15 / 3,000"
     assert summary_row(resumed.stdout, "return (last 10)") == f"{sum(returns[-10:]) / 10:,.1f}"
-    assert summary_row(resumed.stdout, "best eval") == f"{run.best_eval:,.1f}"
+    assert summary_row(resumed.stdout, "best eval") == f"{run.best_eval:,.1f} (step {run.best_step:,})"
     # returns print rounded: "-1,234.5", never "-1234.4912109375"
     assert f"final evaluation {run.final_eval:,.1f} is below --fail-below 1,000" in resumed.stderr
