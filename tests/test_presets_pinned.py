@@ -10,7 +10,7 @@ from pydantic import BaseModel
 
 from ddpg.configuration.builder import build_config
 from ddpg.configuration.grids import grid_names, load_grid, trials
-from ddpg.configuration.models import RunConfig
+from ddpg.configuration.models import READ_ONLY_BY, RunConfig
 from ddpg.configuration.presets import load_preset, preset_names
 
 # Fields that cannot change a run's numbers: how often it logs and checkpoints.
@@ -23,7 +23,7 @@ NOT_TRAINING = {"description", "train.log_every", "train.checkpoint_every"}
 NONE_BY_RULE = {"agent.implementation", "buffer.strategy.beta_steps"}
 # Fields only one algorithm reads (agent.algorithm): they shape no run of the other, so a
 # preset of the other need not pin them.
-READ_BY = {"agent.policy_noise": "td3", "agent.noise_clip": "td3", "agent.policy_delay": "td3"}
+READ_BY = {f"agent.{name}": algorithm for name, algorithm in READ_ONLY_BY.items()}
 # Fields whose None turns a behaviour off, which TOML (it has no null) cannot write: a preset
 # that sets them is pinned, one that leaves them is off.
 NONE_MEANS_OFF = {"train.stop_at_return"}

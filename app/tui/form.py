@@ -4,7 +4,7 @@ The form edits a *base* (a preset's TOML data, or the config of the run it was o
 from); every field the user sets is an override on top of it, as a flag is on the CLI.
 A strategy's parameter fields are the parameters it declares with a form label
 (``StrategyModel.parameters``); an algorithm's are the ``agent`` fields only it reads
-(``ALGORITHM_FIELDS``).
+(``ddpg.configuration.models.READ_ONLY_BY``).
 Errors come back per form field, worded by ``describe_errors``.
 """
 
@@ -20,18 +20,16 @@ from pydantic import ValidationError
 from ddpg import strategies
 from ddpg.checkpoints.atomic import atomic_write
 from ddpg.configuration.builder import build_config
-from ddpg.configuration.models import AgentConfig, RunConfig
+from ddpg.configuration.models import READ_ONLY_BY, AgentConfig, RunConfig
 from ddpg.configuration.presets import (PresetError, config_to_toml, describe_errors, field_overrides, parse_set,
                                         parse_value)
 
 BUDGET_KINDS = ("steps", "episodes")
 ALGORITHMS = get_args(AgentConfig.model_fields["algorithm"].annotation)
 DEFAULT_ALGORITHM = AgentConfig.model_fields["algorithm"].default
-# The agent fields that only one algorithm reads, with their form labels; hints and defaults
-# are the model's.
-ALGORITHM_FIELDS = {
-    "td3": {"policy_noise": "Policy noise", "noise_clip": "Noise clip", "policy_delay": "Policy delay"},
-}
+# The form's labels of the agent fields that only one algorithm reads (READ_ONLY_BY says
+# which); hints and defaults are the model's.
+ALGORITHM_FIELD_LABELS = {"policy_noise": "Policy noise", "noise_clip": "Noise clip", "policy_delay": "Policy delay"}
 
 # Which form field shows an error at a config path (longest prefix wins; a strategy parameter's
 # field shows buffer.strategy.<name>, the selected algorithm's fields agent.<name>); the rest go
@@ -75,7 +73,7 @@ def algorithm_fields(algorithm: str) -> list[ParamField]:
     declared = AgentConfig.model_fields
     return [ParamField(name, label, (declared[name].description or "").removeprefix(f"{algorithm}: "),
                        _text(declared[name].default))
-            for name, label in ALGORITHM_FIELDS.get(algorithm, {}).items()]
+            for name, label in ALGORITHM_FIELD_LABELS.items() if READ_ONLY_BY.get(name) == algorithm]
 
 
 def algorithm_param_names() -> list[str]:

@@ -15,7 +15,7 @@ from ddpg.strategies.base import StrategyModel
 from ddpg.strict_model import ConfigModel as _Model
 
 __all__ = [
-    "AgentConfig", "BufferConfig", "EnvConfig", "NoiseConfig", "RunConfig", "Strategy", "TrainConfig", "stored_config",
+    "READ_ONLY_BY", "AgentConfig", "BufferConfig", "EnvConfig", "NoiseConfig", "RunConfig", "Strategy", "TrainConfig", "stored_config",
 ]
 
 
@@ -146,6 +146,11 @@ class AgentConfig(_Model):
     @property
     def resolved_implementation(self) -> str:
         return self.implementation or ("autograd" if self.batch_norm else "fused")
+
+
+# The agent fields that only one algorithm reads, and which: the form shows them for that
+# algorithm alone, and a preset of another need not pin them.
+READ_ONLY_BY = {"policy_noise": "td3", "noise_clip": "td3", "policy_delay": "td3"}
 
 
 def _default_strategy() -> StrategyModel:

@@ -3,13 +3,13 @@ sweep's driver packs its trials with it before any of them trains."""
 
 from __future__ import annotations
 
-from ddpg.configuration.models import RunConfig
+from ddpg.configuration.models import READ_ONLY_BY, RunConfig
 
 # What members stack or step together, so must share.
 _SHARED = {
     "env.id": lambda c: c.env.id,
     "agent.algorithm": lambda c: c.agent.algorithm,
-    "agent.policy_delay": lambda c: c.agent.policy_delay if c.agent.algorithm == "td3" else None,
+    "agent.policy_delay": lambda c: c.agent.policy_delay if READ_ONLY_BY["policy_delay"] == c.agent.algorithm else None,
     "agent.hidden": lambda c: tuple(c.agent.hidden),
     "agent.critic_action_layer": lambda c: c.agent.critic_action_layer,
     "agent.batch_size": lambda c: c.agent.batch_size,
