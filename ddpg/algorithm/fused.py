@@ -105,7 +105,13 @@ class FusedDDPG(StackedPolicy):
         """One population of the given (fresh, never updated) agents, in order."""
         configs = [c for p in parts for c in p.configs]
         return cls(parts[0].obs_dim, parts[0].act_dim, configs, StackedMLP.concat([p.actor for p in parts]),
-                   concat_critics(parts), resolve_bf16(configs), [loss for p in parts for loss in p.losses])
+                   concat_critics(parts), resolve_bf16(configs), [loss for p in parts for loss in p.losses],
+                   *cls._concat_extras(parts))
+
+    @classmethod
+    def _concat_extras(cls, parts: list["FusedDDPG"]) -> tuple:
+        """What a subclass's constructor takes beyond this one's, joined from ``parts``."""
+        return ()
 
     def member(self, k: int) -> StackedPolicy:
         return StackedPolicy(self.obs_dim, self.act_dim, self.actor.member(k), self.critic.member(k))
@@ -120,16 +126,20 @@ class FusedDDPG(StackedPolicy):
         """One update of every member from stacked batches: obs (K, B, obs_dim), reward (K, B).
         ``weights`` (K, B): importance weights on the critic loss (prioritized replay).
         Batches may come from the CPU; the returned stats, per member, stay on the agent's device."""
-        if obs.device != self.device:
-            obs, action, reward, next_obs, terminated = (
-                t.to(self.device, non_blocking=True) for t in (obs, action, reward, next_obs, terminated))
-            weights = None if weights is None else weights.to(self.device, non_blocking=True)
+        obs, action, reward, next_obs, terminated, weights = self._on_device(
+            obs, action, reward, next_obs, terminated, weights)
         target = self.td_target(next_obs, reward, terminated)
         q, td, critic_loss = self._critic_step(obs, action, target, weights)
         actor_loss = self._actor_step(obs, self.critic)
         if self.target_networks:
             self._soft_update_targets()
         return UpdateStats(critic_loss, actor_loss, q.mean(dim=(1, 2)), td)
+
+    def _on_device(self, *batch):
+        """The batch's tensors on the agent's device (None stays None)."""
+        if batch[0].device == self.device:
+            return batch
+        return tuple(None if t is None else t.to(self.device, non_blocking=True) for t in batch)
 
     def _critic_step(self, obs, action, target, weights):
         """Regress every critic row to ``target`` (rows, B); returns Q, the TD errors and the loss."""

@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import torch
 
-from ddpg.algorithm.device import resolve_bf16
-from ddpg.algorithm.fused import FusedDDPG, concat_critics
+from ddpg.algorithm.fused import FusedDDPG
 from ddpg.algorithm.stacked import StackedMLP
 from ddpg.algorithm.td3 import larger_error, restored_actor_loss, saved_actor_loss, smoothing_noise
 from ddpg.algorithm.update_stats import UpdateStats
@@ -43,11 +42,8 @@ class FusedTD3(FusedDDPG):
         self._actor_loss: torch.Tensor | None = None  # (K,), the last actor step's
 
     @classmethod
-    def concat(cls, parts: list["FusedTD3"]) -> "FusedTD3":
-        configs = [c for p in parts for c in p.configs]
-        return cls(parts[0].obs_dim, parts[0].act_dim, configs, StackedMLP.concat([p.actor for p in parts]),
-                   concat_critics(parts), resolve_bf16(configs), [loss for p in parts for loss in p.losses],
-                   [g for p in parts for g in p.smoothing])
+    def _concat_extras(cls, parts: list["FusedTD3"]) -> tuple:
+        return ([g for p in parts for g in p.smoothing],)
 
     @torch.no_grad()
     def q_values(self, obs: torch.Tensor) -> torch.Tensor:
@@ -66,10 +62,8 @@ class FusedTD3(FusedDDPG):
 
     @torch.no_grad()
     def update(self, obs, action, reward, next_obs, terminated, weights=None) -> UpdateStats:
-        if obs.device != self.device:
-            obs, action, reward, next_obs, terminated = (
-                t.to(self.device, non_blocking=True) for t in (obs, action, reward, next_obs, terminated))
-            weights = None if weights is None else weights.to(self.device, non_blocking=True)
+        obs, action, reward, next_obs, terminated, weights = self._on_device(
+            obs, action, reward, next_obs, terminated, weights)
         target = self.td_target(next_obs, reward, terminated)
         q, td, critic_loss = self._critic_step(_twice(obs), _twice(action), _twice(target),
                                                None if weights is None else _twice(weights))
