@@ -13,7 +13,8 @@ from ddpg.algorithm.build import make_agent, make_fused
 from ddpg.algorithm.critic_loss import critic_loss, loss_and_gradient
 from ddpg.algorithm.fused import FusedAgent
 from ddpg.algorithm.td3 import TD3Agent, smoothing_noise
-from ddpg.configuration.models import AgentConfig
+from ddpg.configuration.models import AgentConfig, RunConfig
+from ddpg.run.trainer import Trainer
 
 TD3 = dict(algorithm="td3", matmul="float32")
 
@@ -223,3 +224,17 @@ def test_the_value_check_reads_the_first_critic_on_both_paths():
     np.testing.assert_allclose(reference.q_values(states), first, atol=1e-6)
     np.testing.assert_allclose(fused.q_values(states), first, atol=1e-5)
     assert not np.allclose(first, second, atol=1e-4)
+
+
+@pytest.mark.parametrize("implementation", ["autograd", "fused"])
+@pytest.mark.parametrize("algorithm", ["ddpg", "td3"])
+def test_a_run_trains_its_critic_with_the_loss_its_strategy_implies(implementation, algorithm):
+    """LAP's Huber loss reaches the agent a run builds, on either path and algorithm."""
+    def trained_loss(kind: str) -> str:
+        config = RunConfig.model_validate({"agent": {"hidden": [16], "algorithm": algorithm,
+                                                     "implementation": implementation},
+                                           "buffer": {"size": 100, "strategy": {"kind": kind}}})
+        agent = Trainer(config).agent
+        return agent.loss if implementation == "autograd" else agent.fused.losses[0]
+
+    assert (trained_loss("lap"), trained_loss("uniform")) == ("huber", "mse")
