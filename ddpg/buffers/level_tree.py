@@ -29,6 +29,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ddpg.buffers.compiled import kernels
+
 # The top level's largest size. A cumsum of 1,024 values cost about what 2-3 levels of a
 # descent cost here (numpy calls on a batch), and it replaces the 10 levels above it.
 TOP_NODES = 1024
@@ -81,6 +83,8 @@ class LevelTree:
             at += self.allocated[k]
         self._stack = [self._levels[k] for k in stored]  # the stored levels from the top down
         self._rows = self._stack[1:]  # those below the top, which a descent reads
+        # Where each stored level starts in _nodes, then its end: the compiled loops' rows.
+        self._starts = np.cumsum([0] + [level.size for level in self._stack], dtype=np.int64)
         self._top_dirty = True
 
     # -- reading ---------------------------------------------------------------------------
@@ -138,6 +142,11 @@ class LevelTree:
         """Recompute ``parents`` at level ``k`` and their ancestors up to the top."""
         if parents.size > SCALAR_UPDATE_LIMIT:
             self._pair_up(k, parents)
+            climb = self._compiled_climb()
+            if climb is not None:  # the same additions (minimums), without numpy's cost per call
+                climb(self._nodes, self._starts[: k - self.top + 2], np.array(parents, dtype=np.int64))
+                self._top_dirty = True
+                return
             levels = self._stack
             for level in range(k - self.top, 0, -1):  # indices into levels: level k - top is k's
                 parents = parents >> 1
@@ -146,6 +155,12 @@ class LevelTree:
             self._top_dirty = True
             return
         self._walk_up(k, parents.tolist())
+
+    def _compiled_climb(self):
+        compiled = kernels()
+        if compiled is None:
+            return None
+        return {np.add: compiled["climb_sum"], np.minimum: compiled["climb_min"]}.get(self.combine)
 
     def _walk_up(self, k: int, parents: list[int]) -> None:
         """``_update_from`` for a few ``parents``: a Python walk up beats numpy's cost per call."""

@@ -29,6 +29,7 @@ import operator
 
 import numpy as np
 
+from ddpg.buffers.compiled import kernels
 from ddpg.buffers.level_tree import SCALAR_UPDATE_LIMIT, Leaf, Leaves, LevelTree
 
 _INF = float("inf")
@@ -132,6 +133,17 @@ class SumTree(LevelTree):
         return node
 
     def _descend(self, u: np.ndarray, node: np.ndarray) -> np.ndarray:
+        compiled = kernels()
+        if compiled is not None and self._rows:  # the same steps, without numpy's cost per call
+            compiled["descend_rows"](self._nodes, self._starts[1:], u, node)
+        else:
+            self._descend_rows(u, node)
+        if self.top + len(self._rows) < self.depth:  # the leaves, computed
+            np.left_shift(node, 1, out=node)
+            np.add(node, u >= self.children(self.depth, node), out=node)
+        return np.minimum(node, self.capacity - 1, out=node)
+
+    def _descend_rows(self, u: np.ndarray, node: np.ndarray) -> None:
         left = np.empty(u.size)
         go_right = np.empty(u.size, dtype=bool)
         for row in self._rows:  # the stored levels below the top
@@ -140,7 +152,3 @@ class SumTree(LevelTree):
             np.greater_equal(u, left, out=go_right)
             np.subtract(u, left, out=u, where=go_right)
             np.add(node, go_right, out=node)
-        if self.top + len(self._rows) < self.depth:  # the leaves, computed
-            np.left_shift(node, 1, out=node)
-            np.add(node, u >= self.children(self.depth, node), out=node)
-        return np.minimum(node, self.capacity - 1, out=node)
