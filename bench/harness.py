@@ -4,6 +4,10 @@ Rows of a repeat run in a fixed order, reversed every other repeat (A B C, C B A
 a slow drift of the machine's load weighs on every row alike. Each measurement is its own
 ``python -m bench.worker`` process: impls cannot disturb each other, and its peak resident
 memory is the row's.
+
+The thread-scaling rows (Pendulum-v1, uniform, buffer 10^6; ddpg-tui and SB3) time the same
+case at 1, 2 and every core's torch threads, and at each impl's own default count here, in a
+group of their own after that env and buffer's other rows; every other row runs at --threads.
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ from bench.settings import STRATEGIES, Settings
 
 ROOT = Path(__file__).resolve().parents[1]
 MEMORY_ENV = "BipedalWalker-v3"
+THREAD_ENV, THREAD_BUFFER = "Pendulum-v1", 1_000_000  # where the thread-scaling rows are, uniform sampling
+THREAD_IMPLS = ("ddpg-tui", "sb3")
 
 
 @dataclass(frozen=True)
@@ -61,6 +67,7 @@ class Row:
     strategy: str
     buffer: int
     impl: str
+    threads: int | None = None  # torch threads; None: the run's --threads
     sps: list[float] = field(default_factory=list)
     cpu_sps: list[float] = field(default_factory=list)
     peak_mb: list[float] = field(default_factory=list)
@@ -71,6 +78,10 @@ class Row:
         median = lambda xs: statistics.median(xs) if xs and not self.error else None  # noqa: E731
         return {"env": self.env, "strategy": self.strategy, "buffer": self.buffer, "impl": self.impl,
                 "sps": median(self.sps), "peak_mb": median(self.peak_mb), "cpu_sps": median(self.cpu_sps)}
+
+    def label(self) -> str:
+        threads = "" if self.threads is None else f" {self.threads} thread{'s' * (self.threads != 1)}"
+        return f"{self.env} {self.strategy} {self.buffer:,} {self.impl}{threads}"
 
 
 def available(impl: str) -> bool:
@@ -91,8 +102,24 @@ def _neighbour_order(row: Row) -> int:
     return {"softmax": 0, "stratified": 1, "uniform": 2}.get(row.strategy, 4)
 
 
-def plan(mode: Mode, impls: list[str], strategies: list[str]) -> list[Row]:
-    rows = []
+def default_threads(settings: Settings) -> dict[str, int]:
+    """The torch threads each impl of the thread rows trains with by default here: ddpg-tui's
+    ``train.threads = "auto"``, and SB3's, which sets none: torch's default in a fresh process."""
+    from ddpg.run.threads import resolve_threads
+
+    proc = subprocess.run([sys.executable, "-c", "import torch; print(torch.get_num_threads())"],
+                          capture_output=True, text=True, timeout=600, check=True)
+    return {"ddpg-tui": resolve_threads("auto", list(settings.hidden)), "sb3": int(proc.stdout)}
+
+
+def thread_counts(default: int) -> list[int]:
+    """The thread rows' counts for an impl whose default count here is ``default``."""
+    return sorted({1, 2, os.cpu_count() or 1, default})
+
+
+def plan(mode: Mode, impls: list[str], strategies: list[str], defaults: dict[str, int] | None = None) -> list[Row]:
+    """``defaults``: {impl: its default thread count} of the thread-scaling rows (none without)."""
+    rows, defaults = [], defaults or {}
     for env in mode.envs:
         for buffer in mode.buffers:
             group = []
@@ -104,6 +131,9 @@ def plan(mode: Mode, impls: list[str], strategies: list[str]) -> list[Row]:
                     if wanted and strategy in IMPLS[impl].strategies:
                         group.append(Row(env, strategy, buffer, impl))
             rows += sorted(group, key=_neighbour_order)  # stable: impls keep their order
+            if (env, buffer) == (THREAD_ENV, THREAD_BUFFER) and "uniform" in strategies:
+                rows += [Row(env, "uniform", buffer, impl, n) for impl in THREAD_IMPLS
+                         if impl in impls and impl in defaults for n in thread_counts(defaults[impl])]
     return rows
 
 
@@ -137,23 +167,23 @@ def measure_rows(rows: list[Row], mode: Mode, settings: Settings, threads: int, 
             if row.error:
                 continue
             case = Case(row.env, row.strategy, row.buffer, row.impl, mode.prefill, mode.skip, mode.window)
-            job = {"kind": "speed", "threads": threads, "settings": settings.to_dict(),
+            want = threads if row.threads is None else row.threads
+            job = {"kind": "speed", "threads": want, "settings": settings.to_dict(),
                    "case": {k: v for k, v in asdict(case).items() if k != "settings"}}
             t0 = time.perf_counter()
             try:
                 out = run_job(job)
             except (RuntimeError, subprocess.TimeoutExpired, ValueError) as exc:
                 row.error = str(exc)
-                log(f"  {row.env} {row.strategy} {row.buffer:,} {row.impl}: FAILED {exc}")
+                log(f"  {row.label()}: FAILED {exc}")
                 continue
-            if out["threads"] != threads:
-                row.error = f"ran with {out['threads']} torch threads, not {threads}"
+            if out["threads"] != want:
+                row.error = f"ran with {out['threads']} torch threads, not {want}"
             row.sps.append(out["sps"])
             row.cpu_sps.append(out["cpu_sps"])
             row.peak_mb.append(out["peak_mb"])
-            log(f"[{r + 1}/{mode.repeats} {i + 1}/{len(rows)}] {row.env} {row.strategy} {row.buffer:,} "
-                f"{row.impl}: {out['sps']:.1f} steps/s ({out['cpu_sps']:.1f} per CPU s), "
-                f"{out['peak_mb']:.0f} MB ({time.perf_counter() - t0:.0f} s)")
+            log(f"[{r + 1}/{mode.repeats} {i + 1}/{len(rows)}] {row.label()}: {out['sps']:.1f} steps/s "
+                f"({out['cpu_sps']:.1f} per CPU s), {out['peak_mb']:.0f} MB ({time.perf_counter() - t0:.0f} s)")
 
 
 def measure_memory(mode: Mode, strategies: list[str], threads: int, log) -> list[dict]:
@@ -218,7 +248,10 @@ def parse_args(argv: list[str], prog: str) -> argparse.Namespace:
     p.add_argument("--json", action="store_true", help="print one JSON object per measured row on stdout")
     p.add_argument("--out", type=Path, metavar="FILE", help="the report to (over)write [BENCHMARKS.md; --only big: "
                    "BENCHMARKS-big.md; --only store: none]")
-    p.add_argument("--threads", type=int, default=1, metavar="N", help="torch threads, the same for every impl")
+    p.add_argument("--threads", type=int, default=1, metavar="N", help="torch threads, the same for every impl "
+                   "(but the thread-scaling rows')")
+    p.add_argument("--no-thread-rows", action="store_true", help="no thread-scaling rows (ddpg-tui and SB3 at "
+                   "1, 2, every core's and their default torch threads, Pendulum-v1, uniform, buffer 10^6)")
     p.add_argument("--env", action="append", metavar="ENV_ID", help="env id (repeatable) [mode's]")
     p.add_argument("--buffer", action="append", type=int, metavar="N", help="buffer capacity (repeatable) [mode's]")
     p.add_argument("--impl", action="append", choices=list(IMPLS), metavar=_choices(IMPLS),
@@ -289,9 +322,10 @@ def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
 
     started = time.time()
     info = machine(args.threads)
-    rows, memory, populations = [], [], []
+    rows, memory, populations, defaults = [], [], [], {}
     if args.only is None:
-        rows = plan(mode, impls, strategies)
+        defaults = {} if args.no_thread_rows else default_threads(settings)
+        rows = plan(mode, impls, strategies, defaults)
         notes = [f"not installed: {', '.join(skipped)}"] if skipped else []
         notes += [f"{impl}: the {source} rows (float32 products on this CPU)" for impl, source in stand_ins.items()]
         log("; ".join([f"{len(rows)} rows x {mode.repeats} repeats", *notes]))
@@ -302,14 +336,14 @@ def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
     store = store_scale.run_from_args(args, log=log) if args.only is None else None
     report = Report(rows, memory, mode, settings, info, " ".join([prog, *map(shlex.quote, argv)]),
                     started, time.time(), skipped, populations, big_rows, store, stand_ins,
-                    bf16_products_available())
+                    bf16_products_available(), defaults)
     args.out.write_text(report.markdown(), encoding="utf-8")
     log(f"wrote {args.out}")
     for line in report.ratio_lines():
         log(line)
     if args.json:
         for row in rows:
-            print(json.dumps(row.record()), flush=True)
+            print(json.dumps({**row.record(), "threads": row.threads or args.threads}), flush=True)
         for m in memory:  # memory rows: the same keys (sps null) and the buffer's own sizes
             extra = {k: m[k] for k in ("raw_mb", "arrays_mb", "rss_growth_mb", "ratio") if k in m}
             print(json.dumps({"env": m["env"], "strategy": m["strategy"], "buffer": m["buffer"],

@@ -31,6 +31,7 @@ STEP_TIME_TARGETS = {"softmax": 1.10, "stratified": 1.05, "per": 1.25, "lap": 1.
 STRATEGY_BUFFER = 1_000_000
 MEMORY_TARGET = 1.1  # buffer bytes / raw float32 transition bytes, at most
 BIG_SAMPLING_TARGET = 1.2  # sample(256) cost / uniform's, at the big buffer size, at most
+THREAD_TARGET = 1.5  # steps/s ddpg-tui at its "auto" threads / at 1 thread (the thread rows): at least
 
 
 def _read(path: str, key: str) -> str:
@@ -57,7 +58,7 @@ def machine(threads: int) -> dict[str, str]:
         "CPU": _read("/proc/cpuinfo", "model name"), "cores": str(os.cpu_count()),
         "OS": platform.platform(), "Python": platform.python_version(), "torch": _version("torch"),
         "native bfloat16 products": "yes" if bf16_products_available() else "no",
-        "torch threads (every impl)": str(threads), "numpy": _version("numpy"),
+        "torch threads (every row but the Threads section's)": str(threads), "numpy": _version("numpy"),
         "gymnasium": _version("gymnasium"), "stable-baselines3": _version("stable-baselines3"),
         "load average at start": _loadavg(),
     }
@@ -74,6 +75,10 @@ def _loadavg() -> str:
 def _strategies() -> str:
     params = lambda p: ", ".join(f"{k} {v:g}" for k, v in p.items() if k != "kind")  # noqa: E731
     return "; ".join(f"{name} ({params(p)})" if params(p) else name for name, p in STRATEGIES.items())
+
+
+def _n_threads(n: int) -> str:
+    return f"{n} thread{'s' * (n != 1)}"
 
 
 def _mark(value: float, limit: float, at_least: bool) -> str:
@@ -99,10 +104,13 @@ class Report:
     # is float32 (no native bfloat16 products), so the same path is not timed twice.
     stand_ins: dict = None
     bf16_products: bool = False  # the CPU multiplies bfloat16 natively ("auto" is bfloat16)
+    # impl -> the torch threads it trains with by default here (harness.default_threads)
+    thread_defaults: dict = None
 
-    def _row(self, env: str, strategy: str, buffer: int, impl: str):
+    def _row(self, env: str, strategy: str, buffer: int, impl: str, threads: int | None = None):
+        """The row of these keys (``threads``: a thread row's count; None: an ordinary row)."""
         for row in self.rows:
-            if (row.env, row.strategy, row.buffer, row.impl) == (env, strategy, buffer, impl):
+            if (row.env, row.strategy, row.buffer, row.impl, row.threads) == (env, strategy, buffer, impl, threads):
                 return row if row.record()["sps"] else None
         return None
 
@@ -193,6 +201,62 @@ class Report:
         target = f"target >= {limit}x: {_mark(value, limit, True)}" if limit else "no target"
         return f"steps/s {num} / {den}{what}, {env}, uniform, buffer {buffer:,}: {value:.2f}x ({target}; {detail})"
 
+    def _thread_line(self, what: str, num: tuple, den: tuple, limit: float | None = None) -> str | None:
+        if not (ratio := self._ratio(num, den)):
+            return None
+        value, detail = ratio
+        target = f"target >= {limit}x: {_mark(value, limit, True)}" if limit else "no target"
+        return f"steps/s {what}, {num[0]}, uniform, buffer {num[2]:,}: {value:.2f}x ({target}; {detail})"
+
+    def _thread_lines(self) -> list[str]:
+        """The thread rows: ddpg-tui at its "auto" count over its 1-thread row (the target), the
+        two impls' defaults against each other, then every other count over its impl's 1 thread."""
+        auto, sb3 = ((self.thread_defaults or {}).get(impl) for impl in ("ddpg-tui", "sb3"))
+        first, rest = [], []
+        for r in [r for r in self.rows if r.threads is not None]:
+            key = lambda impl, n: (r.env, "uniform", r.buffer, impl, n)  # noqa: E731
+            if (r.impl, r.threads) == ("ddpg-tui", auto):
+                what = f"ddpg-tui {_n_threads(auto)} / 1 thread"
+                if auto == 1:
+                    first.append(f"steps/s {what}, {r.env}, uniform, buffer {r.buffer:,}: not compared "
+                                 "(no target: auto resolves to 1 thread here)")
+                else:
+                    first.append(self._thread_line(what, key(r.impl, auto), key(r.impl, 1), THREAD_TARGET))
+                if sb3:
+                    first.append(self._thread_line(f"ddpg-tui default (auto: {_n_threads(auto)}) / sb3 default "
+                                                   f"({_n_threads(sb3)})", key(r.impl, auto), key("sb3", sb3)))
+            elif r.threads != 1:
+                rest.append(self._thread_line(f"{r.impl} {_n_threads(r.threads)} / 1 thread",
+                                              key(r.impl, r.threads), key(r.impl, 1)))
+        return [line for line in first + rest if line]
+
+    def _threads_section(self) -> list[str]:
+        from ddpg.run.threads import AUTO_CAP
+
+        auto, sb3 = ((self.thread_defaults or {}).get(impl) for impl in ("ddpg-tui", "sb3"))
+        out = ["", "## Threads", "",
+               "Rows as in the table above, at each of these torch thread counts (ddpg-tui's `train.threads`; "
+               "SB3's `torch.set_num_threads`), in the same repeats as the other rows and interleaved with them. "
+               "Ratio: over the same impl's 1-thread row, the median over the repeats of each repeat's own ratio."]
+        if auto and sb3:
+            out += ["", f"ddpg-tui's default `train.threads = \"auto\"` resolves on this machine to {_n_threads(auto)} "
+                    f"(`ddpg.run.threads.resolve_threads(\"auto\", {list(self.settings.hidden)})`: every core it may "
+                    f"use, up to {AUTO_CAP}); SB3's default uses every core: torch's default thread count, "
+                    f"{_n_threads(sb3)} here (`torch.get_num_threads()` in a fresh process: the cores, unless "
+                    "OMP_NUM_THREADS is set)."]
+        out += ["", "| env | buffer | impl | torch threads | steps/s | min-max | steps per CPU s | / 1 thread |",
+                "| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: |"]
+        for row in [r for r in self.rows if r.threads is not None]:
+            rec = row.record()
+            at = f"| {row.env} | {row.buffer:,} | {row.impl} | {row.threads} |"
+            if not rec["sps"]:
+                out.append(f"{at} failed: {row.error} | | | |")
+                continue
+            ratio = self._ratio(*((row.env, "uniform", row.buffer, row.impl, n) for n in (row.threads, 1)))
+            out.append(f"{at} {rec['sps']:.1f} | {min(row.sps):.0f}-{max(row.sps):.0f} | {rec['cpu_sps']:.1f} | "
+                       + (f"{ratio[0]:.2f}x |" if ratio else "- |"))
+        return out
+
     def _td3_lines(self, pairs: list[tuple]) -> list[str]:
         """TD3 against SB3's and the CleanRL-style TD3; the bfloat16 target, on a CPU without
         native bfloat16 products, as a line that says so and no number ("auto" is float32 there,
@@ -217,6 +281,7 @@ class Report:
         for num, den, limits in SPEED_TARGETS:
             lines += [line for env, buffer in pairs if (line := self._speed_line(num, den, limits, env, buffer))]
         lines += self._td3_lines(pairs)
+        lines += self._thread_lines()
         for strategy in [s for s in dict.fromkeys(r.strategy for r in self.rows) if s != "uniform"]:
             for env, buffer in pairs:
                 ratio = self._ratio((env, "uniform", buffer, "ddpg-tui"), (env, strategy, buffer, "ddpg-tui"))
@@ -293,7 +358,7 @@ class Report:
             "| env | strategy | buffer | impl | steps/s | min-max | steps per CPU s | peak MB |",
             "| --- | --- | ---: | --- | ---: | ---: | ---: | ---: |",
         ]
-        for row in self.rows:
+        for row in [r for r in self.rows if r.threads is None]:
             rec = row.record()
             sps = (f"{rec['sps']:.1f} | {min(row.sps):.0f}-{max(row.sps):.0f} | {rec['cpu_sps']:.1f}"
                    if rec["sps"] else f"failed: {row.error} | |")
@@ -305,6 +370,8 @@ class Report:
         for impl, source in (self.stand_ins or {}).items():
             out += ["", f"This CPU has no native bfloat16 products, so {source}'s \"auto\" products are float32: "
                     f"its rows stand for {impl}, which is not timed again."]
+        if any(r.threads is not None for r in self.rows):
+            out += self._threads_section()
         if self.memory:
             out += ["", "## Replay memory", "",
                     "Raw: capacity x 4 bytes x (obs + action + reward + next_obs + done). Arrays: every numpy "

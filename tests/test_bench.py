@@ -83,7 +83,8 @@ def test_sb3_row_in_process():
 
 
 def test_full_plan_measures_every_strategy_for_ddpg_tui_and_uniform_for_the_others():
-    rows = plan(FULL, ["ddpg-tui", "sb3", "cleanrl"], ["uniform", "softmax", "stratified"])
+    rows = plan(FULL, ["ddpg-tui", "sb3", "cleanrl"], ["uniform", "softmax", "stratified"], {"ddpg-tui": 2})
+    rows = [r for r in rows if r.threads is None]  # the thread rows: test_the_thread_rows_*
     assert len(rows) == 2 * 2 * 5
     assert {r.strategy for r in rows if r.impl != "ddpg-tui"} == {"uniform"}
 
@@ -100,9 +101,9 @@ def test_rows_a_target_compares_run_next_to_each_other():
             assert abs(keys.index((env, buffer, "softmax", "ddpg-tui")) - at) <= 2
 
 
-def _row(strategy, impl, sps, buffer=1_000_000):
+def _row(strategy, impl, sps, buffer=1_000_000, threads=None):
     sps = sps if isinstance(sps, list) else [sps]
-    return Row("Pendulum-v1", strategy, buffer, impl, sps=sps, cpu_sps=sps, peak_mb=[300.0] * len(sps))
+    return Row("Pendulum-v1", strategy, buffer, impl, threads, sps=sps, cpu_sps=sps, peak_mb=[300.0] * len(sps))
 
 
 def test_a_ratio_is_the_median_of_each_repeats_own_ratio():
@@ -448,3 +449,124 @@ def test_bench_measures_the_td3_rows_and_reports_their_ratios(tmp_path):
                      r">= 1.5x: (PASS|FAIL)", text)
     bf16 = "steps/s ddpg-tui-td3 / sb3-td3 with bfloat16 products, Pendulum-v1, uniform, buffer 1,000: "
     assert bf16 + ("not measured, this CPU has no native bfloat16 products" if stand_ins else "") in text
+
+
+# -- thread-scaling rows ----------------------------------------------------------------------
+def test_the_thread_rows_are_planned_after_the_other_rows_of_pendulum_at_10_6():
+    import os
+    from dataclasses import replace
+
+    from bench.harness import QUICK
+
+    rows = plan(QUICK, ["ddpg-tui", "sb3", "cleanrl"], ["uniform", "softmax"], {"ddpg-tui": 3, "sb3": 5})
+    cores = os.cpu_count()
+    threaded = [(r.env, r.strategy, r.buffer, r.impl, r.threads) for r in rows if r.threads is not None]
+    assert threaded == [("Pendulum-v1", "uniform", 1_000_000, impl, n)
+                        for impl, default in (("ddpg-tui", 3), ("sb3", 5)) for n in sorted({1, 2, cores, default})]
+    at = next(i for i, r in enumerate(rows) if r.threads)  # a group of their own, after 10^6's others
+    assert [r.buffer for r in rows[:at]][-4:] == [1_000_000] * 4 and all(r.threads for r in rows[at:])
+    full = plan(FULL, ["ddpg-tui", "cleanrl"], ["uniform"], {"ddpg-tui": 2, "sb3": 2})
+    assert {(r.env, r.buffer, r.impl) for r in full if r.threads} == {("Pendulum-v1", 1_000_000, "ddpg-tui")}
+    assert full[-1].env == "BipedalWalker-v3"  # the next env's rows follow them
+    assert not any(r.threads for r in plan(FULL, ["cleanrl"], ["uniform"], {"ddpg-tui": 2, "sb3": 2}))
+    assert not any(r.threads for r in plan(replace(FULL, envs=("BipedalWalker-v3",)), ["ddpg-tui"], ["uniform"],
+                                           {"ddpg-tui": 2}))
+    assert not any(r.threads for r in plan(FULL, ["ddpg-tui", "sb3"], ["uniform"]))  # no defaults: none
+
+
+def test_the_default_thread_counts_are_autos_and_torchs_in_a_fresh_process(monkeypatch):
+    from bench.harness import default_threads
+    from ddpg.run.threads import resolve_threads
+
+    monkeypatch.delenv("OMP_NUM_THREADS")
+    found = default_threads(Settings())
+    assert found["ddpg-tui"] == resolve_threads("auto", [256, 256]) and found["sb3"] >= 1
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")  # caps "auto" and sets torch's default, in the fresh process too
+    assert default_threads(Settings()) == {"ddpg-tui": 1, "sb3": 1}
+
+
+def test_bench_plans_the_thread_rows_unless_told_not_to_and_prints_them(tmp_path, monkeypatch, capsys):
+    from bench import harness
+
+    planned = []
+    monkeypatch.setattr(harness, "measure_rows", lambda rows, *args: planned.append(rows))
+    monkeypatch.setattr(harness, "default_threads", lambda settings: {"ddpg-tui": 3, "sb3": 5})
+    small = ["--env", "Pendulum-v1", "--buffer", "1000000", "--strategy", "uniform", "--memory-size", "0",
+             "--population", "0", "--big-size", "0", "--runs", "0", "--threads", "4", "--out", str(tmp_path / "B.md")]
+    assert harness.main([*small, "--impl", "ddpg-tui", "--impl", "cleanrl", "--json"]) == 0
+    counts = harness.thread_counts(3)
+    assert [(r.impl, r.threads) for r in planned[-1]] == [("ddpg-tui", None), ("cleanrl", None),
+                                                          *[("ddpg-tui", n) for n in counts]]
+    printed = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [(r["impl"], r["threads"]) for r in printed] == [("ddpg-tui", 4), ("cleanrl", 4),
+                                                            *[("ddpg-tui", n) for n in counts]]
+    assert harness.main([*small, "--impl", "ddpg-tui", "--no-thread-rows"]) == 0
+    assert [(r.impl, r.threads) for r in planned[-1]] == [("ddpg-tui", None)]
+    assert harness.main([*small, "--impl", "cleanrl"]) == 0
+    assert [(r.impl, r.threads) for r in planned[-1]] == [("cleanrl", None)]
+
+
+def test_a_thread_row_runs_at_its_own_count_and_fails_at_another(monkeypatch):
+    from dataclasses import replace
+
+    from bench import harness
+
+    jobs = []
+    monkeypatch.setattr(harness, "run_job", lambda job: jobs.append(job["threads"]) or
+                        {"sps": 100.0, "cpu_sps": 90.0, "peak_mb": 300.0, "threads": 2})
+    rows = [Row("Pendulum-v1", "uniform", 1000, "ddpg-tui"), Row("Pendulum-v1", "uniform", 1000, "ddpg-tui", 2),
+            Row("Pendulum-v1", "uniform", 1000, "ddpg-tui", 1)]
+    harness.measure_rows(rows, replace(FULL, repeats=1), Settings(), 2, log=lambda line: None)
+    assert jobs == [2, 2, 1]  # --threads 2 for the ordinary row
+    assert [r.error for r in rows] == [None, None, "ran with 2 torch threads, not 1"]
+
+
+def _thread_rows(ddpg_tui_2):
+    """Thread rows first: the ordinary rows' ratios must not take them."""
+    return [_row("uniform", "ddpg-tui", [200.0, 100.0, 150.0], threads=1),
+            _row("uniform", "ddpg-tui", ddpg_tui_2, threads=2),
+            _row("uniform", "sb3", [100.0, 50.0, 80.0], threads=1),
+            _row("uniform", "sb3", [130.0, 65.0, 104.0], threads=2),
+            _row("uniform", "ddpg-tui", [300.0] * 3), _row("uniform", "sb3", [100.0] * 3)]
+
+
+def test_the_thread_ratio_lines_mark_ddpg_tuis_auto_count_against_one_thread():
+    at = "Pendulum-v1, uniform, buffer 1,000,000"
+    # repeats' own ratios 1.6, 1.7, 1.5: median 1.6, passes; the medians' ratio, 225 / 150, would not
+    report = Report(_thread_rows([320.0, 170.0, 225.0]), [], FULL, Settings(), {}, "x", 0.0, 1.0, [],
+                    thread_defaults={"ddpg-tui": 2, "sb3": 2})
+    ours, auto, defaults, sb3_scaling = report.ratio_lines()
+    assert ours.startswith(f"steps/s ddpg-tui / sb3, {at}: 3.00x")  # the ordinary rows
+    assert auto.startswith(f"steps/s ddpg-tui 2 threads / 1 thread, {at}: 1.60x (target >= 1.5x: PASS; "
+                           "repeats 1.50-1.70, medians' ratio 1.50x")
+    assert defaults.startswith(f"steps/s ddpg-tui default (auto: 2 threads) / sb3 default (2 threads), {at}: "
+                               "2.46x (no target; repeats 2.16-2.62")
+    assert sb3_scaling.startswith(f"steps/s sb3 2 threads / 1 thread, {at}: 1.30x (no target;")
+
+    slow = Report(_thread_rows([260.0, 130.0, 195.0]), [], FULL, Settings(), {}, "x", 0.0, 1.0, [],
+                  thread_defaults={"ddpg-tui": 2, "sb3": 2})
+    (auto,) = [line for line in slow.ratio_lines() if line.startswith("steps/s ddpg-tui 2 threads / 1 thread")]
+    assert ": 1.30x (target >= 1.5x: FAIL;" in auto
+
+    one_core = Report(_thread_rows([320.0, 170.0, 225.0]), [], FULL, Settings(), {}, "x", 0.0, 1.0, [],
+                      thread_defaults={"ddpg-tui": 1, "sb3": 1})
+    lines = one_core.ratio_lines()
+    assert (f"steps/s ddpg-tui 1 thread / 1 thread, {at}: not compared (no target: auto resolves to 1 thread here)"
+            in lines)
+    assert not any("target >= 1.5x" in line for line in lines)
+    (scaling,) = [line for line in lines if line.startswith("steps/s ddpg-tui 2 threads / 1 thread")]
+    assert "1.60x (no target;" in scaling
+
+
+def test_the_threads_section_tables_the_thread_rows_against_one_thread():
+    report = Report(_thread_rows([320.0, 170.0, 225.0]), [], FULL, Settings(), {}, "x", 0.0, 1.0, [],
+                    thread_defaults={"ddpg-tui": 2, "sb3": 4})
+    text = report.markdown()
+    assert text.index("## Steps per second") < text.index("## Threads") < text.index("## Ratios against the targets")
+    assert "| env | buffer | impl | torch threads | steps/s | min-max | steps per CPU s | / 1 thread |" in text
+    assert "| Pendulum-v1 | 1,000,000 | ddpg-tui | 1 | 150.0 | 100-200 | 150.0 | 1.00x |" in text
+    assert "| Pendulum-v1 | 1,000,000 | ddpg-tui | 2 | 225.0 | 170-320 | 225.0 | 1.60x |" in text
+    assert "| Pendulum-v1 | 1,000,000 | sb3 | 2 | 104.0 | 65-130 | 104.0 | 1.30x |" in text
+    assert text.count("| Pendulum-v1 | uniform | 1,000,000 | ddpg-tui |") == 1  # the table above: the ordinary row
+    assert "`train.threads = \"auto\"` resolves on this machine to 2 threads" in text
+    assert "SB3's default uses every core: torch's default thread count, 4 threads here" in text
