@@ -5,7 +5,8 @@ the strategy, a buffer of ``capacity``), fills its buffer with ``add()`` (bench.
 then measures in order: the buffer's memory against raw; ``sample(256)`` as the trainer calls
 it (one add, then one sample, so lazy tree updates count), the median of blocks of calls; the
 checkpoint the trainer writes (``Trainer._checkpoint``) on that full buffer, and the next one
-after CHECKPOINT_GAP more transitions, with the bytes each wrote. A second process then reads
+after CHECKPOINT_GAP more transitions, with the bytes each wrote; then STEP_WINDOW trained steps
+on it (the speed rows' settings: warm-up, 200 untimed updated steps, the timed window). A second process then reads
 the checkpoint back as ``resume`` does (``load_checkpoint`` and ``Trainer.restored``), so
 never more than two buffers are held at once.
 """
@@ -19,20 +20,27 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench.impls import Case, ddpg_tui_config, timed_run
 from bench.memory import cost, fill, rss
-from bench.settings import EPISODE, STRATEGIES, synthetic
+from bench.settings import EPISODE, synthetic
 
 ENV = "BipedalWalker-v3"
 BATCH = 256
 # Transitions between the two timed checkpoints: ten of bench.settings' 200-step episodes, as
 # the trainer checkpoints every 10 episodes by default.
 CHECKPOINT_GAP = 10 * EPISODE
+STEP_WINDOW = 1_000  # trained steps timed on the full buffer (a multiple of bench.impls.LOG_EVERY)
+
+
+def _steps_case(capacity: int, strategy: str) -> Case:
+    """The trained steps timed on the full buffer: the speed rows' settings, float32, one thread."""
+    return Case(ENV, strategy, capacity, "ddpg-tui", prefill=0, skip=200, window=STEP_WINDOW)
 
 
 def _config(capacity: int, strategy: str):
-    from ddpg.configuration.models import RunConfig
-
-    return RunConfig.model_validate({"env": {"id": ENV}, "buffer": {"size": capacity, "strategy": STRATEGIES[strategy]}})
+    config = ddpg_tui_config(_steps_case(capacity, strategy), threads=1, matmul="float32")
+    # no checkpoint inside the timed steps (the two timed ones are taken by hand)
+    return config.model_copy(update={"train": config.train.model_copy(update={"checkpoint_every": 10**6})})
 
 
 def _disk_bytes(folder: Path) -> int:
@@ -105,6 +113,8 @@ def measure(capacity: int, strategy: str, folder: str, reps: int = 2_000, seed: 
     next_s, next_written = _timed_checkpoint(trainer, folder)
     out.update(write_s=write_s, write_mb=written / 2**20, next_write_s=next_s, next_write_mb=next_written / 2**20,
                disk_mb=_disk_bytes(folder) / 2**20, gap=CHECKPOINT_GAP)
+    steps = timed_run(trainer, _steps_case(capacity, strategy))
+    out.update(step_ms=1e3 / steps["sps"], step_cpu_ms=1e3 / steps["cpu_sps"])
     return out
 
 
@@ -147,12 +157,12 @@ def describe(row: dict) -> str:
             f"growth, raw {m['raw_mb']:.0f} MB); sample({BATCH}) {row['sample_us']:.1f} us; checkpoint "
             f"{row['write_s']:.2f} s ({row['write_mb']:.0f} MB), next after {row['gap']:,} adds "
             f"{row['next_write_s']:.2f} s ({row['next_write_mb']:.1f} MB), {row['disk_mb']:.0f} MB on disk; "
-            f"read {row['read_s']:.2f} s")
+            f"read {row['read_s']:.2f} s; a trained step {row['step_ms']:.2f} ms")
 
 
-def ratios_to_uniform(rows: list[dict]) -> dict[str, float]:
-    """Each strategy's sampling cost over uniform's (same capacity), where both were measured."""
-    base = {r["buffer"]: r["sample_us"] for r in rows if r["strategy"] == "uniform" and "sample_us" in r}
-    return {(r["strategy"], r["buffer"]): r["sample_us"] / base[r["buffer"]]
-            for r in rows if "sample_us" in r and r["buffer"] in base}
+def ratios_to_uniform(rows: list[dict], key: str = "sample_us") -> dict[str, float]:
+    """Each strategy's ``key`` (the sampling cost, or ``step_ms``) over uniform's (same
+    capacity), where both were measured."""
+    base = {r["buffer"]: r[key] for r in rows if r["strategy"] == "uniform" and key in r}
+    return {(r["strategy"], r["buffer"]): r[key] / base[r["buffer"]] for r in rows if key in r and r["buffer"] in base}
 

@@ -92,7 +92,6 @@ def ddpg_tui_config(case: Case, threads: int, seed: int | None = None, matmul: s
 
 
 def ddpg_tui(case: Case, threads: int, matmul: str = "auto", algorithm: str = "ddpg") -> dict[str, float]:
-    from ddpg.run.events import Finished, Update
     from ddpg.run.trainer import Trainer
 
     config = ddpg_tui_config(case, threads, matmul=matmul, algorithm=algorithm)
@@ -105,6 +104,13 @@ def ddpg_tui(case: Case, threads: int, matmul: str = "auto", algorithm: str = "d
             if written % EPISODE == 0:
                 trainer.buffer.end_episode()
     trainer.buffer.end_episode()
+    return timed_run(trainer, case)
+
+
+def timed_run(trainer, case: Case) -> dict[str, float]:
+    """``rates`` of ``trainer``'s own run between the case's start and end steps."""
+    from ddpg.run.events import Finished, Update
+
     clock: dict[int, tuple] = {}
     events = trainer.run()
     for event in events:  # an Update at step s arrives right after update s (and env step s)

@@ -27,7 +27,7 @@ TD3_SPEED_TARGETS = [
 ]
 TARGET_ENV = "Pendulum-v1"
 # step-time ratio strategy / uniform (same impl) at a buffer of 10^6: at most.
-STEP_TIME_TARGETS = {"softmax": 1.10, "stratified": 1.05, "per": 1.25, "lap": 1.10}
+STEP_TIME_TARGETS = {"softmax": 1.10, "stratified": 1.05, "per": 1.10, "lap": 1.10}
 STRATEGY_BUFFER = 1_000_000
 MEMORY_TARGET = 1.1  # buffer bytes / raw float32 transition bytes, at most
 BIG_SAMPLING_TARGET = 1.2  # sample(256) cost / uniform's, at the big buffer size, at most
@@ -160,6 +160,14 @@ class Report:
                              f"{value:.2f}x (target <= {BIG_SAMPLING_TARGET}x: "
                              f"{_mark(value, BIG_SAMPLING_TARGET, False)}; {r['sample_us']:.0f} us against "
                              f"{r['sample_us'] / value:.0f} us)")
+        steps = ratios_to_uniform(rows, "step_ms")
+        for r in rows:
+            if r["strategy"] != "uniform" and (r["strategy"], r["buffer"]) in steps:
+                value, limit = steps[r["strategy"], r["buffer"]], STEP_TIME_TARGETS.get(r["strategy"])
+                target = f"target <= {limit}x: {_mark(value, limit, False)}" if limit else "no target"
+                lines.append(f"step time {r['strategy']} / uniform, ddpg-tui, {r['env']}, buffer {r['buffer']:,} "
+                             f"(full): {value:.3f}x ({target}; {r['step_ms']:.2f} ms against "
+                             f"{r['step_ms'] / value:.2f} ms, one process each, not interleaved)")
         for r in rows:
             lines.append(f"checkpoint {r['strategy']}, {r['buffer']:,} {r['env']} transitions: write "
                          f"{r['write_s']:.2f} s ({r['write_mb']:.0f} MB), the next after {r['gap']:,} more "
@@ -174,19 +182,22 @@ class Report:
                "sample(256): one `sample()` as the trainer calls it, after one `add()`, median of 20 blocks of "
                "100. Checkpoint: the trainer's own (`latest.pt` and the buffer's chunk files), on the full "
                "buffer, then again after ten more episodes' transitions; read: `load_checkpoint` and "
-               "`Trainer.restored` in a fresh process, as `resume` does.", "",
+               "`Trainer.restored` in a fresh process, as `resume` does. Step: then, on that full buffer, the "
+               "speed rows' settings (float32, one thread), 1,000 trained steps timed after the warm-up and 200 "
+               "more, wall time; one process per strategy, one after the other (not interleaved).", "",
                "| strategy | transitions | raw MB | arrays MB | RSS growth MB | memory ratio | sample(256) us | "
-               "checkpoint s | MB | next checkpoint s | MB written | read s | on disk MB | peak MB write / read |",
-               "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+               "checkpoint s | MB | next checkpoint s | MB written | read s | on disk MB | peak MB write / read | step ms |",
+               "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
         for r in self.big:
             if "error" in r:
-                out.append(f"| {r['strategy']} | {r['buffer']:,} | failed: {r['error']} |" + " |" * 11)
+                out.append(f"| {r['strategy']} | {r['buffer']:,} | failed: {r['error']} |" + " |" * 12)
                 continue
             m = r["memory"]
             out.append(f"| {r['strategy']} | {r['buffer']:,} | {m['raw_mb']:.0f} | {m['arrays_mb']:.0f} | "
                        f"{m['rss_growth_mb']:.0f} | {m['ratio']:.3f} | {r['sample_us']:.1f} | {r['write_s']:.2f} | "
                        f"{r['write_mb']:.0f} | {r['next_write_s']:.2f} | {r['next_write_mb']:.1f} | "
-                       f"{r['read_s']:.2f} | {r['disk_mb']:.0f} | {r['peak_mb_write']:.0f} / {r['peak_mb_read']:.0f} |")
+                       f"{r['read_s']:.2f} | {r['disk_mb']:.0f} | {r['peak_mb_write']:.0f} / {r['peak_mb_read']:.0f} | "
+                       f"{r['step_ms']:.2f} |")
         return out
 
     def _speed_line(self, num: str, den: str, limits: dict, env: str, buffer: int, what: str = "") -> str | None:

@@ -45,7 +45,7 @@ def test_bench_command_prints_rows_and_writes_the_report(tmp_path):
     assert memory["env"] == "BipedalWalker-v3" and memory["raw_mb"] == pytest.approx(2000 * 4 * 54 / 2**20)
     (big,) = [r for r in rows if "memory" in r]
     assert big["buffer"] == 3000 and big["memory"]["raw_mb"] == pytest.approx(3000 * 4 * 54 / 2**20)
-    assert big["sample_us"] > 0 and big["write_s"] > 0 and big["read_s"] > 0
+    assert big["sample_us"] > 0 and big["write_s"] > 0 and big["read_s"] > 0 and big["step_ms"] > 0
     assert big["disk_mb"] > big["memory"]["raw_mb"]  # the rows and the networks
 
     text = out.read_text()
@@ -127,7 +127,7 @@ def test_ratio_lines_mark_each_target():
     assert "ddpg-tui / cleanrl" in lines[2] and "1.20x" in lines[2] and "FAIL" in lines[2]
     assert "softmax / uniform" in lines[3] and "1.071x (target <= 1.1x: PASS" in lines[3]
     assert "stratified / uniform" in lines[4] and "1.500x" in lines[4] and "FAIL" in lines[4]
-    assert "per / uniform" in lines[5] and "1.304x (target <= 1.25x: FAIL" in lines[5]
+    assert "per / uniform" in lines[5] and "1.304x (target <= 1.1x: FAIL" in lines[5]
     assert "memory uniform" in lines[6] and "PASS" in lines[6]
 
 
@@ -155,12 +155,12 @@ def test_array_bytes_counts_storage_and_sampler():
 
 
 def test_big_rows_mark_memory_and_sampling_against_uniform():
-    def big(strategy, ratio, sample_us):
+    def big(strategy, ratio, sample_us, step_ms):
         return {"env": "BipedalWalker-v3", "strategy": strategy, "buffer": 10_000_000, "memory": {"ratio": ratio},
                 "sample_us": sample_us, "write_s": 1.0, "write_mb": 2062.0, "next_write_s": 0.1,
-                "next_write_mb": 14.0, "gap": 2000, "read_s": 3.0, "disk_mb": 2062.0}
+                "next_write_mb": 14.0, "gap": 2000, "read_s": 3.0, "disk_mb": 2062.0, "step_ms": step_ms}
 
-    rows = [big("uniform", 1.001, 100.0), big("softmax", 1.12, 300.0), big("per", 1.05, 110.0),
+    rows = [big("uniform", 1.001, 100.0, 6.0), big("softmax", 1.12, 300.0, 6.9), big("per", 1.05, 110.0, 6.3),
             {"env": "BipedalWalker-v3", "strategy": "stratified", "buffer": 10_000_000, "error": "killed"}]
     lines = Report([], [], FULL, Settings(), {}, "x", 0.0, 1.0, [], [], rows).ratio_lines()
     assert "memory uniform, 10,000,000 BipedalWalker-v3 transitions: 1.001x raw (target <= 1.1x: PASS)" in lines
@@ -169,6 +169,10 @@ def test_big_rows_mark_memory_and_sampling_against_uniform():
     assert "3.00x (target <= 1.2x: FAIL" in softmax
     (per,) = [line for line in lines if line.startswith("sample(256) cost per")]
     assert "1.10x (target <= 1.2x: PASS" in per
+    (softmax_step,) = [line for line in lines if line.startswith("step time softmax / uniform")]
+    assert "buffer 10,000,000 (full): 1.150x (target <= 1.1x: FAIL; 6.90 ms against 6.00 ms" in softmax_step
+    (per_step,) = [line for line in lines if line.startswith("step time per / uniform")]
+    assert "1.050x (target <= 1.1x: PASS" in per_step
     assert not any("stratified" in line for line in lines)  # a failed row gives no line
 
 
