@@ -1,6 +1,10 @@
 """train.threads = "auto": the cores a lone run may use, for networks wide enough to split;
 the count a run resolved is recorded, kept by its checkpoint and written into its config file."""
 
+import subprocess
+import sys
+import time
+
 import pytest
 import torch
 from sweep_helpers import GRID
@@ -11,15 +15,18 @@ from ddpg.checkpoints.files import LATEST, load_checkpoint
 from ddpg.configuration.builder import build_config
 from ddpg.configuration.models import RunConfig
 from ddpg.run.provenance import reproducing_config
-from ddpg.run.threads import AUTO_CAP, AUTO_MIN_WIDTH, resolve_threads, usable_cores
+from ddpg.run import threads as run_threads
+from ddpg.run.threads import AUTO_CAP, AUTO_MIN_WIDTH, busy_cores, resolve_threads, usable_cores
 from ddpg.run.trainer import Trainer
 
 
 @pytest.fixture
 def cores(monkeypatch):
-    """Set how many cores the process may use, through OMP_NUM_THREADS."""
+    """Set how many cores the process may use, through OMP_NUM_THREADS, on a machine whose
+    other processes leave every core idle (the suite's own workers would not)."""
     def set_to(n: int | str) -> None:
         monkeypatch.setenv("OMP_NUM_THREADS", str(n))
+    monkeypatch.setattr(run_threads, "busy_cores", lambda: 0)
     yield set_to
     torch.set_num_threads(1)  # as conftest leaves it
 
@@ -34,6 +41,26 @@ def test_auto_takes_the_usable_cores_up_to_the_cap_for_wide_networks_and_one_for
     assert resolve_threads(7, [16]) == 7  # a count is used as it is
     cores("not a number")  # ignored: the affinity mask counts
     assert usable_cores() >= 1 and resolve_threads("auto", [256]) == min(AUTO_CAP, usable_cores())
+
+
+def test_auto_leaves_the_busy_cores_to_the_processes_that_use_them(cores):
+    cores(4)
+    assert resolve_threads("auto", [256], busy=1) == 3
+    assert resolve_threads("auto", [256], busy=3) == 1
+    assert resolve_threads("auto", [256], busy=9) == 1
+    assert resolve_threads(2, [256], busy=9) == 2  # a count is used as it is
+
+
+def test_busy_cores_sees_other_processes_that_spin():
+    spin = [sys.executable, "-c", "import time\nend = time.time() + 30\nwhile time.time() < end: pass"]
+    hogs = [subprocess.Popen(spin) for _ in range(2)]
+    try:
+        time.sleep(0.5)
+        assert busy_cores() >= 2
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
 
 
 def _config(threads="auto") -> RunConfig:

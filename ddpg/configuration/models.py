@@ -184,8 +184,8 @@ class TrainConfig(_Model):
     # this says (ddpg.run.threads): processes that each spin a thread per core on a shared
     # machine slow each other down far more than one thread costs a run alone.
     threads: Annotated[int, Field(ge=1, le=256)] | Literal["auto"] = Field(
-        "auto", description="torch intra-op threads; auto: the cores a lone run may use, up to 4, where the "
-        "networks are wide enough to split (128 or more), else 1; a sweep's trials use 1",
+        "auto", description="torch intra-op threads; auto: the cores a lone run may use that are not busy when it "
+        "starts, up to 4, where the networks are wide enough to split (128 or more), else 1; a sweep's trials use 1",
     )
 
     @model_validator(mode="before")

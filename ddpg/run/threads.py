@@ -2,8 +2,12 @@
 count this machine can give a lone run.
 
 "auto" is for a run that has the machine to itself (the dashboard, ``ddpg-tui run``,
-``make run``): every core it may use, up to AUTO_CAP, where the networks are wide enough for
-their products to split across threads, one thread where they are not. A sweep's trials get
+``make run``): every core it may use that is not busy when it starts, up to AUTO_CAP, where
+the networks are wide enough for their products to split across threads, one thread where
+they are not. A busy core costs more than a thread gains: each product waits at its end for
+its slowest thread, and a thread that shares its core with another process waits for a time
+slice (measured with one other busy process on 2 cores: an update on 2 threads took 12.4 ms,
+on 1 thread 4.9; docs/speed.md, "Threads"). A sweep's trials get
 one thread each whatever their configs say (they already keep every core busy), and
 OMP_NUM_THREADS, where set, caps what "auto" takes, as it caps torch's own default.
 """
@@ -11,6 +15,8 @@ OMP_NUM_THREADS, where set, caps what "auto" takes, as it caps torch's own defau
 from __future__ import annotations
 
 import os
+import statistics
+import time
 
 AUTO_CAP = 4
 # The narrowest widest-hidden-layer for which "auto" takes more than one thread: below it a
@@ -29,10 +35,27 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-def resolve_threads(threads: int | str, hidden: list[int]) -> int:
-    """The thread count of ``train.threads`` for networks with these hidden widths."""
+def busy_cores(samples: int = 5, interval_s: float = 0.01) -> int:
+    """Runnable threads of other processes now: the median over ``samples`` readings of the
+    kernel's count of runnable threads (/proc/loadavg), less the reader; 0 where it cannot be read."""
+    counts = []
+    for i in range(samples):
+        try:
+            with open("/proc/loadavg") as f:
+                counts.append(int(f.read().split()[3].split("/")[0]) - 1)
+        except (OSError, IndexError, ValueError):
+            return 0
+        if i + 1 < samples:
+            time.sleep(interval_s)
+    return max(0, round(statistics.median(counts)))
+
+
+def resolve_threads(threads: int | str, hidden: list[int], busy: int | None = None) -> int:
+    """The thread count of ``train.threads`` for networks with these hidden widths; for "auto",
+    ``busy`` cores (``busy_cores()`` when None) are left to the processes that use them."""
     if threads != "auto":
         return int(threads)
     if max(hidden) < AUTO_MIN_WIDTH:
         return 1
-    return max(1, min(AUTO_CAP, usable_cores()))
+    busy = busy_cores() if busy is None else busy
+    return max(1, min(AUTO_CAP, usable_cores() - busy))
