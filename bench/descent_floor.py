@@ -4,7 +4,8 @@
 Not a test. A ``SumTree`` over ``capacity`` leaves computed from a float32 column, as softmax's
 and per's are, and ``QUERIES`` fresh prefixes a call (about what softmax proposes for a batch of
 256): the whole ``find``, then its parts alone (the top level's ``searchsorted``, one level's
-five numpy calls, the computed leaves at the bottom). Uniform's part of a sample, which every
+five numpy calls, the computed leaves at the bottom), and the whole ``find`` again with the
+compiled loops of ``ddpg/buffers/compiled.py`` where numba is installed. Uniform's part of a sample, which every
 strategy pays as well: 256 indices and the rows gathered from a storage of that capacity
 (BipedalWalker's 24 + 4 floats). Wall time: of ``ROUNDS`` interleaved rounds of ``--reps``
 calls in all, the least median; the queries' paths out of cache as in training.
@@ -18,6 +19,7 @@ import time
 
 import numpy as np
 
+from ddpg.buffers import compiled
 from ddpg.buffers.storage import RingStorage
 from ddpg.buffers.sumtree import SumTree
 
@@ -63,8 +65,13 @@ def profile(capacity: int, reps: int) -> dict[str, float]:
     for column in (storage.obs, storage.action, storage.next_obs):
         column[:] = 1.0  # touch every page, as a full buffer has
     storage.size = capacity
+    def find(use_kernels: bool) -> None:
+        compiled.set_enabled(use_kernels)
+        tree.find(fresh())
+
     calls = {
-        "find": lambda: tree.find(fresh()),
+        "find": lambda: find(False),
+        "compiled": lambda: find(True),
         "top": lambda: np.searchsorted(prefix, fresh(), side="right"),
         "level": one_level,
         "leaves": lambda: tree.children(tree.depth, leaf_nodes),
@@ -90,6 +97,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{p['levels']} levels x {p['level']:.1f} us (five numpy calls each) + leaves {p['leaves']:.1f} "
           f"-> {floor:.1f} us of numpy calls; uniform's sample({BATCH}) {p['uniform']:.1f} us: a sum-tree "
           f"sample costs at least {(p['uniform'] + floor) / p['uniform']:.2f}x uniform's")
+    if compiled._build() is not None:
+        print(f"capacity {args.capacity:,}: find({QUERIES}) with the compiled loops (ddpg/buffers/compiled.py) "
+              f"{p['compiled']:.1f} us, {p['compiled'] / p['find']:.2f}x the numpy find")
     return 0
 
 

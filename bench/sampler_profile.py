@@ -76,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     prepare_training_process(1)
     torch.set_num_threads(1)
-    has_kernels = compiled._compile() is not None
+    has_kernels = compiled._build() is not None
     variants = [("uniform", has_kernels)]
     for strategy in args.strategy or ["per", "lap", "softmax"]:
         variants += [(strategy, has_kernels)] + ([(strategy, False)] if args.numpy_too and has_kernels else [])

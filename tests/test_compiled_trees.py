@@ -13,7 +13,7 @@ from ddpg.buffers.per import MinTree
 from ddpg.buffers.sumtree import SumTree
 from ddpg.strategies.make_buffer import make_buffer
 
-pytestmark = pytest.mark.skipif(compiled._compile() is None, reason="numba is not installed")
+pytestmark = pytest.mark.skipif(compiled._build() is None, reason="numba is not installed")
 
 # Capacities around the top's size (TOP_NODES = 1,024 nodes) and odd ones, which leave pads.
 CAPACITIES = [1, 2, 3, 17, 1023, 1024, 1025, 2049, 5_000, 70_001]

@@ -18,8 +18,16 @@ from __future__ import annotations
 
 import os
 
-_kernels = None
+_kernels = None  # the kernels in use, or None
 _loaded = False
+_built = None  # the kernels once compiled, False without numba
+
+
+def _build():
+    global _built
+    if _built is None:
+        _built = _compile() or False
+    return _built or None
 
 
 def kernels():
@@ -28,14 +36,14 @@ def kernels():
     global _kernels, _loaded
     if not _loaded:
         _loaded = True
-        _kernels = _compile() if os.environ.get("DDPG_TUI_NUMBA", "1").strip() != "0" else None
+        _kernels = _build() if os.environ.get("DDPG_TUI_NUMBA", "1").strip() != "0" else None
     return _kernels
 
 
 def set_enabled(enabled: bool) -> None:
     """Use the kernels (where numba is installed) or the numpy paths from now on."""
     global _kernels, _loaded
-    _kernels, _loaded = (_compile() if enabled else None), True
+    _kernels, _loaded = (_build() if enabled else None), True
 
 
 def _compile():
