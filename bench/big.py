@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from bench.impls import Case, ddpg_tui_config, timed_run
-from bench.memory import cost, fill, rss
+from bench.memory import cost, fill, load_compiled_loops, rss
 from bench.settings import EPISODE, synthetic
 
 ENV = "BipedalWalker-v3"
@@ -101,10 +101,11 @@ def measure(capacity: int, strategy: str, folder: str, reps: int = 2_000, seed: 
 
     folder = Path(folder)
     trainer = Trainer(_config(capacity, strategy), folder)
+    loops = load_compiled_loops()  # a cost of the process, not of the buffer (bench.memory)
     gc.collect()
     before = rss()
     fill(trainer.buffer, ENV, capacity, seed)
-    out = {"memory": cost(trainer.buffer, before)}
+    out = {"memory": {**cost(trainer.buffer, before), "loops_mb": loops}}
     add = _Adder(trainer.buffer, seed)
     out["sample_us"] = sample_us(trainer.buffer, add, reps)
     write_s, written = _timed_checkpoint(trainer, folder)

@@ -4,7 +4,10 @@ Raw bytes: capacity x 4 x (obs + action + reward + next_obs + done). Measured tw
 process of its own: the bytes of every numpy array and tensor the buffer holds (storage and
 sampler), and the growth of the process's resident memory from before the buffer is made to
 after it is filled (``add()`` for every slot, an episode every 200 steps) and sampled once
-(softmax builds its tree then). The ratio reported is the larger of the two over raw.
+(softmax builds its tree then). The ratio reported is the larger of the two over raw. The
+trees' compiled loops (``ddpg/buffers/compiled.py``) are loaded before the baseline: their
+libraries cost a process the same whatever the buffer's size, so their resident memory is
+reported apart (``loops_mb``), not in the buffer's.
 """
 
 from __future__ import annotations
@@ -58,17 +61,34 @@ def rss() -> int:
     raise OSError("no VmRSS in /proc/self/status")
 
 
+def load_compiled_loops() -> float:
+    """Loads the trees' compiled loops (numba and the kernels, run once on a small tree) and
+    returns the resident memory that took, in MB (0 without numba)."""
+    from ddpg.buffers.compiled import kernels
+    from ddpg.strategies.make_buffer import make_buffer
+
+    before = rss()
+    if kernels() is not None:
+        buf = make_buffer({"kind": "per"}, 4_096, 1, 1, 0)
+        zeros = np.zeros(1, np.float32)
+        for _ in range(300):
+            buf.add(zeros, zeros, 0.0, zeros, False)
+        buf.update_priorities(buf.sample(256).indices, np.ones(256))
+    return (rss() - before) / 2**20
+
+
 def measure(env_id: str, capacity: int, strategy: str, seed: int = 0) -> dict:
     """One strategy's buffer; run each in a fresh process, so freed memory cannot be reused."""
     from ddpg.run.resources import env_dims
     from ddpg.strategies.make_buffer import make_buffer
 
     obs_dim, act_dim = env_dims(env_id)
+    loops = load_compiled_loops()
     gc.collect()
     before = rss()
     buf = make_buffer(STRATEGIES[strategy], capacity, obs_dim, act_dim, seed)
     fill(buf, env_id, capacity, seed)
-    return cost(buf, before)
+    return {**cost(buf, before), "loops_mb": loops}
 
 
 def fill(buf, env_id: str, n: int, seed: int = 0) -> None:

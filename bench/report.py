@@ -81,6 +81,14 @@ def _n_threads(n: int) -> str:
     return f"{n} thread{'s' * (n != 1)}"
 
 
+def _loops_mb(rows: list[dict]) -> str:
+    """The compiled loops' resident memory over the memory rows, as the report words it."""
+    values = [r["loops_mb"] for r in rows if "loops_mb" in r]
+    if not values:
+        return "an unmeasured amount"
+    return f"{min(values):.0f}-{max(values):.0f} MB" if min(values) != max(values) else f"{values[0]:.0f} MB"
+
+
 def _mark(value: float, limit: float, at_least: bool) -> str:
     ok = value >= limit if at_least else value <= limit
     return "PASS" if ok else "FAIL"
@@ -388,7 +396,9 @@ class Report:
                     "Raw: capacity x 4 bytes x (obs + action + reward + next_obs + done). Arrays: every numpy "
                     "array the buffer holds (storage and sampler). RSS growth: the process's resident memory "
                     "after filling every slot with `add()` and sampling once, less before the buffer was made. "
-                    "Ratio: the larger of the two over raw.", "",
+                    "Ratio: the larger of the two over raw. The trees' compiled loops are loaded before the "
+                    f"baseline: their libraries (numba, LLVM) took {_loops_mb(self.memory)} of resident memory in "
+                    "each process, once, whatever the buffer.", "",
                     "| env | strategy | transitions | raw MB | arrays MB | RSS growth MB | ratio |",
                     "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
             for r in self.memory:

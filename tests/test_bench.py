@@ -43,6 +43,7 @@ def test_bench_command_prints_rows_and_writes_the_report(tmp_path):
     assert all(r["peak_mb"] > 0 and r["buffer"] == 1000 for r in speed)
     (memory,) = [r for r in rows if r["sps"] is None and "raw_mb" in r]
     assert memory["env"] == "BipedalWalker-v3" and memory["raw_mb"] == pytest.approx(2000 * 4 * 54 / 2**20)
+    assert memory["loops_mb"] >= 0  # the compiled loops' libraries, loaded before the baseline
     (big,) = [r for r in rows if "memory" in r]
     assert big["buffer"] == 3000 and big["memory"]["raw_mb"] == pytest.approx(3000 * 4 * 54 / 2**20)
     assert big["sample_us"] > 0 and big["write_s"] > 0 and big["read_s"] > 0 and big["step_ms"] > 0
@@ -55,6 +56,7 @@ def test_bench_command_prints_rows_and_writes_the_report(tmp_path):
     assert "steps/s ddpg-tui / cleanrl, Pendulum-v1, uniform, buffer 1,000" in text
     assert "## Populations" in text and "| 2 | cpu |" in text
     assert "population / separate processes, 2 agents, Pendulum-v1" in text
+    assert "their libraries (numba, LLVM) took" in text
     assert "## Replay buffers of 10^7 transitions" in text and "| uniform | 3,000 |" in text
     assert "memory uniform, 3,000 BipedalWalker-v3 transitions" in text
     assert "checkpoint uniform, 3,000 BipedalWalker-v3 transitions: write" in text
@@ -574,3 +576,18 @@ def test_the_threads_section_tables_the_thread_rows_against_one_thread():
     assert text.count("| Pendulum-v1 | uniform | 1,000,000 | ddpg-tui |") == 1  # the table above: the ordinary row
     assert "`train.threads = \"auto\"` resolves on this machine to 2 threads" in text
     assert "SB3's default uses every core: torch's default thread count, 4 threads here" in text
+
+
+def test_the_memory_rows_count_the_compiled_loops_apart_from_the_buffer():
+    """numba and LLVM take ~120 MB in a process whatever the buffer: loaded before the
+    baseline, they are reported apart and stay out of the buffer's RSS growth."""
+    from ddpg.buffers import compiled
+
+    if compiled._build() is None:
+        pytest.skip("numba is not installed")
+    code = "import json; from bench import memory; print(json.dumps(memory.measure('Pendulum-v1', 5000, 'per')))"
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    row = json.loads(proc.stdout.splitlines()[-1])
+    assert row["loops_mb"] > 30  # numba's import alone is ~55 MB
+    assert row["rss_growth_mb"] < 10  # 5,000 Pendulum transitions are 0.2 MB raw
