@@ -55,13 +55,28 @@ def machine(threads: int) -> dict[str, str]:
     from ddpg.algorithm.device import bf16_products_available
 
     return {
-        "CPU": _read("/proc/cpuinfo", "model name"), "cores": str(os.cpu_count()),
+        "commit": _commit(), "CPU": _read("/proc/cpuinfo", "model name"), "cores": str(os.cpu_count()),
         "OS": platform.platform(), "Python": platform.python_version(), "torch": _version("torch"),
         "native bfloat16 products": "yes" if bf16_products_available() else "no",
         "torch threads (every row but the Threads section's)": str(threads), "numpy": _version("numpy"),
         "gymnasium": _version("gymnasium"), "stable-baselines3": _version("stable-baselines3"),
         "load average at start": _loadavg(),
     }
+
+
+def _commit() -> str:
+    """The checkout's commit (and "+ changes" where its tracked files differ), "?" outside git."""
+    import subprocess
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
+                              timeout=30, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=30).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "?"
+    return f"{head} + changes" if dirty else head
 
 
 def _loadavg() -> str:
@@ -260,7 +275,7 @@ class Report:
         if auto and sb3:
             out += ["", f"ddpg-tui's default `train.threads = \"auto\"` resolves on this machine to {_n_threads(auto)} "
                     f"(`ddpg.run.threads.resolve_threads(\"auto\", {list(self.settings.hidden)})`: every core it may "
-                    f"use, up to {AUTO_CAP}); SB3's default uses every core: torch's default thread count, "
+                    f"use that is not busy when it starts, up to {AUTO_CAP}); SB3's default uses every core: torch's default thread count, "
                     f"{_n_threads(sb3)} here (`torch.get_num_threads()` in a fresh process: the cores, unless "
                     "OMP_NUM_THREADS is set)."]
         out += ["", "| env | buffer | impl | torch threads | steps/s | min-max | steps per CPU s | / 1 thread |",

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import subprocess
 import sys
 import time
@@ -94,13 +93,13 @@ def pair_us(threads: int) -> tuple[float, float]:
 
 
 def update_us(threads: int) -> tuple[float, float]:
-    """The fused update on a random batch, and the time inside its products, per call."""
+    """The fused update on a random batch, and the time inside its products, per call: both
+    from the same calls (the least of ROUNDS rounds), so the rest is their difference."""
     torch.set_num_threads(threads)
     case = Case(env="Pendulum-v1", strategy="uniform", buffer=10_000, impl="ddpg-tui", skip=100, window=100)
     fused = Trainer(ddpg_tui_config(case, threads=threads, matmul="float32")).agent.fused
     batch = (torch.randn(1, BATCH, fused.obs_dim), torch.rand(1, BATCH, fused.act_dim) * 2 - 1,
              torch.randn(1, BATCH), torch.randn(1, BATCH, fused.obs_dim), torch.zeros(1, BATCH))
-    whole = per_call_us(lambda: fused.update(*batch), 200)
     inside, originals = [0.0], {name: getattr(torch, name) for name in ("bmm", "baddbmm")}
 
     def timed(product):
@@ -112,17 +111,19 @@ def update_us(threads: int) -> tuple[float, float]:
                 inside[0] += time.perf_counter() - start
         return call
 
+    for _ in range(20):
+        fused.update(*batch)
     torch.bmm, torch.baddbmm = timed(originals["bmm"]), timed(originals["baddbmm"])
+    rounds = []
     try:
-        runs = [0.0]
         for _ in range(ROUNDS):
-            inside[0] = 0.0
+            inside[0], start = 0.0, time.perf_counter()
             for _ in range(200):
                 fused.update(*batch)
-            runs.append(inside[0] / 200 * 1e6)
+            rounds.append(((time.perf_counter() - start) / 200 * 1e6, inside[0] / 200 * 1e6))
     finally:
         torch.bmm, torch.baddbmm = originals["bmm"], originals["baddbmm"]
-    return whole, statistics.median(runs[1:])
+    return min(rounds)
 
 
 def main(argv: list[str] | None = None) -> int:
