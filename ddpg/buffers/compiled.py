@@ -8,7 +8,7 @@ a run draws the same batches with or without numba.
 Both loops go level by level over every query, as the numpy path does, and not query by
 query: one level's loads are independent of each other, so the core keeps many in flight; a
 query's own loads are a chain. What numba removes is numpy's cost per call, five calls a
-level (docs/speed.md, "Samplers at any size").
+level (docs/speed.md, "Compiled loops").
 
 ``DDPG_TUI_NUMBA=0`` turns the kernels off (the numpy paths run); so does a missing numba.
 They compile at their first use in a process, from numba's cache after the first time.
