@@ -345,7 +345,7 @@ def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
         for row in rows:
             print(json.dumps({**row.record(), "threads": row.threads or args.threads}), flush=True)
         for m in memory:  # memory rows: the same keys (sps null) and the buffer's own sizes
-            extra = {k: m[k] for k in ("raw_mb", "arrays_mb", "rss_growth_mb", "ratio") if k in m}
+            extra = {k: m[k] for k in ("raw_mb", "arrays_mb", "rss_growth_mb", "ratio", "loops_mb") if k in m}
             print(json.dumps({"env": m["env"], "strategy": m["strategy"], "buffer": m["buffer"],
                               "impl": "ddpg-tui", "sps": None, "peak_mb": m.get("peak_mb"), **extra}))
         for b in big_rows:
