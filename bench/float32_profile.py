@@ -35,22 +35,22 @@ LARGE_PRODUCTS = 10  # hidden-to-hidden products of one update (ddpg/algorithm/f
 
 
 @contextmanager
-def timed_products(hidden: int, times: dict[str, float]):
-    """Adds the thread CPU time of every torch.bmm / torch.baddbmm call made inside to
-    ``times["large"]`` (both factors hidden-sized) or ``times["small"]``, and counts the calls
-    in ``times["large_calls"]`` and ``times["small_calls"]``."""
+def timed_products(hidden: int, times: dict[str, float], clock=time.thread_time):
+    """Adds the ``clock`` time (the thread's CPU time by default) of every torch.bmm /
+    torch.baddbmm call made inside to ``times["large"]`` (both factors hidden-sized) or
+    ``times["small"]``, and counts the calls in ``times["large_calls"]`` and ``times["small_calls"]``."""
     originals = {name: getattr(torch, name) for name in ("bmm", "baddbmm")}
 
     def timed(product, operands):
         def call(*args, **kwargs):
-            start = time.thread_time()
+            start = clock()
             try:
                 return product(*args, **kwargs)
             finally:
                 a, b = args[operands:operands + 2]
                 large = min(a.shape[-2:]) >= hidden and min(b.shape[-2:]) >= hidden
                 kind = "large" if large else "small"
-                times[kind] += time.thread_time() - start
+                times[kind] += clock() - start
                 times[f"{kind}_calls"] += 1
         return call
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import platform
 import statistics
+import subprocess
 import time
 from dataclasses import dataclass
 
@@ -66,8 +67,6 @@ def machine(threads: int) -> dict[str, str]:
 
 def _commit() -> str:
     """The checkout's commit (and "+ changes" where its tracked files differ), "?" outside git."""
-    import subprocess
-
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     try:
         head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,

@@ -21,7 +21,8 @@ import time
 import numpy as np
 import torch
 
-from bench.impls import EPISODE, Case, _prefill, ddpg_tui_config
+from bench.impls import Case, ddpg_tui_config
+from bench.memory import fill
 from ddpg.buffers import compiled
 from ddpg.run.process import prepare_training_process
 from ddpg.run.trainer import Trainer
@@ -30,15 +31,9 @@ PARTS = ("add", "sample", "update", "priorities")
 
 
 def filled_trainer(env: str, strategy: str, capacity: int) -> Trainer:
-    case = Case(env=env, strategy=strategy, buffer=capacity, impl="ddpg-tui", prefill=capacity, skip=50, window=50)
+    case = Case(env=env, strategy=strategy, buffer=capacity, impl="ddpg-tui", skip=50, window=50)
     trainer = Trainer(ddpg_tui_config(case, threads=1, matmul="float32"))
-    written = 0
-    for obs, action, reward, next_obs, done in _prefill(case):
-        for i in range(len(reward)):
-            trainer.buffer.add(obs[i], action[i], float(reward[i]), next_obs[i], bool(done[i]))
-            written += 1
-            if written % EPISODE == 0:
-                trainer.buffer.end_episode()
+    fill(trainer.buffer, env, capacity)
     return trainer
 
 

@@ -29,6 +29,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import torch
 
+from bench.float32_profile import timed_products
 from bench.impls import Case, ddpg_tui_config
 from ddpg.run.process import prepare_training_process
 from ddpg.run.trainer import Trainer
@@ -100,29 +101,17 @@ def update_us(threads: int) -> tuple[float, float]:
     fused = Trainer(ddpg_tui_config(case, threads=threads, matmul="float32")).agent.fused
     batch = (torch.randn(1, BATCH, fused.obs_dim), torch.rand(1, BATCH, fused.act_dim) * 2 - 1,
              torch.randn(1, BATCH), torch.randn(1, BATCH, fused.obs_dim), torch.zeros(1, BATCH))
-    inside, originals = [0.0], {name: getattr(torch, name) for name in ("bmm", "baddbmm")}
-
-    def timed(product):
-        def call(*args, **kwargs):
-            start = time.perf_counter()
-            try:
-                return product(*args, **kwargs)
-            finally:
-                inside[0] += time.perf_counter() - start
-        return call
-
     for _ in range(20):
         fused.update(*batch)
-    torch.bmm, torch.baddbmm = timed(originals["bmm"]), timed(originals["baddbmm"])
     rounds = []
-    try:
-        for _ in range(ROUNDS):
-            inside[0], start = 0.0, time.perf_counter()
+    for _ in range(ROUNDS):
+        times = {"large": 0.0, "small": 0.0, "large_calls": 0, "small_calls": 0}
+        with timed_products(WIDTH, times, clock=time.perf_counter):
+            start = time.perf_counter()
             for _ in range(200):
                 fused.update(*batch)
-            rounds.append(((time.perf_counter() - start) / 200 * 1e6, inside[0] / 200 * 1e6))
-    finally:
-        torch.bmm, torch.baddbmm = originals["bmm"], originals["baddbmm"]
+            whole = time.perf_counter() - start
+        rounds.append((whole / 200 * 1e6, (times["large"] + times["small"]) / 200 * 1e6))
     return min(rounds)
 
 

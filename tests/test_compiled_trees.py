@@ -29,7 +29,7 @@ def paths():
         assert compiled.kernels() is not None
         return numpy_result, fn()
     yield both
-    compiled._loaded = False  # the default again (kernels where numba is installed)
+    compiled.set_enabled(None)  # the default again (kernels where numba is installed)
 
 
 def _weights(rng, n):
@@ -127,8 +127,8 @@ def test_a_sampler_draws_the_same_batches_with_or_without_the_kernels(paths, kin
 
 def test_the_switch_turns_the_kernels_off(monkeypatch):
     monkeypatch.setenv("DDPG_TUI_NUMBA", "0")
-    monkeypatch.setattr(compiled, "_loaded", False)
+    monkeypatch.setattr(compiled, "_enabled", None)
     assert compiled.kernels() is None
     monkeypatch.setenv("DDPG_TUI_NUMBA", "1")
-    monkeypatch.setattr(compiled, "_loaded", False)
+    monkeypatch.setattr(compiled, "_enabled", None)
     assert compiled.kernels() is not None

@@ -18,8 +18,7 @@ from __future__ import annotations
 
 import os
 
-_kernels = None  # the kernels in use, or None
-_loaded = False
+_enabled: bool | None = None  # None: as DDPG_TUI_NUMBA says, read at the first use
 _built = None  # the kernels once compiled, False without numba
 
 
@@ -33,17 +32,17 @@ def _build():
 def kernels():
     """The kernels (``descend_rows``, ``climb_sum``, ``climb_min``), or None without numba or
     with ``DDPG_TUI_NUMBA=0``."""
-    global _kernels, _loaded
-    if not _loaded:
-        _loaded = True
-        _kernels = _build() if os.environ.get("DDPG_TUI_NUMBA", "1").strip() != "0" else None
-    return _kernels
+    global _enabled
+    if _enabled is None:
+        _enabled = os.environ.get("DDPG_TUI_NUMBA", "1").strip() != "0"
+    return _build() if _enabled else None
 
 
-def set_enabled(enabled: bool) -> None:
-    """Use the kernels (where numba is installed) or the numpy paths from now on."""
-    global _kernels, _loaded
-    _kernels, _loaded = (_build() if enabled else None), True
+def set_enabled(enabled: bool | None) -> None:
+    """Use the kernels (where numba is installed) or the numpy paths from now on; None: as
+    DDPG_TUI_NUMBA says."""
+    global _enabled
+    _enabled = enabled
 
 
 def _compile():

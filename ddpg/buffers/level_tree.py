@@ -51,8 +51,10 @@ def level_sizes(capacity: int) -> list[int]:
 
 class LevelTree:
     """Subclasses set ``combine`` (a numpy ufunc), ``combine_scalar`` (the same on two
-    numbers), ``identity`` and ``dtype``."""
+    numbers), ``identity``, ``dtype`` and ``climb``, the name of ``ddpg.buffers.compiled``'s
+    kernel that combines the same way."""
 
+    climb: str
     combine: np.ufunc
     combine_scalar: Callable[[float, float], float]
     identity: float
@@ -142,9 +144,9 @@ class LevelTree:
         """Recompute ``parents`` at level ``k`` and their ancestors up to the top."""
         if parents.size > SCALAR_UPDATE_LIMIT:
             self._pair_up(k, parents)
-            climb = self._compiled_climb()
-            if climb is not None:  # the same additions (minimums), without numpy's cost per call
-                climb(self._nodes, self._starts[: k - self.top + 2], np.array(parents, dtype=np.int64))
+            compiled = kernels()
+            if compiled is not None:  # the same additions (minimums), without numpy's cost per call
+                compiled[self.climb](self._nodes, self._starts[: k - self.top + 2], np.array(parents, dtype=np.int64))
                 self._top_dirty = True
                 return
             levels = self._stack
@@ -155,12 +157,6 @@ class LevelTree:
             self._top_dirty = True
             return
         self._walk_up(k, parents.tolist())
-
-    def _compiled_climb(self):
-        compiled = kernels()
-        if compiled is None:
-            return None
-        return {np.add: compiled["climb_sum"], np.minimum: compiled["climb_min"]}.get(self.combine)
 
     def _walk_up(self, k: int, parents: list[int]) -> None:
         """``_update_from`` for a few ``parents``: a Python walk up beats numpy's cost per call."""

@@ -39,6 +39,7 @@ class MinTree(LevelTree):
     leaves exactly."""
 
     combine = np.minimum
+    climb = "climb_min"
     combine_scalar = min
     identity = _INF
     dtype = np.float32

@@ -44,6 +44,7 @@ def _check_weights(values: np.ndarray) -> None:
 
 class SumTree(LevelTree):
     combine = np.add
+    climb = "climb_sum"
     combine_scalar = operator.add
     identity = 0.0
     dtype = np.float64
