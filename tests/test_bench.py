@@ -251,6 +251,22 @@ def test_descent_floor_splits_a_find_into_its_numpy_calls_against_uniform():
     assert ratio == pytest.approx((uniform + floor) / uniform, abs=0.02)
 
 
+def test_thin_products_prints_both_forms_per_shape_and_the_update_with_each():
+    proc = subprocess.run([sys.executable, "-m", "bench.thin_products", "--members", "2", "--columns", "1", "4",
+                           "--env", "Pendulum-v1", "--population", "2", "--scale", "0.02", "--rounds", "1"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    shapes = re.findall(r"^K=(\d+) +N=(\d+) +(.+)$", proc.stdout, flags=re.M)
+    assert [(k, n) for k, n, _ in shapes] == [("2", "1"), ("2", "4")], proc.stdout
+    for *_, cells in shapes:  # forward, weight gradient, input gradient: plain -> product each
+        assert len(re.findall(r"([\d.]+) -> +([\d.]+)", cells)) == 3, cells
+    updates = re.findall(r"^Pendulum-v1 +(ddpg|td3) +K=(\d+) +([\d.]+) -> +([\d.]+) \(([\d.]+)x\)$",
+                         proc.stdout, flags=re.M)
+    assert [(a, k) for a, k, *_ in updates] == [("ddpg", "1"), ("td3", "1"), ("ddpg", "2")], proc.stdout
+    for *_, plain, thin, ratio in updates:
+        assert float(plain) > 0 and float(ratio) == pytest.approx(float(thin) / float(plain), abs=0.002)
+
+
 # -- TD3 rows ---------------------------------------------------------------------------------
 TD3_IMPLS = ["ddpg-tui-td3", "ddpg-tui-td3-float32", "sb3-td3", "cleanrl-td3"]
 

@@ -40,6 +40,34 @@ _BF16, _EXACT = _Bf16Products(), nullcontext()
 # Below this many rows (acting on one state, say) bfloat16 gains nothing: oneDNN converts
 # the whole weight matrix for a handful of multiplies.
 _BF16_MIN_ROWS = 64
+# A product with this few columns (a last layer's: the critic's one, the actor's action) runs
+# 3-5x faster computed transposed, as rows, on a batch of at least _BF16_MIN_ROWS rows; the
+# one exception is one column of one member, which torch gives to a matrix-vector kernel that is
+# fast already. Measured by bench/thin_products.py, which prints both forms side by side.
+_THIN_COLUMNS = 12
+
+
+def _is_thin(a: torch.Tensor, b: torch.Tensor) -> bool:
+    rows, columns = a.shape[1], b.shape[2]
+    return columns <= _THIN_COLUMNS and rows >= _BF16_MIN_ROWS and (columns > 1 or a.shape[0] > 1)
+
+
+def product(a: torch.Tensor, b: torch.Tensor, bias: torch.Tensor | None = None,
+            out: torch.Tensor | None = None) -> torch.Tensor:
+    """``bias + a @ b`` for stacks (K, M, J) @ (K, J, N), ``bias`` (K, 1, N) or None, written
+    into ``out`` where given. A thin product (``_is_thin``) is computed as ``(b^T a^T)^T`` and
+    comes back as a transposed view; an outer product (J = 1) as a broadcast multiply."""
+    if a.shape[2] == 1:
+        result = a * b if bias is None else torch.addcmul(bias, a, b)
+    elif _is_thin(a, b):
+        at, bt = a.transpose(1, 2), b.transpose(1, 2)
+        rows = torch.bmm(bt, at) if bias is None else torch.baddbmm(bias.transpose(1, 2), bt, at)
+        result = rows.transpose(1, 2)
+    elif out is not None:
+        return torch.bmm(a, b, out=out) if bias is None else torch.baddbmm(bias, a, b, out=out)
+    else:
+        return torch.bmm(a, b) if bias is None else torch.baddbmm(bias, a, b)
+    return result if out is None else out.copy_(result)
 
 
 class StackedMLP:
@@ -124,7 +152,7 @@ class StackedMLP:
             with precision:
                 # oneDNN's bfloat16 product adds a broadcast bias slower than a separate add
                 # does; float32 products take it as it is.
-                x = torch.bmm(x, w).add_(b) if precision is _BF16 else torch.baddbmm(b, x, w)
+                x = product(x, w).add_(b) if precision is _BF16 else product(x, w, b)
             if i < last:
                 x.relu_()
         if self.tanh:
@@ -148,7 +176,7 @@ class StackedMLP:
             x = inputs[i]
             if grad is not None:
                 with self._precision(i, rows):
-                    torch.bmm(x.transpose(1, 2), g, out=dw[i])
+                    product(x.transpose(1, 2), g, out=dw[i])
                 torch.sum(g, dim=1, keepdim=True, out=db[i])
                 if i == 0:
                     return None
@@ -157,10 +185,10 @@ class StackedMLP:
                 own = self.sizes[i]  # the input's first columns come from below, the rest are the side's
                 if grad is None:
                     with self._precision(i, rows):
-                        return torch.bmm(g, w[:, own:].transpose(1, 2))
+                        return product(g, w[:, own:].transpose(1, 2))
                 w, x = w[:, :own], x[..., :own]
             with self._precision(i, rows):
-                g = torch.bmm(g, w.transpose(1, 2))
+                g = product(g, w.transpose(1, 2))
             if i > 0:  # through the ReLU whose output was this layer's input
                 g = _relu_backward_(g, x, 0, grad_input=g)
         return g
