@@ -41,7 +41,7 @@ _BF16, _EXACT = _Bf16Products(), nullcontext()
 # the whole weight matrix for a handful of multiplies.
 _BF16_MIN_ROWS = 64
 # A product with this few columns (a last layer's: the critic's one, the actor's action) runs
-# 3-5x faster computed transposed, as rows, on a batch of at least _THIN_MIN_ROWS rows; the
+# 2-10x faster computed transposed, as rows, on a batch of at least _THIN_MIN_ROWS rows; the
 # one exception is one column of one member, which torch gives to a matrix-vector kernel that is
 # fast already. Measured by bench/thin_products.py, which prints both forms side by side.
 _THIN_COLUMNS, _THIN_MIN_ROWS = 12, 64
