@@ -21,6 +21,7 @@ from contextlib import contextmanager
 import torch
 
 import ddpg.algorithm.stacked as stacked
+from ddpg.algorithm.stacked import batched_product as plain
 from bench.impls import Case, ddpg_tui_config
 from ddpg.algorithm.build import make_fused
 from ddpg.run.process import prepare_training_process
@@ -29,13 +30,6 @@ from ddpg.run.resources import env_dims
 BATCH = WIDTH = 256
 ROUNDS = 5
 SHAPE_CALLS, UPDATE_CALLS = 400, 200  # a round's calls of one member; --scale multiplies them
-
-
-def plain(a, b, bias=None, out=None):
-    """The batched product as torch takes it, whatever its shape."""
-    if bias is None:
-        return torch.bmm(a, b, out=out) if out is not None else torch.bmm(a, b)
-    return torch.baddbmm(bias, a, b, out=out) if out is not None else torch.baddbmm(bias, a, b)
 
 
 @contextmanager

@@ -52,6 +52,14 @@ def _is_thin(a: torch.Tensor, b: torch.Tensor) -> bool:
     return columns <= _THIN_COLUMNS and rows >= _THIN_MIN_ROWS and (columns > 1 or a.shape[0] > 1)
 
 
+def batched_product(a: torch.Tensor, b: torch.Tensor, bias: torch.Tensor | None = None,
+                    out: torch.Tensor | None = None) -> torch.Tensor:
+    """``bias + a @ b`` as torch's batched product takes it, whatever the shape."""
+    if bias is None:
+        return torch.bmm(a, b) if out is None else torch.bmm(a, b, out=out)
+    return torch.baddbmm(bias, a, b) if out is None else torch.baddbmm(bias, a, b, out=out)
+
+
 def product(a: torch.Tensor, b: torch.Tensor, bias: torch.Tensor | None = None,
             out: torch.Tensor | None = None) -> torch.Tensor:
     """``bias + a @ b`` for stacks (K, M, J) @ (K, J, N), ``bias`` (K, 1, N) or None, written
@@ -60,13 +68,10 @@ def product(a: torch.Tensor, b: torch.Tensor, bias: torch.Tensor | None = None,
     if a.shape[2] == 1:
         result = a * b if bias is None else torch.addcmul(bias, a, b)
     elif _is_thin(a, b):
-        at, bt = a.transpose(1, 2), b.transpose(1, 2)
-        rows = torch.bmm(bt, at) if bias is None else torch.baddbmm(bias.transpose(1, 2), bt, at)
+        rows = batched_product(b.transpose(1, 2), a.transpose(1, 2), None if bias is None else bias.transpose(1, 2))
         result = rows.transpose(1, 2)
-    elif out is not None:
-        return torch.bmm(a, b, out=out) if bias is None else torch.baddbmm(bias, a, b, out=out)
     else:
-        return torch.bmm(a, b) if bias is None else torch.baddbmm(bias, a, b)
+        return batched_product(a, b, bias, out)
     return result if out is None else out.copy_(result)
 
 
